@@ -1,0 +1,97 @@
+"""The robots' virtual forces: Eq. 1-8 and 10 of the paper, vectorised over robots.
+
+Positions are (n, 2) arrays of (x, y). Each function is the plain statement of one equation, so a
+test can check it on hand-placed robots; the model calls them once per step for the whole fleet.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+#: Distance below which a wall is treated as touching: Eq. 2's 1/d would be infinite, so the
+#: robot is pushed straight off the wall along the wall's inward normal with force 1/WALL_CONTACT.
+WALL_CONTACT = 1e-9
+
+
+def f_repulsion(d, r):
+    """The scalar f(d, r) of Eq. 1: 1/d if d <= r, else 0 (and 0 at d = 0, where it is undefined)."""
+    d = np.asarray(d, dtype=float)
+    with np.errstate(divide="ignore"):
+        return np.where((d <= r) & (d > 0), 1.0 / np.where(d > 0, d, 1.0), 0.0)
+
+
+def perception_radius(working_area: float, n_robots: int) -> float:
+    """Eq. 10: OPA = WA / n_robots and r_perc = sqrt(OPA / pi)."""
+    return math.sqrt(working_area / n_robots / math.pi)
+
+
+def pair_geometry(positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Differences P_i - P_l (n, n, 2) and distances d_il (n, n) between all robots."""
+    diff = positions[:, None, :] - positions[None, :, :]
+    dist = np.sqrt(diff[..., 0] ** 2 + diff[..., 1] ** 2)
+    return diff, dist
+
+
+def robot_repulsion(diff: np.ndarray, dist: np.ndarray, radius) -> np.ndarray:
+    """Eq. 1 summed over the perceived robots (first sum of Eq. 3 and Eq. 6).
+
+    F_il = (P_i - P_l) / ||P_i - P_l|| * f(d_il, r), for every robot l within radius r of robot i.
+    ``radius`` is a scalar or one radius per robot i (r_perc in s1, r_perc_ea otherwise).
+    Returns the (n, 2) sum over l of F_il.
+    """
+    r = np.asarray(radius, dtype=float)
+    if r.ndim == 1:
+        r = r[:, None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        weight = np.where((dist <= r) & (dist > 0), 1.0 / (dist * dist), 0.0)  # f(d) / d
+    return np.einsum("il,ilk->ik", weight, diff)
+
+
+def edge_repulsion(positions: np.ndarray, walls: np.ndarray, active: np.ndarray, radius) -> np.ndarray:
+    """Eq. 2 for axis-aligned wall segments (second sum of Eq. 3 and Eq. 6).
+
+    ``walls`` is a (w, 6) array of segments ``x_min, x_max, y_min, y_max, n_x, n_y`` (n = the unit
+    normal pointing into the area the wall bounds); ``active`` (n, w) says which walls bound each
+    robot's area; ``radius`` is one scalar or one radius per robot. For a robot at distance d <= r
+    from a wall the force is f(d, r) = 1/d along the direction from the wall's nearest point to the
+    robot: for the bottom edge of the working area (y = 0) that is exactly [0, f(y_i, r)] of Eq. 2.
+    """
+    x, y = positions[:, 0:1], positions[:, 1:2]
+    dx = x - np.clip(x, walls[:, 0], walls[:, 1])
+    dy = y - np.clip(y, walls[:, 2], walls[:, 3])
+    d = np.sqrt(dx * dx + dy * dy)
+    r = np.asarray(radius, dtype=float)
+    if r.ndim == 1:
+        r = r[:, None]
+    touching = d < WALL_CONTACT
+    safe = np.where(touching, 1.0, d)
+    ux = np.where(touching, walls[:, 4], dx / safe)
+    uy = np.where(touching, walls[:, 5], dy / safe)
+    magnitude = np.where(active & (d <= r), 1.0 / np.maximum(d, WALL_CONTACT), 0.0)
+    return np.stack([(ux * magnitude).sum(axis=1), (uy * magnitude).sum(axis=1)], axis=1)
+
+
+def spring_force(robot_x, item_x, k_a: float) -> np.ndarray:
+    """Eq. 5: F_a,im = [k_a (x_m - x_i), 0], the pull of a robot towards its engaged item."""
+    fx = k_a * (np.asarray(item_x, dtype=float) - np.asarray(robot_x, dtype=float))
+    return np.stack([fx, np.zeros_like(fx)], axis=-1)
+
+
+def goal_attraction(positions: np.ndarray, goal, c: float) -> np.ndarray:
+    """Eq. 7 (goal U, c = c_ua) and Eq. 8 (goal I, c = c_ic): c (G - P_i) / ||G - P_i||.
+
+    ``goal`` is one point (2,) or one goal per robot (n, 2); a robot exactly at its goal feels 0.
+    """
+    delta = np.asarray(goal, dtype=float) - positions
+    norm = np.sqrt(delta[..., 0] ** 2 + delta[..., 1] ** 2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(norm[..., None] > 0, c * delta / norm[..., None], 0.0)
+
+
+def velocity(resultant: np.ndarray, v_c: float) -> np.ndarray:
+    """Eq. 4: v_i = R_i / ||R_i|| v_c, and 0 where R_i = [0, 0]."""
+    norm = np.sqrt(resultant[..., 0] ** 2 + resultant[..., 1] ** 2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(norm[..., None] > 0, resultant / norm[..., None] * v_c, 0.0)

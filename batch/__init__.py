@@ -1,0 +1,1 @@
+"""Running many models: the command line, sweeps (batch_run), results folders."""

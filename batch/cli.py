@@ -1,0 +1,181 @@
+"""The ``fleet`` command line.
+
+``fleet run`` runs one simulation and prints a summary (``--json`` for one JSON object).
+Bad input prints one line on stderr and exits with status 2, without a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import secrets
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from batch.config import ConfigError, parse_assignments, read_parameter_file
+from model.parameters import ParameterError, Parameters
+
+EXIT_USAGE = 2
+
+
+class UsageError(Exception):
+    """Bad input from the user: reported in one line, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line instead of argparse's usage block
+        raise UsageError(f"{self.prog}: {message} (see '{self.prog} --help')")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="fleet", description="Simulator of a fleet of upside-down robots "
+                     "picking items off a conveyor belt (Formigli et al.).")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    run = sub.add_parser("run", help="run one simulation and print a summary",
+                         description="Run one simulation and print a summary.")
+    run.add_argument("--robots", type=int, metavar="N", help="number of robots (n_robots)")
+    run.add_argument("--seed", type=int, metavar="S",
+                     help="random seed, an integer >= 0 (default: a fresh one, printed)")
+    run.add_argument("--duration", type=float, metavar="SECONDS", help="simulated run length")
+    run.add_argument("--corridor-rule", action=argparse.BooleanOptionalAction, default=None,
+                     help="forbid s3 robots the inlet corridor (default: on, as in §4)")
+    run.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                     help="set any parameter (repeatable); see docs/parameters.md")
+    run.add_argument("--config", metavar="FILE.toml", help="parameter file (TOML)")
+    run.add_argument("--json", action="store_true", help="print one JSON object")
+    run.add_argument("--trace", metavar="FILE", help="write the per-step agent table "
+                     "(.parquet or .csv)")
+    run.set_defaults(func=cmd_run)
+
+    params = sub.add_parser("params", help="list every parameter with its default and unit",
+                            description="List every parameter with its default, unit and meaning.")
+    params.set_defaults(func=cmd_params)
+    return parser
+
+
+def resolve_parameters(config: str | None, assignments: list[str], **flags) -> Parameters:
+    """Defaults, then the config file, then the dedicated flags, then ``--set`` (last wins)."""
+    values = read_parameter_file(config) if config else {}
+    values.update({k: v for k, v in flags.items() if v is not None})
+    values.update(parse_assignments(assignments))
+    return Parameters.from_dict(values)
+
+
+def cmd_run(args) -> int:
+    from model.fleet import FleetModel  # imported here so that errors in options come fast
+
+    if args.seed is not None and args.seed < 0:
+        raise UsageError(f"--seed {args.seed}: must be an integer >= 0")
+    trace = _check_output(args.trace) if args.trace else None
+    p = resolve_parameters(args.config, args.set, n_robots=args.robots, duration=args.duration,
+                           corridor_rule=args.corridor_rule)
+    if trace is not None:
+        p = p.replace(trace=True, record_every=1)
+    seed = args.seed if args.seed is not None else secrets.randbelow(2**32)
+    started = time.perf_counter()
+    model = FleetModel(p, rng=seed)
+    summary = model.run()
+    wall = time.perf_counter() - started
+    if trace is not None:
+        _write_trace(model, trace)
+    if args.json:
+        print(json.dumps({**summary, "parameters": p.to_dict()}, sort_keys=False))
+    else:
+        print(_human_summary(summary, wall, trace))
+    return 0
+
+
+def cmd_params(args) -> int:
+    from dataclasses import fields
+
+    for f in fields(Parameters):
+        m = f.metadata
+        unit = f" {m['unit']}" if m["unit"] else ""
+        print(f"{f.name:20s} {f.default!s:>8}{unit:8s} {m['doc']}  [{m['source']}]")
+    return 0
+
+
+def _check_output(name: str) -> Path:
+    path = Path(name)
+    if path.suffix.lower() not in (".parquet", ".csv"):
+        raise UsageError(f"--trace {name}: the file name must end in .parquet or .csv")
+    if path.is_dir():
+        raise UsageError(f"--trace {name}: is a folder; give a file name")
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        raise UsageError(f"--trace {name}: folder {parent} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise UsageError(f"--trace {name}: folder {parent} is not writable")
+    return path
+
+
+def trace_frame(model):
+    """The per-step agent table: step, time_s, agent_id, kind, state, x, y."""
+    df = model.datacollector.get_agent_vars_dataframe().reset_index()
+    df = df.rename(columns={"Step": "step", "AgentID": "agent_id"})
+    df["step"] = df["step"].astype("int64")
+    df.insert(1, "time_s", df["step"] * model.dt)
+    return df[["step", "time_s", "agent_id", "kind", "state", "x", "y"]]
+
+
+def _write_trace(model, path: Path) -> None:
+    """Write atomically: a temporary file in the same folder, then a rename."""
+    df = trace_frame(model)
+    fd, tmp = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".",
+                               prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        if path.suffix.lower() == ".csv":
+            df.to_csv(tmp, index=False)
+        else:
+            df.to_parquet(tmp, index=False)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _human_summary(s: dict, wall: float, trace: Path | None) -> str:
+    pct = 100 * s["lost_ratio"]
+    states = ", ".join(f"{k} {v}" for k, v in s["robots_by_state"].items())
+    lines = [
+        f"{s['n_robots']} robots, corridor rule {'on' if s['corridor_rule'] else 'off'}, "
+        f"seed {s['seed']}: {s['duration_s']:g} s simulated in {s['steps']} steps "
+        f"({wall:.1f} s wall, {s['steps'] / wall:,.0f} steps/s)",
+        f"  items: {s['items_total']} arrived, {s['items_collected']} collected, "
+        f"{s['items_lost']} lost, {s['items_in_flight']} in flight "
+        f"({s['items_on_belt']} on the belt, {s['items_carried']} carried)",
+        f"  lost ratio: {s['lost_ratio']:.4f} ({pct:.1f}% of the items whose fate is decided)",
+        f"  robots by state at the end: {states}",
+        f"  overlapping robot pairs: mean {s['overlap_pairs_mean']:.3f}, "
+        f"max {s['overlap_pairs_max']}",
+        f"  r_perc (Eq. 10) {s['r_perc']:.4f} L, r_perc_ea {s['r_perc_ea']:.4f} L",
+    ]
+    if trace is not None:
+        lines.append(f"  trace written to {trace}")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        return args.func(args)
+    except (UsageError, ParameterError, ConfigError) as err:
+        print(f"fleet: error: {err}" if not str(err).startswith("fleet") else f"{err}",
+              file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("fleet: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

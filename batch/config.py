@@ -1,0 +1,64 @@
+"""Reading parameter files (TOML) and ``--set NAME=VALUE`` options into parameter overrides."""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from model.parameters import ParameterError, Parameters, unknown_name_message
+
+
+class ConfigError(ValueError):
+    """A configuration file or option that cannot be used."""
+
+
+def read_parameter_file(path: str | Path) -> dict[str, Any]:
+    """Parameter values from a TOML file: top-level ``name = value`` pairs, or a ``[parameters]``
+    table. Names are checked here; values when the ``Parameters`` are built."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"config file {path}: not found") from None
+    except IsADirectoryError:
+        raise ConfigError(f"config file {path}: is a folder, not a TOML file") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"config file {path}: not a text (UTF-8) file") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"config file {path}: not valid TOML ({err})") from None
+    except OSError as err:
+        raise ConfigError(f"config file {path}: cannot be read ({err.strerror})") from None
+    if "parameters" in data:
+        extra = sorted(set(data) - {"parameters"})
+        if extra:
+            raise ConfigError(f"config file {path}: unexpected key '{extra[0]}' beside "
+                              "[parameters]; put every parameter inside [parameters]")
+        data = data["parameters"]
+        if not isinstance(data, dict):
+            raise ConfigError(f"config file {path}: 'parameters' must be a table")
+    names = set(Parameters.names())
+    for name, value in data.items():
+        if name not in names:
+            raise ConfigError(f"config file {path}: {unknown_name_message(name)}")
+        if isinstance(value, (dict, list)):
+            raise ConfigError(f"config file {path}: parameter '{name}' must be a single value, "
+                              f"not a {'table' if isinstance(value, dict) else 'list'}")
+    return dict(data)
+
+
+def parse_assignments(items: list[str]) -> dict[str, Any]:
+    """``["n_robots=20", "belt_speed=0.08"]`` -> typed values (checked when Parameters are built)."""
+    out: dict[str, Any] = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise ConfigError(f"--set {item!r}: expected NAME=VALUE, e.g. --set belt_speed=0.08")
+        if name not in Parameters.names():
+            raise ConfigError(f"--set {item!r}: {unknown_name_message(name)}")
+        try:
+            out[name] = Parameters.parse_value(name, text)
+        except ParameterError as err:
+            raise ConfigError(f"--set {item!r}: {err}") from None
+    return out

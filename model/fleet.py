@@ -1,0 +1,286 @@
+"""FleetModel: the paper's pick-and-place world on Mesa (§2-3).
+
+One step (1 / steps_per_second simulated seconds):
+
+1. the belt moves every item on it up by belt_speed * dt; new items arrive (§3); items that passed
+   the top of the working area unpicked are lost;
+2. the vision system takes one frame (``Perception``);
+3. every robot, in random order, makes its FSM transition (``Robot.step``);
+4. the whole fleet moves at once: the resultant force of each robot's state (Eq. 3 / 6 / 7 / 8)
+   gives its velocity (Eq. 4); ``World.confine`` keeps it in the areas its state allows; carried
+   items move with their robots;
+5. robot-robot distances for the next step, overlap count, data collection.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from mesa import DataCollector, Model
+from mesa.experimental.continuous_space import ContinuousSpace
+
+from agents import forces
+from agents.item import Item, ItemStatus
+from agents.robot import Robot
+from agents.state import State
+from model.parameters import Parameters
+from model.perception import Perception
+from model.spawning import interarrival, place_fleet
+from model.world import Area, World
+
+
+class FleetModel(Model):
+    """A fleet of upside-down robots picking items off a conveyor belt.
+
+    ``FleetModel(rng=1, n_robots=16, corridor_rule=False)``: keyword arguments are the fields of
+    ``Parameters`` (``docs/parameters.md``); ``parameters=`` takes a whole ``Parameters``. One
+    integer ``rng`` fixes the run exactly.
+    """
+
+    def __init__(self, parameters: Parameters | None = None, *, rng=None, **overrides):
+        base = parameters if parameters is not None else Parameters()
+        p = base.replace(**overrides) if overrides else base
+        super().__init__(rng=rng)
+        self.p = p
+        self.seed = self._seed
+        self.world = World(p)
+        self.dt = 1.0 / p.steps_per_second
+        self.n_steps = max(1, round(p.duration * p.steps_per_second))
+        L = p.L
+        self.r_perc = forces.perception_radius(self.world.working_area, p.n_robots)  # Eq. 10
+        r_ea_reduced = p.r_perc_ea * L
+        if p.r_perc_ea_mode == "capped":
+            r_ea_reduced = min(r_ea_reduced, p.r_perc_ea_cap * self.r_perc)
+        self.r_perc_ea = r_ea_reduced
+        self.r_ea = p.r_ea * L
+        self.grasp_radius = p.grasp_radius * L
+        self.footprint = p.footprint_diameter * L
+        self.v_c = p.v_max * L
+        self.belt_speed = p.belt_speed * L
+        self.k_a = p.k_a / (L * L)  # per L: the model is scale-free in L
+        self.c_ua = p.c_ua / L
+        self.c_ic = p.c_ic / L
+        self.r_edge_nav = p.r_edge_nav * L
+        # edge-repulsion radius for each state (s1: r_perc, Eq. 2; s2: r_perc_ea, Eq. 6; s3, s4)
+        self._edge_radius = np.array([self.r_perc, self.r_perc_ea, self.r_edge_nav, self.r_edge_nav])
+
+        self.space = ContinuousSpace(self.world.dimensions, torus=False, random=self.random,
+                                     n_agents=p.n_robots + 64)
+        wa = self.world.rects[Area.WA]
+        start = place_fleet(self.rng, p.n_robots, wa.x1 - wa.x0, wa.y1 - wa.y0, self.footprint)
+        self.fleet: list[Robot] = [Robot(self.space, self, x, y) for x, y in start]
+        self.robots = self.agents_by_type[Robot]
+        self.belt: list[Item] = []  # items on the belt, oldest first
+        self.carried: list[Item] = []
+
+        self.items_total = 0
+        self.items_collected = 0
+        self.items_lost = 0
+        self.state_counts = {s: 0 for s in State}
+        self.state_counts[State.COVER] = p.n_robots
+        self.overlap_pairs = 0
+        self._overlap_sum = 0
+        self.overlap_pairs_max = 0
+        self.transition_log: list | None = None  # set to a list to record (step, robot, old, new)
+        self.perception: Perception | None = None
+        self._next_arrival = self._gap()
+        self._update_pairs()
+        self.datacollector = DataCollector(model_reporters=MODEL_REPORTERS,
+                                           agent_reporters=AGENT_REPORTERS if p.trace else None)
+        self.datacollector.collect(self)
+
+    # -- read-outs ------------------------------------------------------------------------------------
+    @property
+    def sim_time(self) -> float:
+        """Simulated seconds since the start."""
+        return self.steps * self.dt
+
+    @property
+    def items_on_belt(self) -> int:
+        return len(self.belt)
+
+    @property
+    def items_carried(self) -> int:
+        return len(self.carried)
+
+    @property
+    def items_in_flight(self) -> int:
+        """Items on the belt or carried by a robot."""
+        return len(self.belt) + len(self.carried)
+
+    @property
+    def lost_ratio(self) -> float:
+        """n_lost / n_tot of Eq. 9, with n_tot = lost + picked (collected or being carried).
+
+        Items still on the belt are left out: their fate is not decided yet. 0 while n_tot = 0.
+        """
+        decided = self.items_lost + self.items_collected + len(self.carried)
+        return self.items_lost / decided if decided else 0.0
+
+    @property
+    def overlap_pairs_mean(self) -> float:
+        """Mean number of robot pairs whose footprints intersect, over the steps run so far."""
+        return self._overlap_sum / self.steps if self.steps else float(self.overlap_pairs)
+
+    def summary(self) -> dict:
+        """The run's final figures (what ``fleet run --json`` prints)."""
+        return {
+            "n_robots": self.p.n_robots,
+            "seed": self.seed,
+            "corridor_rule": self.p.corridor_rule,
+            "duration_s": round(self.sim_time, 9),
+            "steps": self.steps,
+            "items_total": self.items_total,
+            "items_collected": self.items_collected,
+            "items_lost": self.items_lost,
+            "items_in_flight": self.items_in_flight,
+            "items_on_belt": self.items_on_belt,
+            "items_carried": self.items_carried,
+            "lost_ratio": self.lost_ratio,
+            "overlap_pairs_mean": self.overlap_pairs_mean,
+            "overlap_pairs_max": self.overlap_pairs_max,
+            "robots_by_state": {s.label: self.state_counts[s] for s in State},
+            "r_perc": self.r_perc,
+            "r_perc_ea": self.r_perc_ea,
+        }
+
+    # -- stepping -------------------------------------------------------------------------------------
+    def step(self) -> None:
+        self._run_belt()
+        self.perception = self._perceive()
+        self.robots.shuffle_do("step")
+        self._move_fleet()
+        self._update_pairs()
+        self._overlap_sum += self.overlap_pairs
+        if self.steps >= self.n_steps:
+            self.running = False
+        if self.steps % self.p.record_every == 0 or not self.running:
+            self.datacollector.collect(self)
+
+    def run(self) -> dict:
+        """Run to the end of ``duration`` and return ``summary()``."""
+        while self.running:
+            self.step()
+        return self.summary()
+
+    def _gap(self) -> float:
+        p = self.p
+        return interarrival(self.rng, p.arrival_mean, p.arrival_sd, p.min_interarrival)
+
+    def _run_belt(self) -> None:
+        """Move the belt, let new items arrive, and lose the ones that passed the working area."""
+        pos = self.space.agent_positions
+        now = self.sim_time
+        if self.belt:
+            pos[self._rows(self.belt), 1] += self.belt_speed * self.dt
+        while self._next_arrival <= now + 1e-12:
+            x = self.rng.uniform(0.0, self.p.L)
+            y = self.world.belt.y0 + self.belt_speed * (now - self._next_arrival)
+            self.belt.append(Item(self.space, self, x, y, self._next_arrival))
+            self.items_total += 1
+            self._next_arrival += self._gap()
+        top = self.world.rects[Area.WA].y1
+        if self.belt and self.belt[0].position[1] > top:  # the oldest item is the highest
+            lost = [it for it in self.belt if it.position[1] > top]
+            for item in lost:
+                item.status = ItemStatus.LOST
+                self.belt.remove(item)
+                self.items_lost += 1
+                item.remove()
+
+    def _perceive(self) -> Perception:
+        pos = self.space.agent_positions
+        n = self.p.n_robots
+        items = self.belt
+        item_xy = pos[self._rows(items)] if items else np.zeros((0, 2))
+        return Perception(pos[:n].copy(), items, item_xy, self.r_ea)
+
+    def _move_fleet(self) -> None:
+        """All robots move at once under the forces of their states (Eq. 3, 6, 7, 8 -> Eq. 4)."""
+        n = self.p.n_robots
+        pos = self.space.agent_positions
+        P = pos[:n].copy()
+        fleet = self.fleet
+        states = np.fromiter((r.state for r in fleet), dtype=np.int64, count=n)
+        areas = np.fromiter((r.area for r in fleet), dtype=np.int64, count=n)
+
+        radius = np.where(states == State.COVER, self.r_perc, self.r_perc_ea)
+        R = forces.robot_repulsion(self._diff, self._dist, radius)
+        world = self.world
+        R += forces.edge_repulsion(P, world.wall_table, world.active_walls(states, areas),
+                                   self._edge_radius[states - 1])
+        engaged = np.flatnonzero(states == State.ENGAGE)
+        if engaged.size:
+            item_x = [self.perception.item_x(fleet[i].item) for i in engaged]
+            R[engaged] += forces.spring_force(P[engaged, 0], item_x, self.k_a)  # Eq. 5
+        unloading = states == State.UNLOAD
+        if unloading.any():
+            R[unloading] += forces.goal_attraction(P[unloading], world.U, self.c_ua)  # Eq. 7
+        returning = states == State.RETURN
+        if returning.any():
+            R[returning] += forces.goal_attraction(P[returning], world.I, self.c_ic)  # Eq. 8
+        new = P + forces.velocity(R, self.v_c) * self.dt
+
+        for i in np.flatnonzero(~world.inside(areas, new)):
+            robot = fleet[i]
+            robot.area, new[i, 0], new[i, 1] = world.confine(
+                robot.area, robot.state, P[i, 0], P[i, 1], new[i, 0], new[i, 1])
+        pos[:n] = new
+        if self.carried:
+            pos[self._rows(self.carried)] = new[[it.carrier.row for it in self.carried]]
+
+    def _update_pairs(self) -> None:
+        n = self.p.n_robots
+        self._diff, self._dist = forces.pair_geometry(self.space.agent_positions[:n])
+        self.overlap_pairs = int((np.count_nonzero(self._dist < self.footprint) - n) // 2)
+        self.overlap_pairs_max = max(self.overlap_pairs_max, self.overlap_pairs)
+
+    def _rows(self, agents) -> list[int]:
+        """Rows of ``agents`` in ``space.agent_positions`` (the one place that reads Mesa's index)."""
+        index = self.space._agent_to_index
+        return [index[a] for a in agents]
+
+    # -- called by robots -----------------------------------------------------------------------------
+    def pick(self, item: Item, robot: Robot) -> None:
+        """``robot`` grasps ``item``: it leaves the belt and moves with the robot."""
+        item.status = ItemStatus.CARRIED
+        item.carrier = robot
+        robot.item = item
+        self.belt.remove(item)
+        self.carried.append(item)
+
+    def collect(self, item: Item) -> None:
+        """The carried ``item`` is dropped in the unload area and counted."""
+        item.status = ItemStatus.COLLECTED
+        self.carried.remove(item)
+        self.items_collected += 1
+        item.remove()
+
+    def on_transition(self, robot: Robot, old: State, new: State) -> None:
+        self.state_counts[old] -= 1
+        self.state_counts[new] += 1
+        if self.transition_log is not None:
+            self.transition_log.append((self.steps, robot.unique_id, old, new))
+
+
+def _state_count(state: State):
+    def count(model: FleetModel) -> int:
+        return model.state_counts[state]
+
+    count.__name__ = f"robots_{state.label}"
+    return count
+
+
+MODEL_REPORTERS = {
+    "time_s": "sim_time",
+    "items_total": "items_total",
+    "items_collected": "items_collected",
+    "items_lost": "items_lost",
+    "items_in_flight": "items_in_flight",
+    "items_on_belt": "items_on_belt",
+    "items_carried": "items_carried",
+    "lost_ratio": "lost_ratio",
+    "overlap_pairs": "overlap_pairs",
+    **{f"robots_{s.label}": _state_count(s) for s in State},
+}
+
+AGENT_REPORTERS = {"kind": "kind", "state": "state_name", "x": "x", "y": "y"}

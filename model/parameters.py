@@ -1,0 +1,239 @@
+"""Every parameter of the simulator, in one place, with its default, unit and meaning.
+
+Lengths are in units of the belt width L, speeds in L/s, times in s. The values the paper states
+(Table 1 and §2) are marked "paper"; the ones it leaves open are marked "open" and their reasoning is
+in ``docs/parameters.md``. ``Parameters`` validates itself on construction: a wrong value raises one
+``ParameterError`` that names the parameter and says what is allowed.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import numbers
+from dataclasses import MISSING, asdict, dataclass, field, fields
+from typing import Any
+
+
+class ParameterError(ValueError):
+    """A parameter value (or name) that the model cannot accept."""
+
+
+def _p(default, unit, doc, source, *, lo=None, lo_open=False, hi=None, hi_open=False, choices=None):
+    """A dataclass field carrying its unit, meaning, source and allowed range."""
+    meta = dict(unit=unit, doc=doc, source=source, lo=lo, lo_open=lo_open, hi=hi, hi_open=hi_open,
+                choices=choices)
+    return field(default=default, metadata=meta)
+
+
+@dataclass(frozen=True)
+class Parameters:
+    """All model parameters (see ``docs/parameters.md`` for the reasoning behind each default)."""
+
+    # --- Table 1 and §2 of the paper ------------------------------------------------------------
+    n_robots: int = _p(16, "", "number of robots in the fleet", "paper, Table 1", lo=1)
+    arrival_mean: float = _p(4.0, "s", "mean time between item arrivals (mu)", "paper, Table 1",
+                             lo=0, lo_open=True)
+    arrival_sd: float = _p(2.0, "s", "standard deviation of the time between arrivals (sigma)",
+                           "paper, Table 1", lo=0)
+    steps_per_second: int = _p(20, "1/s", "simulation steps per simulated second (sps)",
+                               "paper, Table 1", lo=1)
+    r_ea: float = _p(0.3, "L", "radius of the engaging area (condition 1 of s1->s2)",
+                     "paper, Table 1", lo=0, lo_open=True)
+    v_max: float = _p(0.1, "L/s", "constant robot speed v_c of Eq. 4", "paper, Table 1",
+                      lo=0, lo_open=True)
+    n_eng_max: int = _p(1, "", "most robots engaging one item at once (condition 2 of s1->s2)",
+                        "paper, Table 1 (n_targeting_robots)", lo=1)
+    footprint_diameter: float = _p(0.1, "L", "robot footprint diameter", "paper, §2",
+                                   lo=0, lo_open=True)
+    corridor_rule: bool = _p(True, "", "s3 robots may not enter the inlet corridor (the fix of §4)",
+                             "paper, §4")
+
+    # --- Geometry of Fig. 2a (the paper names k1..k4 but gives no values) -------------------------
+    L: float = _p(1.0, "", "belt width: the unit of every length; the model is scale-free in L",
+                  "paper, §2", lo=0, lo_open=True)
+    k1: float = _p(2.5, "L", "length of the working area along the belt", "open (Fig. 2a)",
+                   lo=0, lo_open=True)
+    k2: float = _p(0.5, "L", "length of the items arrival area (belt before the working area)",
+                   "open (Fig. 2a)", lo=0, lo_open=True)
+    k3: float = _p(0.5, "L", "side of the square unload area beside the top of the working area",
+                   "open (Fig. 2a)", lo=0, lo_open=True)
+    k4: float = _p(0.15, "L", "width of the inlet corridor", "open (Fig. 2a)", lo=0, lo_open=True)
+    corridor_length: float = _p(0.7, "L", "length of the inlet corridor below the unload area",
+                                "open (Fig. 2a)", lo=0, lo_open=True)
+    corridor_opening: float = _p(0.35, "L", "height of the corridor's opening into the working area",
+                                 "open (Fig. 2a)", lo=0, lo_open=True)
+
+    # --- Values the paper leaves open ------------------------------------------------------------
+    belt_speed: float = _p(0.05, "L/s", "conveyor belt speed", "open", lo=0, lo_open=True)
+    k_a: float = _p(100.0, "1/L^2", "spring constant of the engaging force (Eq. 5)", "open",
+                    lo=0, lo_open=True)
+    c_ua: float = _p(10.0, "1/L", "attraction to the unload barycentre U (Eq. 7)", "open",
+                     lo=0, lo_open=True)
+    c_ic: float = _p(10.0, "1/L", "attraction to the corridor waypoint I (Eq. 8)", "open",
+                     lo=0, lo_open=True)
+    r_perc_ea: float = _p(0.18, "L", "reduced perception radius in s2, s3, s4 (Eq. 6)", "open",
+                          lo=0, lo_open=True)
+    r_perc_ea_mode: str = _p("fixed", "", "'fixed': use r_perc_ea as given even where Eq. 10 makes "
+                             "r_perc smaller; 'capped': use min(r_perc_ea, r_perc_ea_cap * r_perc)",
+                             "open", choices=("fixed", "capped"))
+    r_perc_ea_cap: float = _p(0.8, "", "largest r_perc_ea / r_perc ratio in 'capped' mode", "open",
+                              lo=0, lo_open=True, hi=1, hi_open=True)
+    r_edge_nav: float = _p(0.1, "L", "edge-repulsion radius in s3 and s4 (Eq. 2 on NA)", "open",
+                           lo=0, lo_open=True)
+    grasp_radius: float = _p(0.1, "L", "radius of the grasping area (s2->s3)", "open",
+                             lo=0, lo_open=True)
+    min_interarrival: float = _p(0.05, "s", "lower bound of the truncated-normal inter-arrival time",
+                                 "open", lo=0, lo_open=True)
+    duration: float = _p(600.0, "s", "simulated run length", "open", lo=0, lo_open=True)
+
+    # --- Recording (never changes the dynamics) --------------------------------------------------
+    record_every: int = _p(20, "steps", "DataCollector interval (the last step is always recorded)",
+                           "recording", lo=1)
+    trace: bool = _p(False, "", "also collect per-agent kind, state, x, y (agent reporters)",
+                     "recording")
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            _check_value(f, value)
+            # numpy scalars (from batch_run or a sweep grid) become plain Python values
+            object.__setattr__(self, f.name, _kind(f)(value))
+        self._check_layout()
+
+    # -- cross-parameter checks ---------------------------------------------------------------------
+    def _check_layout(self) -> None:
+        if self.k4 > self.k3:
+            raise ParameterError(f"k4 = {self.k4}: the corridor width must be at most the unload "
+                                 f"area's side k3 = {self.k3}")
+        if self.k4 < self.footprint_diameter:
+            raise ParameterError(f"k4 = {self.k4}: the corridor must be at least one footprint "
+                                 f"(footprint_diameter = {self.footprint_diameter}) wide")
+        if self.corridor_length + self.k3 > self.k1:
+            raise ParameterError(f"corridor_length = {self.corridor_length}: corridor_length + k3 "
+                                 f"must be at most k1 = {self.k1}")
+        if self.corridor_opening > self.corridor_length:
+            raise ParameterError(f"corridor_opening = {self.corridor_opening}: must be at most "
+                                 f"corridor_length = {self.corridor_length}")
+        if self.footprint_diameter >= min(1.0, self.k1):
+            raise ParameterError(f"footprint_diameter = {self.footprint_diameter}: must be smaller "
+                                 f"than the working area (1 x k1 = {self.k1})")
+        if self.duration * self.steps_per_second < 1:
+            raise ParameterError(f"duration = {self.duration}: must last at least one step "
+                                 f"(1 / steps_per_second = {1 / self.steps_per_second} s)")
+        # Densest packing of equal discs (hexagonal, pi / sqrt(12)) is a hard limit; random
+        # placement (model.spawning) may give up earlier and says so.
+        capacity = fleet_capacity(self.k1, self.footprint_diameter)
+        if self.n_robots > capacity:
+            raise ParameterError(f"n_robots = {self.n_robots}: that many footprints of diameter "
+                                 f"{self.footprint_diameter} L cannot fit without overlap in the "
+                                 f"1 x {self.k1} L working area (at most {capacity})")
+
+    # -- conversions ------------------------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    def replace(self, **changes: Any) -> Parameters:
+        """A copy with ``changes`` applied (validated, unknown names rejected)."""
+        return Parameters.from_dict({**self.to_dict(), **changes})
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> Parameters:
+        names = cls.names()
+        for name in values:
+            if name not in names:
+                raise ParameterError(unknown_name_message(name))
+        return cls(**values)
+
+    @classmethod
+    def names(cls) -> list[str]:
+        return [f.name for f in fields(cls)]
+
+    @classmethod
+    def spec(cls, name: str):
+        """The dataclass field of ``name`` (with ``.metadata`` holding unit, doc, range)."""
+        for f in fields(cls):
+            if f.name == name:
+                return f
+        raise ParameterError(unknown_name_message(name))
+
+    @classmethod
+    def parse_value(cls, name: str, text: str) -> Any:
+        """Convert the text of ``--set NAME=VALUE`` to the parameter's type (not yet validated)."""
+        kind = _kind(cls.spec(name))
+        text = text.strip()
+        if kind is bool:
+            low = text.lower()
+            if low in ("true", "on", "yes", "1"):
+                return True
+            if low in ("false", "off", "no", "0"):
+                return False
+            raise ParameterError(f"{name} = {text!r}: must be true or false")
+        if kind is int:
+            try:
+                return int(text)
+            except ValueError:
+                raise ParameterError(f"{name} = {text!r}: must be a whole number") from None
+        if kind is float:
+            try:
+                return float(text)
+            except ValueError:
+                raise ParameterError(f"{name} = {text!r}: must be a number") from None
+        return text
+
+
+def fleet_capacity(k1: float, footprint_diameter: float) -> int:
+    """Hard upper bound on robots that fit in the 1 x k1 working area without overlap.
+
+    Discs whose centres lie in the area cover at most pi/sqrt(12) (hexagonal packing) of it.
+    """
+    r = footprint_diameter / 2
+    return int(k1 * (math.pi / math.sqrt(12)) / (math.pi * r * r))
+
+
+def unknown_name_message(name: str) -> str:
+    names = Parameters.names()
+    close = difflib.get_close_matches(str(name), names, n=1)
+    hint = f"; did you mean '{close[0]}'?" if close else ""
+    return f"unknown parameter '{name}'{hint} (valid: {', '.join(names)})"
+
+
+def _kind(f) -> type:
+    default = f.default if f.default is not MISSING else None
+    return type(default)
+
+
+def _describe_range(meta) -> str:
+    lo, hi = meta["lo"], meta["hi"]
+    parts = []
+    if lo is not None:
+        parts.append(f"{'>' if meta['lo_open'] else '>='} {lo}")
+    if hi is not None:
+        parts.append(f"{'<' if meta['hi_open'] else '<='} {hi}")
+    return " and ".join(parts)
+
+
+def _check_value(f, value: Any) -> None:
+    """Raise ParameterError unless ``value`` has the field's type and lies in its range."""
+    name, meta, kind = f.name, f.metadata, _kind(f)
+    if kind is bool:
+        if not isinstance(value, bool):
+            raise ParameterError(f"{name} = {value!r}: must be true or false")
+        return
+    if kind is str:
+        if value not in meta["choices"]:
+            allowed = ", ".join(repr(c) for c in meta["choices"])
+            raise ParameterError(f"{name} = {value!r}: must be one of {allowed}")
+        return
+    wanted = numbers.Integral if kind is int else numbers.Real
+    if isinstance(value, bool) or not isinstance(value, wanted):
+        what = "a whole number" if kind is int else "a number"
+        raise ParameterError(f"{name} = {value!r}: must be {what}")
+    if not math.isfinite(value):
+        raise ParameterError(f"{name} = {value!r}: must be a finite number")
+    lo, hi = meta["lo"], meta["hi"]
+    bad_lo = lo is not None and (value <= lo if meta["lo_open"] else value < lo)
+    bad_hi = hi is not None and (value >= hi if meta["hi_open"] else value > hi)
+    if bad_lo or bad_hi:
+        raise ParameterError(f"{name} = {value!r}: must be {_describe_range(meta)}"
+                             + (f" {meta['unit']}" if meta["unit"] else ""))

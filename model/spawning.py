@@ -1,0 +1,48 @@
+"""Random placement of the fleet and the items' arrival process (§3)."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.special import ndtr, ndtri
+
+from model.parameters import ParameterError
+
+
+def place_fleet(rng: np.random.Generator, n: int, width: float, length: float,
+                diameter: float, tries_per_robot: int = 5000) -> np.ndarray:
+    """Uniform random positions in the working area [0, width] x [0, length], footprints inside it
+    and not overlapping (random sequential placement, §3). Raises ParameterError if it gives up."""
+    r = diameter / 2
+    placed = np.empty((n, 2))
+    for i in range(n):
+        for _ in range(0, tries_per_robot, 64):
+            cand = np.column_stack([rng.uniform(r, width - r, 64), rng.uniform(r, length - r, 64)])
+            if i:
+                gap = np.sqrt(((cand[:, None, :] - placed[None, :i, :]) ** 2).sum(-1)).min(axis=1)
+                free = np.flatnonzero(gap >= diameter)
+            else:
+                free = np.array([0])
+            if free.size:
+                placed[i] = cand[free[0]]
+                break
+        else:
+            raise ParameterError(
+                f"n_robots = {n}: could not place that many robots without overlap in the "
+                f"{width:g} x {length:g} working area (placed {i}); use fewer robots")
+    return placed
+
+
+def interarrival(rng: np.random.Generator, mean: float, sd: float, lowest: float) -> float:
+    """Time to the next item: Normal(mean, sd) truncated to [lowest, inf) (§3, Table 1).
+
+    Drawn by inverting the normal CDF on the allowed tail, so one uniform number gives one gap
+    (no rejection loop) and the gap is never below ``lowest`` > 0.
+    """
+    if sd == 0:
+        return max(mean, lowest)
+    a = (lowest - mean) / sd
+    tail = ndtr(-a)  # P(Z > a)
+    if tail == 0.0:
+        return lowest
+    z = -ndtri((1.0 - rng.random()) * tail)  # Z > a, with P(Z > z) uniform on (0, tail]
+    return max(mean + sd * z, lowest)

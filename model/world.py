@@ -1,0 +1,244 @@
+"""The simulated world of Fig. 2a: belt, working area, inlet corridor, unload area.
+
+Layout (units of L, items move in +y; defaults k1 = 2.5, k2 = k3 = 0.5, k4 = 0.15)::
+
+     y=k1 +---------+------+      WA  working area   [0, 1] x [0, k1]        (on the belt)
+          |         |  UA  |      UA  unload area    [1, 1+k3] x [k1-k3, k1], barycentre U
+    k1-k3 |         +--+---+      IC  inlet corridor [1, 1+k4] x [c0, k1-k3] (c0 = k1-k3-length)
+          |   WA    |IC|          the wall x = 1 between WA and IC is open only at the corridor's
+          |        I<  |            opening, y in [c0, c0 + opening]; I is just inside the WA there
+       c0 |         +--+
+        0 +---------+             arrival area [0, 1] x [-k2, 0]: items spawn at y = -k2
+      -k2 +---------+
+
+The navigation area NA = WA + IC + UA. Each robot is in one of the areas WA, UA, IC; it may only
+cross from one to another through a *portal* open to its state (Fig. 2a and §2.3-2.4, §4):
+
+* WA <-> UA across x = 1, y in [k1-k3, k1]: s3 only (a robot carrying an item reaches UA);
+* WA <-> IC through the opening, and IC <-> UA: s4 always, s3 only without the corridor rule.
+
+Every other side of an area is a wall. The walls bounding a robot's area give the edge forces of
+Eq. 2; ``confine`` keeps each robot in the areas its state allows even where forces would push it
+out (a move that would cross a wall slides along it instead).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+
+from agents.state import State
+from model.parameters import Parameters
+
+
+class Area(IntEnum):
+    """Areas of Fig. 2a. A robot is always in WA, UA or IC; items start in ARRIVAL."""
+
+    WA = 0  #: working area (on the belt, under the navigation surface)
+    UA = 1  #: unload area
+    IC = 2  #: inlet corridor
+    ARRIVAL = 3  #: items arrival area (on the belt, not navigable)
+
+
+ROBOT_AREAS = (Area.WA, Area.UA, Area.IC)
+SIDES = ("left", "right", "bottom", "top")
+
+
+@dataclass(frozen=True)
+class Rect:
+    x0: float
+    x1: float
+    y0: float
+    y1: float
+
+    @property
+    def size(self) -> float:
+        return (self.x1 - self.x0) * (self.y1 - self.y0)
+
+    @property
+    def centre(self) -> tuple[float, float]:
+        return ((self.x0 + self.x1) / 2, (self.y0 + self.y1) / 2)
+
+    def contains(self, x: float, y: float) -> bool:
+        return self.x0 <= x <= self.x1 and self.y0 <= y <= self.y1
+
+    def clip(self, x: float, y: float) -> tuple[float, float]:
+        return min(max(x, self.x0), self.x1), min(max(y, self.y0), self.y1)
+
+    def side(self, name: str) -> tuple[str, float, float, float]:
+        """(axis held fixed, its value, lo, hi of the other coordinate) for one side."""
+        return {
+            "left": ("x", self.x0, self.y0, self.y1),
+            "right": ("x", self.x1, self.y0, self.y1),
+            "bottom": ("y", self.y0, self.x0, self.x1),
+            "top": ("y", self.y1, self.x0, self.x1),
+        }[name]
+
+
+_INWARD = {"left": (1.0, 0.0), "right": (-1.0, 0.0), "bottom": (0.0, 1.0), "top": (0.0, -1.0)}
+
+
+@dataclass(frozen=True)
+class Portal:
+    """An opening on one ``side`` of area ``src``, between ``lo`` and ``hi``, into area ``dst``."""
+
+    src: Area
+    side: str
+    lo: float
+    hi: float
+    dst: Area
+    states: frozenset[State]
+
+
+class World:
+    """Geometry of Fig. 2a for one parameter set (scaled by L) and corridor rule."""
+
+    def __init__(self, params: Parameters):
+        L = params.L
+        k1, k2, k3, k4 = (params.k1 * L, params.k2 * L, params.k3 * L, params.k4 * L)
+        c0 = k1 - k3 - params.corridor_length * L
+        c1 = c0 + params.corridor_opening * L
+        self.corridor_rule = params.corridor_rule
+        self.belt = Rect(0.0, L, -k2, k1)
+        self.rects = {
+            Area.WA: Rect(0.0, L, 0.0, k1),
+            Area.UA: Rect(L, L + k3, k1 - k3, k1),
+            Area.IC: Rect(L, L + k4, c0, k1 - k3),
+            Area.ARRIVAL: Rect(0.0, L, -k2, 0.0),
+        }
+        #: barycentre of the unload area (goal of Eq. 7)
+        self.U = np.array(self.rects[Area.UA].centre)
+        #: waypoint at the working-area end of the inlet corridor (goal of Eq. 8)
+        self.I = np.array([L - k4 / 2, (c0 + c1) / 2])
+        #: the space's bounds: belt plus the unload area and corridor beside it
+        self.dimensions = [[0.0, L + k3], [-k2, k1]]
+
+        corridor_users = frozenset({State.RETURN} | (set() if self.corridor_rule else {State.UNLOAD}))
+        unload_users = frozenset({State.UNLOAD})
+        self.portals = (
+            Portal(Area.WA, "right", k1 - k3, k1, Area.UA, unload_users),
+            Portal(Area.UA, "left", k1 - k3, k1, Area.WA, unload_users),
+            Portal(Area.WA, "right", c0, c1, Area.IC, corridor_users),
+            Portal(Area.IC, "left", c0, c1, Area.WA, corridor_users),
+            Portal(Area.IC, "top", L, L + k4, Area.UA, corridor_users),
+            Portal(Area.UA, "bottom", L, L + k4, Area.IC, corridor_users),
+        )
+        self._build_wall_table()
+
+    # -- questions about places ----------------------------------------------------------------------
+    @property
+    def working_area(self) -> float:
+        """Area of WA (used by Eq. 10)."""
+        return self.rects[Area.WA].size
+
+    def area_of(self, x: float, y: float) -> Area | None:
+        """Which area a point is in (WA, then UA, IC, ARRIVAL on shared edges); None if outside."""
+        for area in (Area.WA, Area.UA, Area.IC, Area.ARRIVAL):
+            if self.rects[area].contains(x, y):
+                return area
+        return None
+
+    def allowed_areas(self, state: State) -> frozenset[Area]:
+        """The areas a robot in ``state`` may occupy."""
+        if state in (State.COVER, State.ENGAGE):
+            return frozenset({Area.WA})
+        if state is State.UNLOAD:
+            return frozenset({Area.WA, Area.UA} | (set() if self.corridor_rule else {Area.IC}))
+        return frozenset({Area.UA, Area.IC, Area.WA})  # s4: WA only on the way out (then s1)
+
+    def is_allowed(self, state: State, x: float, y: float) -> bool:
+        return any(self.rects[a].contains(x, y) for a in self.allowed_areas(state))
+
+    def walls_for(self, state: State, area: Area) -> np.ndarray:
+        """Wall segments (k, 6: x_min, x_max, y_min, y_max, n_x, n_y) bounding ``area`` in ``state``."""
+        return self.wall_table[self.wall_member[_combo(state, area)]]
+
+    # -- walls -----------------------------------------------------------------------------------
+    def _open_intervals(self, area: Area, side: str, state: State) -> list[tuple[float, float]]:
+        return [(p.lo, p.hi) for p in self.portals
+                if p.src is area and p.side == side and state in p.states]
+
+    def _build_wall_table(self) -> None:
+        """All wall segments once, and for each (state, area) which of them bound it."""
+        rows: dict[tuple, int] = {}
+        combos: list[list[int]] = [[] for _ in range(len(State) * len(ROBOT_AREAS))]
+        for state in State:
+            for area in ROBOT_AREAS:
+                rect = self.rects[area]
+                for side in SIDES:
+                    axis, value, lo, hi = rect.side(side)
+                    for a, b in _subtract(lo, hi, self._open_intervals(area, side, state)):
+                        seg = (value, value, a, b) if axis == "x" else (a, b, value, value)
+                        key = (*seg, *_INWARD[side])
+                        rows.setdefault(key, len(rows))
+                        combos[_combo(state, area)].append(rows[key])
+        self.wall_table = np.array(list(rows), dtype=float).reshape(-1, 6)
+        self.wall_member = np.zeros((len(combos), len(rows)), dtype=bool)
+        for c, idx in enumerate(combos):
+            self.wall_member[c, idx] = True
+        self.rect_bounds = np.array([[r.x0, r.x1, r.y0, r.y1] for a, r in self.rects.items()
+                                     if a in ROBOT_AREAS])
+
+    def active_walls(self, states: np.ndarray, areas: np.ndarray) -> np.ndarray:
+        """(n, w) mask: which rows of ``wall_table`` bound each robot (state values 1..4, areas)."""
+        return self.wall_member[(states - 1) * len(ROBOT_AREAS) + areas]
+
+    # -- motion ----------------------------------------------------------------------------------
+    def inside(self, areas: np.ndarray, positions: np.ndarray) -> np.ndarray:
+        """Whether each robot's position lies in its area (inclusive of the edges)."""
+        b = self.rect_bounds[areas]
+        x, y = positions[:, 0], positions[:, 1]
+        return (b[:, 0] <= x) & (x <= b[:, 1]) & (b[:, 2] <= y) & (y <= b[:, 3])
+
+    def confine(self, area: Area, state: State, x0: float, y0: float,
+                x1: float, y1: float) -> tuple[Area, float, float]:
+        """Where a robot in ``area`` and ``state`` moving from (x0, y0) towards (x1, y1) ends up.
+
+        It stays in ``area`` if the target is inside; it passes into the next area if the move leaves
+        through a portal open to its state; otherwise it stops at the wall (sliding along it).
+        """
+        rect = self.rects[area]
+        if rect.contains(x1, y1):
+            return area, x1, y1
+        # first side the segment leaves through (smallest crossing parameter t)
+        dx, dy = x1 - x0, y1 - y0
+        exits = []
+        if x1 < rect.x0:
+            exits.append(((rect.x0 - x0) / dx, "left"))
+        if x1 > rect.x1:
+            exits.append(((rect.x1 - x0) / dx, "right"))
+        if y1 < rect.y0:
+            exits.append(((rect.y0 - y0) / dy, "bottom"))
+        if y1 > rect.y1:
+            exits.append(((rect.y1 - y0) / dy, "top"))
+        t, side = min(exits)
+        along = y0 + t * dy if side in ("left", "right") else x0 + t * dx
+        for p in self.portals:
+            if p.src is area and p.side == side and state in p.states and p.lo <= along <= p.hi:
+                cx, cy = self.rects[p.dst].clip(x1, y1)
+                return p.dst, cx, cy
+        cx, cy = rect.clip(x1, y1)
+        return area, cx, cy
+
+
+def _combo(state: State, area: Area) -> int:
+    return (int(state) - 1) * len(ROBOT_AREAS) + int(area)
+
+
+def _subtract(lo: float, hi: float, holes: list[tuple[float, float]]) -> list[tuple[float, float]]:
+    """The parts of [lo, hi] not covered by ``holes`` (segments of zero length dropped)."""
+    parts = [(lo, hi)]
+    for a, b in holes:
+        nxt = []
+        for s, e in parts:
+            if b <= s or a >= e:
+                nxt.append((s, e))
+                continue
+            if a > s:
+                nxt.append((s, a))
+            if b < e:
+                nxt.append((b, e))
+        parts = nxt
+    return [(s, e) for s, e in parts if e - s > 1e-12]
