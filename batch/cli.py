@@ -119,7 +119,7 @@ def trace_frame(model):
     df = model.datacollector.get_agent_vars_dataframe().reset_index()
     df = df.rename(columns={"Step": "step", "AgentID": "agent_id"})
     df["step"] = df["step"].astype("int64")
-    df.insert(1, "time_s", df["step"] * model.dt)
+    df.insert(1, "time_s", df["step"] / model.p.steps_per_second)
     return df[["step", "time_s", "agent_id", "kind", "state", "x", "y"]]
 
 

@@ -69,7 +69,7 @@ class FleetModel(Model):
         start = place_fleet(self.rng, p.n_robots, wa.x1 - wa.x0, wa.y1 - wa.y0, self.footprint)
         self.fleet: list[Robot] = [Robot(self.space, self, x, y) for x, y in start]
         self.robots = self.agents_by_type[Robot]
-        self.belt: list[Item] = []  # items on the belt, oldest first
+        self.belt: list[Item] = []  # items on the belt, highest (oldest) first
         self.carried: list[Item] = []
 
         self.items_total = 0
@@ -81,6 +81,7 @@ class FleetModel(Model):
         self._overlap_sum = 0
         self.overlap_pairs_max = 0
         self.transition_log: list | None = None  # set to a list to record (step, robot, old, new)
+        self.checker = None  # set to a model.invariants.InvariantChecker to check every step
         self.perception: Perception | None = None
         self._next_arrival = self._gap()
         self._update_pairs()
@@ -92,7 +93,7 @@ class FleetModel(Model):
     @property
     def sim_time(self) -> float:
         """Simulated seconds since the start."""
-        return self.steps * self.dt
+        return self.steps / self.p.steps_per_second
 
     @property
     def items_on_belt(self) -> int:
@@ -151,6 +152,8 @@ class FleetModel(Model):
         self._move_fleet()
         self._update_pairs()
         self._overlap_sum += self.overlap_pairs
+        if self.checker is not None:
+            self.checker(self)
         if self.steps >= self.n_steps:
             self.running = False
         if self.steps % self.p.record_every == 0 or not self.running:
@@ -238,6 +241,30 @@ class FleetModel(Model):
         """Rows of ``agents`` in ``space.agent_positions`` (the one place that reads Mesa's index)."""
         index = self.space._agent_to_index
         return [index[a] for a in agents]
+
+    # -- hand-placed scenarios (tests, notebooks) ----------------------------------------------------
+    def place_robots(self, xy) -> None:
+        """Put the fleet at the given (n, 2) positions in the working area (all robots stay in s1)."""
+        xy = np.asarray(xy, dtype=float)
+        n = self.p.n_robots
+        if xy.shape != (n, 2):
+            raise ValueError(f"place_robots: expected {n} positions (shape ({n}, 2)), got {xy.shape}")
+        wa = self.world.rects[Area.WA]
+        for x, y in xy:
+            if not wa.contains(x, y):
+                raise ValueError(f"place_robots: ({x}, {y}) is outside the working area")
+        self.space.agent_positions[:n] = xy
+        self._update_pairs()
+
+    def add_item(self, x: float, y: float) -> Item:
+        """Put an item on the belt at (x, y) now (besides the random arrivals)."""
+        if not self.world.belt.contains(x, y):
+            raise ValueError(f"add_item: ({x}, {y}) is not on the belt")
+        item = Item(self.space, self, x, y, self.sim_time)
+        self.belt.append(item)
+        self.belt.sort(key=lambda it: -it.position[1])  # keep the highest first
+        self.items_total += 1
+        return item
 
     # -- called by robots -----------------------------------------------------------------------------
     def pick(self, item: Item, robot: Robot) -> None:

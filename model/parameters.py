@@ -14,6 +14,8 @@ import numbers
 from dataclasses import MISSING, asdict, dataclass, field, fields
 from typing import Any
 
+import numpy as np
+
 
 class ParameterError(ValueError):
     """A parameter value (or name) that the model cannot accept."""
@@ -217,7 +219,7 @@ def _check_value(f, value: Any) -> None:
     """Raise ParameterError unless ``value`` has the field's type and lies in its range."""
     name, meta, kind = f.name, f.metadata, _kind(f)
     if kind is bool:
-        if not isinstance(value, bool):
+        if not isinstance(value, (bool, np.bool_)):
             raise ParameterError(f"{name} = {value!r}: must be true or false")
         return
     if kind is str:

@@ -13,9 +13,9 @@ import numpy as np
 class Perception:
     def __init__(self, robot_xy: np.ndarray, items: list, item_xy: np.ndarray, r_ea: float):
         self.robot_xy = robot_xy
-        self.items = items
+        self.items = list(items)  # a frame: the belt list changes as robots pick
         self.item_xy = item_xy
-        self._col = {item: k for k, item in enumerate(items)}
+        self._col = {item: k for k, item in enumerate(self.items)}
         if len(items):
             delta = item_xy[None, :, :] - robot_xy[:, None, :]
             self.dist = np.sqrt(delta[..., 0] ** 2 + delta[..., 1] ** 2)

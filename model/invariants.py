@@ -1,0 +1,86 @@
+"""Invariants of a run, checked after every step when switched on (``FleetModel.checker``).
+
+Off by default (it costs a Python scan of all agents). Tests switch it on with
+``model.checker = InvariantChecker()``; a violation raises ``InvariantViolation`` naming the step.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from agents.item import ItemStatus
+from agents.state import TRANSITIONS, State
+
+
+class InvariantViolation(AssertionError):
+    pass
+
+
+class InvariantChecker:
+    """Checks the model after each step; remembers states to check transitions between steps."""
+
+    def __init__(self):
+        self._robot_state: dict[int, State] = {}
+        self._picked: set[int] = set()
+        self._finished: set[int] = set()
+
+    def __call__(self, model) -> None:
+        problems = self.problems(model)
+        if problems:
+            raise InvariantViolation(f"step {model.steps}: " + "; ".join(problems))
+
+    def problems(self, model) -> list[str]:
+        out: list[str] = []
+        world, p = model.world, model.p
+        total = model.items_collected + model.items_lost + len(model.belt) + len(model.carried)
+        if model.items_total != total:
+            out.append(f"items_total {model.items_total} != collected + lost + on belt + carried "
+                       f"{total}")
+        pos = model.space.agent_positions
+        if not np.isfinite(pos).all():
+            out.append("a position is NaN or infinite")
+        for item in model.belt:
+            if item.status is not ItemStatus.ON_BELT:
+                out.append(f"item {item.unique_id} on the belt list has status {item.status}")
+            if item.unique_id in self._picked or item.unique_id in self._finished:
+                out.append(f"item {item.unique_id} is back on the belt after being picked or lost")
+            if not world.belt.contains(*item.position):
+                out.append(f"item {item.unique_id} at {item.position} is off the belt")
+        engaged: dict = {}
+        for robot in model.fleet:
+            x, y = robot.position
+            if not world.rects[robot.area].contains(x, y):
+                out.append(f"robot {robot.unique_id} at ({x}, {y}) is not in its area "
+                           f"{robot.area.name}")
+            if robot.area not in world.allowed_areas(robot.state):
+                out.append(f"robot {robot.unique_id} in {robot.state.label} is in "
+                           f"{robot.area.name}, not allowed")
+            before = self._robot_state.get(robot.unique_id, State.COVER)
+            if before is not robot.state and (before, robot.state) not in TRANSITIONS:
+                out.append(f"robot {robot.unique_id} went {before.label} -> {robot.state.label}")
+            self._robot_state[robot.unique_id] = robot.state
+            if robot.state is State.ENGAGE:
+                engaged[robot.item] = engaged.get(robot.item, 0) + 1
+            if robot.state is State.UNLOAD and (robot.item is None or robot.item.carrier is not robot):
+                out.append(f"robot {robot.unique_id} in s3 carries no item")
+        for item, count in engaged.items():
+            if count > p.n_eng_max:
+                out.append(f"item {item.unique_id} engaged by {count} > n_eng_max robots")
+            if item.on_belt and item.n_engaged != count:
+                out.append(f"item {item.unique_id} counts {item.n_engaged} engaging robots, "
+                           f"not {count}")
+        for item in model.carried:
+            if item.status is not ItemStatus.CARRIED or item.carrier.item is not item:
+                out.append(f"item {item.unique_id} is carried inconsistently")
+            elif not np.array_equal(item.position, item.carrier.position):
+                out.append(f"item {item.unique_id} is not where its robot is")
+            if item.unique_id in self._finished:
+                out.append(f"item {item.unique_id} carried again after being collected")
+            self._picked.add(item.unique_id)
+        self._finished |= self._picked - {item.unique_id for item in model.carried}
+        counts = {s: 0 for s in State}
+        for robot in model.fleet:
+            counts[robot.state] += 1
+        if counts != model.state_counts:
+            out.append(f"state counts {model.state_counts} != robots' states {counts}")
+        return out

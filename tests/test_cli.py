@@ -1,0 +1,134 @@
+"""``fleet run`` end to end, in a subprocess, as a user runs it."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+FLEET = str(Path(sys.executable).parent / "fleet")
+KEYS = {"n_robots", "seed", "duration_s", "steps", "items_total", "items_collected", "items_lost",
+        "items_in_flight", "lost_ratio", "corridor_rule"}
+
+
+def fleet(*args, cwd=None):
+    return subprocess.run([FLEET, *args], capture_output=True, text=True, timeout=300, cwd=cwd)
+
+
+def test_run_json_summary():
+    out = fleet("run", "--robots", "16", "--seed", "1", "--duration", "60", "--json")
+    assert out.returncode == 0, out.stderr
+    s = json.loads(out.stdout)
+    assert KEYS <= set(s)
+    assert (s["n_robots"], s["seed"], s["duration_s"], s["steps"]) == (16, 1, 60.0, 1200)
+    assert s["corridor_rule"] is True
+    assert s["items_total"] == s["items_collected"] + s["items_lost"] + s["items_in_flight"]
+    assert s["parameters"]["n_robots"] == 16
+
+
+def test_same_seed_gives_identical_json_in_separate_processes():
+    args = ("run", "--robots", "12", "--seed", "7", "--duration", "90", "--json")
+    a, b = fleet(*args), fleet(*args)
+    c = fleet("run", "--robots", "12", "--seed", "8", "--duration", "90", "--json")
+    assert a.returncode == b.returncode == c.returncode == 0
+    assert a.stdout == b.stdout
+    assert json.loads(a.stdout) != json.loads(c.stdout)
+
+
+def test_human_summary_and_a_fresh_seed_is_reported():
+    out = fleet("run", "--robots", "5", "--duration", "20", "--no-corridor-rule")
+    assert out.returncode == 0, out.stderr
+    assert "5 robots, corridor rule off, seed " in out.stdout
+    assert "lost ratio" in out.stdout and "overlapping robot pairs" in out.stdout
+
+
+def test_set_and_config_and_their_precedence(tmp_path):
+    cfg = tmp_path / "p.toml"
+    cfg.write_text("n_robots = 9\nbelt_speed = 0.08\nduration = 30\n")
+    out = fleet("run", "--config", str(cfg), "--set", "belt_speed=0.07", "--seed", "2", "--json")
+    assert out.returncode == 0, out.stderr
+    p = json.loads(out.stdout)["parameters"]
+    assert (p["n_robots"], p["belt_speed"], p["duration"]) == (9, 0.07, 30.0)
+    table = tmp_path / "t.toml"
+    table.write_text("[parameters]\nn_robots = 4\nduration = 10\n")
+    out = fleet("run", "--config", str(table), "--robots", "6", "--seed", "2", "--json")
+    assert json.loads(out.stdout)["n_robots"] == 6  # the dedicated flag beats the file
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".parquet"])
+def test_trace_file(tmp_path, suffix):
+    path = tmp_path / f"trace{suffix}"
+    out = fleet("run", "--robots", "4", "--seed", "3", "--duration", "30",
+                "--set", "arrival_mean=1", "--trace", str(path))
+    assert out.returncode == 0, out.stderr
+    df = pd.read_csv(path) if suffix == ".csv" else pd.read_parquet(path)
+    assert list(df.columns) == ["step", "time_s", "agent_id", "kind", "state", "x", "y"]
+    assert df["step"].max() == 600 and df["step"].min() == 0
+    robots = df[df["kind"] == "robot"]
+    assert robots.groupby("step").size().eq(4).all()  # every step, every robot
+    assert set(robots["state"]) <= {"s1", "s2", "s3", "s4"}
+    assert (df["kind"] == "item").any()
+    assert (df["time_s"] == df["step"] / 20).all()
+    assert list(tmp_path.iterdir()) == [path]  # no temporary file left behind
+
+
+def test_trace_is_deterministic(tmp_path):
+    a, b = tmp_path / "a.csv", tmp_path / "b.csv"
+    for p in (a, b):
+        assert fleet("run", "--robots", "6", "--seed", "4", "--duration", "20",
+                     "--trace", str(p)).returncode == 0
+    assert a.read_bytes() == b.read_bytes()
+
+
+@pytest.mark.parametrize("args, message", [
+    (["run", "--robots", "0"], "n_robots = 0: must be >= 1"),
+    (["run", "--robots", "x"], "invalid int value: 'x'"),
+    (["run", "--robots", "400"], "cannot fit without overlap"),
+    (["run", "--seed", "-1"], "--seed -1: must be an integer >= 0"),
+    (["run", "--duration", "nan"], "must be a finite number"),
+    (["run", "--duration", "-5"], "duration = -5.0: must be > 0 s"),
+    (["run", "--set", "n_robot=3"], "did you mean 'n_robots'"),
+    (["run", "--set", "belt_speed"], "expected NAME=VALUE"),
+    (["run", "--set", "belt_speed=fast"], "belt_speed = 'fast': must be a number"),
+    (["run", "--set", "corridor_rule=maybe"], "must be true or false"),
+    (["run", "--config", "/nonexistent/p.toml"], "not found"),
+    (["run", "--trace", "out.txt"], "must end in .parquet or .csv"),
+    (["run", "--trace", "/nonexistent/dir/t.csv"], "does not exist"),
+    (["run", "--bogus"], "unrecognized arguments: --bogus"),
+    (["walk"], "invalid choice: 'walk'"),
+    ([], "the following arguments are required"),
+])
+def test_bad_input_is_one_line_exit_2_no_traceback(args, message):
+    out = fleet(*args)
+    assert out.returncode == 2
+    assert "Traceback" not in out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1, out.stderr
+    assert message in lines[0]
+    assert out.stdout == ""
+
+
+@pytest.mark.parametrize("content, message", [
+    ("n_robots = \n", "not valid TOML"),
+    ("robots = 3\n", "unknown parameter 'robots'; did you mean 'n_robots'"),
+    ("n_robots = 2.5\n", "must be a whole number"),
+    ("n_robots = [4, 8]\n", "must be a single value"),
+    ("[parameters]\nn_robots = 4\n[other]\nx = 1\n", "unexpected key 'other'"),
+])
+def test_bad_config_files(tmp_path, content, message):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(content)
+    out = fleet("run", "--config", str(cfg))
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    assert message in out.stderr and len(out.stderr.strip().splitlines()) == 1
+
+
+def test_params_lists_every_parameter():
+    from model.parameters import Parameters
+
+    out = fleet("params")
+    assert out.returncode == 0
+    for name in Parameters.names():
+        assert name in out.stdout

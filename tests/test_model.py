@@ -1,0 +1,161 @@
+"""The model on random seeded runs: invariants, determinism, arrivals, belt, data collection."""
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from agents.item import ItemStatus
+from model.fleet import FleetModel
+from model.invariants import InvariantChecker
+from model.spawning import interarrival, place_fleet
+
+
+@given(n=st.integers(1, 40), rule=st.booleans(), seed=st.integers(0, 2**32 - 1),
+       belt=st.floats(0.02, 0.15), mean=st.floats(0.5, 8.0), sd=st.floats(0.0, 4.0),
+       n_eng_max=st.integers(1, 3))
+def test_invariants_hold_on_random_runs(n, rule, seed, belt, mean, sd, n_eng_max):
+    m = FleetModel(rng=seed, n_robots=n, corridor_rule=rule, belt_speed=belt, arrival_mean=mean,
+                   arrival_sd=sd, n_eng_max=n_eng_max, duration=60)
+    m.checker = InvariantChecker()  # raises on any violation, after every step
+    s = m.run()
+    assert s["items_total"] == s["items_collected"] + s["items_lost"] + s["items_in_flight"]
+    assert 0.0 <= s["lost_ratio"] <= 1.0
+    assert np.isfinite(m.space.agent_positions).all()
+
+
+@pytest.mark.parametrize("rule", [True, False])
+def test_long_run_keeps_every_invariant(rule):
+    m = FleetModel(rng=11, n_robots=30, corridor_rule=rule, duration=240)
+    m.checker = InvariantChecker()
+    m.run()
+    assert m.items_collected > 0
+
+
+def test_checker_catches_a_broken_state():
+    m = FleetModel(rng=1, n_robots=4, duration=10)
+    m.checker = InvariantChecker()
+    m.step()
+    m.fleet[0].position = (1.3, 1.0)  # outside every area
+    with pytest.raises(AssertionError, match="not in its area"):
+        m.checker(m)
+    m2 = FleetModel(rng=1, n_robots=4, duration=10)
+    m2.items_total += 1
+    with pytest.raises(AssertionError, match="items_total"):
+        InvariantChecker()(m2)
+
+
+def test_same_seed_same_run_different_seed_different_run():
+    runs = [FleetModel(rng=s, n_robots=16, duration=120, trace=True, record_every=1)
+            for s in (3, 3, 4)]
+    for m in runs:
+        m.run()
+    a, b, c = (m.datacollector.get_agent_vars_dataframe() for m in runs)
+    assert runs[0].summary() == runs[1].summary()
+    assert a.equals(b)
+    assert not a.equals(c)
+
+
+def test_the_model_is_scale_free_in_L():
+    """Lengths are multiples of L and constants per L: doubling L doubles every position."""
+    a = FleetModel(rng=8, n_robots=16, duration=60)
+    b = FleetModel(rng=8, n_robots=16, duration=60, L=2.0)
+    for _ in range(a.n_steps):
+        a.step()
+        b.step()
+    assert [r.state for r in a.fleet] == [r.state for r in b.fleet]
+    np.testing.assert_allclose(b.space.agent_positions, 2 * a.space.agent_positions, atol=1e-9)
+    assert a.summary()["items_collected"] == b.summary()["items_collected"]
+
+
+def test_start_positions_are_in_the_working_area_without_overlap():
+    for seed in range(5):
+        m = FleetModel(rng=seed, n_robots=60, duration=1)
+        P = m.space.agent_positions[:60]
+        assert (P[:, 0] >= 0.05).all() and (P[:, 0] <= 0.95).all()
+        assert (P[:, 1] >= 0.05).all() and (P[:, 1] <= 2.45).all()
+        assert m.overlap_pairs == 0
+
+
+def test_placement_gives_up_with_a_clear_error():
+    with pytest.raises(ValueError, match="could not place"):
+        place_fleet(np.random.default_rng(0), 200, 1.0, 2.5, 0.1, tries_per_robot=64)
+
+
+def test_interarrival_times_are_a_truncated_normal():
+    rng = np.random.default_rng(0)
+    gaps = np.array([interarrival(rng, 4.0, 2.0, 0.05) for _ in range(20000)])
+    assert gaps.min() >= 0.05
+    # truncation at 0.05 (z = -1.975) raises the mean by sd * phi(a) / (1 - Phi(a)) = 0.1165
+    assert gaps.mean() == pytest.approx(4.1165, abs=0.05)
+    assert interarrival(rng, 4.0, 0.0, 0.05) == 4.0
+    assert interarrival(rng, 0.01, 0.0, 0.05) == 0.05
+    assert interarrival(rng, -100.0, 1.0, 0.05) >= 0.05  # far tail: never loops, never below
+
+
+def test_items_arrive_uniformly_across_the_belt_and_move_at_belt_speed():
+    m = FleetModel(rng=2, n_robots=1, duration=2000, arrival_mean=0.2, arrival_sd=0.05)
+    xs, ys0 = [], {}
+    for _ in range(2000):
+        m.step()
+        for it in m.belt:
+            if it.unique_id not in ys0:
+                ys0[it.unique_id] = (m.steps, it.y)
+                xs.append(it.x)
+    assert len(xs) > 400
+    assert 0.0 <= min(xs) < 0.02 and 0.98 < max(xs) <= 1.0
+    counts, _ = np.histogram(xs, bins=5, range=(0, 1))
+    assert counts.min() > 0.6 * len(xs) / 5  # no fifth of the belt starved
+    # an item keeps moving up by belt_speed * dt per step
+    it = next(i for i in m.belt if i.unique_id in ys0)
+    step0, y0 = ys0[it.unique_id]
+    assert it.y - y0 == pytest.approx(0.05 / 20 * (m.steps - step0))
+    assert all(y0 <= -0.5 + 0.05 / 20 for _, y0 in ys0.values())
+
+
+def test_an_item_passing_the_top_unpicked_is_lost():
+    m = FleetModel(rng=0, n_robots=1, arrival_mean=1e6, arrival_sd=0.0, duration=100)
+    m.place_robots([(0.05, 0.05)])
+    item = m.add_item(0.95, 2.49)
+    for _ in range(5):
+        m.step()
+    assert item.status is ItemStatus.LOST and m.items_lost == 1 and m.items_on_belt == 0
+    assert m.lost_ratio == 1.0
+
+
+def test_lost_ratio_leaves_out_items_still_on_the_belt():
+    m = FleetModel(rng=0, n_robots=1, duration=10)
+    m.items_lost, m.items_collected = 1, 3
+    assert m.lost_ratio == 0.25
+    m.items_lost = m.items_collected = 0
+    assert m.lost_ratio == 0.0
+
+
+def test_data_collector_reports_the_named_variables():
+    m = FleetModel(rng=1, n_robots=16, duration=30)
+    m.run()
+    df = m.datacollector.get_model_vars_dataframe()
+    for col in ["items_total", "items_collected", "items_lost", "items_in_flight", "lost_ratio",
+                "robots_s1", "robots_s2", "robots_s3", "robots_s4", "overlap_pairs", "time_s"]:
+        assert col in df.columns
+    assert len(df) == 30 * 20 // 20 + 1  # every second plus the start
+    assert (df[["robots_s1", "robots_s2", "robots_s3", "robots_s4"]].sum(axis=1) == 16).all()
+    assert df["time_s"].iloc[-1] == 30.0
+    last = df.iloc[-1]
+    assert last["items_total"] == last["items_collected"] + last["items_lost"] + \
+        last["items_in_flight"]
+
+
+def test_overlapping_pairs_are_counted():
+    m = FleetModel(rng=0, n_robots=3, arrival_mean=1e6, arrival_sd=0.0, duration=10)
+    m.place_robots([(0.5, 1.0), (0.55, 1.0), (0.5, 2.0)])
+    assert m.overlap_pairs == 1
+    m.place_robots([(0.5, 1.0), (0.62, 1.0), (0.5, 2.0)])
+    assert m.overlap_pairs == 0
+
+
+def test_capped_mode_keeps_r_perc_ea_below_r_perc():
+    fixed = FleetModel(rng=0, n_robots=34, duration=1)
+    capped = FleetModel(rng=0, n_robots=34, duration=1, r_perc_ea_mode="capped")
+    assert fixed.r_perc_ea == 0.18 > fixed.r_perc
+    assert capped.r_perc_ea == pytest.approx(0.8 * capped.r_perc)

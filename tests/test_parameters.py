@@ -1,0 +1,88 @@
+"""Parameters: defaults from the paper, and one clear error for every bad value."""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from model.fleet import FleetModel
+from model.parameters import ParameterError, Parameters
+
+
+def test_table_1_defaults():
+    p = Parameters()
+    assert (p.n_robots, p.arrival_mean, p.arrival_sd, p.steps_per_second) == (16, 4.0, 2.0, 20)
+    assert (p.r_ea, p.v_max, p.n_eng_max, p.footprint_diameter) == (0.3, 0.1, 1, 0.1)
+    assert p.corridor_rule is True
+
+
+def test_every_parameter_is_documented():
+    text = (Path(__file__).parents[1] / "docs" / "parameters.md").read_text(encoding="utf-8")
+    for name in Parameters.names():
+        assert f"`{name}`" in text, name
+        spec = Parameters.spec(name)
+        assert spec.metadata["doc"] and spec.metadata["source"]
+
+
+@pytest.mark.parametrize("name, value, message", [
+    ("n_robots", 0, "n_robots = 0: must be >= 1"),
+    ("n_robots", -3, "must be >= 1"),
+    ("n_robots", 2.5, "must be a whole number"),
+    ("n_robots", "16", "must be a whole number"),
+    ("n_robots", True, "must be a whole number"),
+    ("n_robots", 1000, "cannot fit without overlap"),
+    ("arrival_mean", 0.0, "arrival_mean = 0.0: must be > 0 s"),
+    ("arrival_sd", -1.0, "must be >= 0 s"),
+    ("belt_speed", math.nan, "must be a finite number"),
+    ("v_max", math.inf, "must be a finite number"),
+    ("r_ea", -0.3, "must be > 0 L"),
+    ("k_a", "stiff", "must be a number"),
+    ("corridor_rule", "yes", "must be true or false"),
+    ("corridor_rule", 1, "must be true or false"),
+    ("r_perc_ea_mode", "auto", "must be one of 'fixed', 'capped'"),
+    ("r_perc_ea_cap", 1.0, "must be > 0 and < 1"),
+    ("steps_per_second", 0, "must be >= 1"),
+    ("duration", 0.01, "must last at least one step"),
+    ("k4", 0.6, "corridor width must be at most"),
+    ("k4", 0.05, "at least one footprint"),
+    ("corridor_length", 2.2, "corridor_length + k3 must be at most k1"),
+    ("corridor_opening", 0.8, "must be at most corridor_length"),
+])
+def test_bad_values_raise_one_clear_error(name, value, message):
+    with pytest.raises(ParameterError, match=message.replace("(", r"\(").replace(")", r"\)")
+                       .replace("+", r"\+")) as info:
+        Parameters(**{name: value})
+    assert name in str(info.value)
+    with pytest.raises(ParameterError):
+        FleetModel(rng=1, **{name: value})
+
+
+def test_unknown_name_suggests_the_closest():
+    with pytest.raises(ParameterError, match="unknown parameter 'n_robot'; did you mean 'n_robots'"):
+        FleetModel(rng=1, n_robot=3)
+    with pytest.raises(ParameterError, match="unknown parameter 'zzz'"):
+        Parameters.from_dict({"zzz": 1})
+
+
+def test_numpy_values_become_python_values():
+    p = Parameters(n_robots=np.int64(8), belt_speed=np.float64(0.07), corridor_rule=np.bool_(False))
+    assert type(p.n_robots) is int and type(p.belt_speed) is float
+    assert p.corridor_rule is False
+
+
+def test_parse_value_from_text():
+    assert Parameters.parse_value("n_robots", "20") == 20
+    assert Parameters.parse_value("belt_speed", "0.08") == 0.08
+    assert Parameters.parse_value("corridor_rule", "off") is False
+    assert Parameters.parse_value("r_perc_ea_mode", "capped") == "capped"
+    for name, text in [("n_robots", "2.5"), ("belt_speed", "fast"), ("corridor_rule", "maybe")]:
+        with pytest.raises(ParameterError, match=name):
+            Parameters.parse_value(name, text)
+
+
+def test_replace_validates():
+    p = Parameters().replace(n_robots=20)
+    assert p.n_robots == 20
+    with pytest.raises(ParameterError):
+        p.replace(n_robots=-1)

@@ -1,0 +1,123 @@
+"""The geometry of Fig. 2a: areas, walls per state, and confinement of each state's robots."""
+
+import numpy as np
+import pytest
+
+from agents.state import State
+from model.parameters import Parameters
+from model.world import Area, World
+
+
+@pytest.fixture
+def world():
+    return World(Parameters())
+
+
+@pytest.fixture
+def free():
+    return World(Parameters(corridor_rule=False))
+
+
+@pytest.mark.parametrize("point, area", [
+    ((0.5, 1.0), Area.WA), ((1.25, 2.25), Area.UA), ((1.07, 1.5), Area.IC),
+    ((0.5, -0.25), Area.ARRIVAL), ((1.3, 1.5), None), ((0.5, 2.6), None), ((-0.01, 1), None),
+])
+def test_area_of(world, point, area):
+    assert world.area_of(*point) == area
+
+
+def test_layout_follows_the_parameters():
+    w = World(Parameters(k1=3.0, k3=0.6, k4=0.2, corridor_length=1.0, corridor_opening=0.4))
+    ua, ic = w.rects[Area.UA], w.rects[Area.IC]
+    assert (ua.x0, ua.x1, ua.y0, ua.y1) == (1.0, 1.6, 2.4, 3.0)
+    assert (ic.x0, ic.x1) == (1.0, pytest.approx(1.2))
+    assert (ic.y0, ic.y1) == (pytest.approx(1.4), 2.4)
+    np.testing.assert_allclose(w.I, [0.9, 1.6])
+    np.testing.assert_allclose(w.U, [1.3, 2.7])
+
+
+def test_allowed_areas(world, free):
+    assert world.allowed_areas(State.COVER) == {Area.WA}
+    assert world.allowed_areas(State.ENGAGE) == {Area.WA}
+    assert world.allowed_areas(State.UNLOAD) == {Area.WA, Area.UA}
+    assert free.allowed_areas(State.UNLOAD) == {Area.WA, Area.UA, Area.IC}
+    assert world.allowed_areas(State.RETURN) == {Area.WA, Area.UA, Area.IC}
+
+
+def _segments(world, state, area):
+    return sorted(tuple(round(v, 9) for v in row) for row in world.walls_for(state, area))
+
+
+def test_s1_and_s2_feel_the_four_edges_of_the_working_area(world):
+    expected = sorted([(0, 0, 0, 2.5, 1, 0), (1, 1, 0, 2.5, -1, 0),
+                       (0, 1, 0, 0, 0, 1), (0, 1, 2.5, 2.5, 0, -1)])
+    assert _segments(world, State.COVER, Area.WA) == expected
+    assert _segments(world, State.ENGAGE, Area.WA) == expected
+
+
+def test_s3_walls_with_and_without_the_corridor_rule(world, free):
+    right = [s for s in _segments(world, State.UNLOAD, Area.WA) if s[0] == s[1] == 1]
+    assert right == [(1, 1, 0, 2.0, -1, 0)]  # the opening is closed, x = 1 above 2.0 is open
+    right = [s for s in _segments(free, State.UNLOAD, Area.WA) if s[0] == s[1] == 1]
+    assert right == [(1, 1, 0, 1.3, -1, 0), (1, 1, 1.65, 2.0, -1, 0)]
+
+
+def test_s4_walls_in_the_corridor(world):
+    segs = _segments(world, State.RETURN, Area.IC)
+    # left: the thin wall above the opening; right; bottom; the top is open into UA
+    assert segs == sorted([(1, 1, 1.65, 2.0, 1, 0), (1.15, 1.15, 1.3, 2.0, -1, 0),
+                           (1, 1.15, 1.3, 1.3, 0, 1)])
+
+
+# -- confinement -----------------------------------------------------------------------------------
+def test_s1_cannot_leave_the_working_area(world):
+    assert world.confine(Area.WA, State.COVER, 0.998, 2.2, 1.003, 2.2) == (Area.WA, 1.0, 2.2)
+    assert world.confine(Area.WA, State.COVER, 0.5, 0.002, 0.5, -0.003) == (Area.WA, 0.5, 0.0)
+    assert world.confine(Area.WA, State.COVER, 0.5, 1.0, 0.503, 1.004) == (Area.WA, 0.503, 1.004)
+
+
+def test_s3_enters_the_unload_area_from_the_working_area(world):
+    area, x, y = world.confine(Area.WA, State.UNLOAD, 0.998, 2.2, 1.003, 2.2)
+    assert (area, x, y) == (Area.UA, 1.003, 2.2)
+
+
+def test_s3_and_the_corridor_opening(world, free):
+    # with the rule the opening is a wall for s3 ...
+    assert world.confine(Area.WA, State.UNLOAD, 0.998, 1.5, 1.003, 1.5) == (Area.WA, 1.0, 1.5)
+    # ... without it the robot enters the corridor
+    assert free.confine(Area.WA, State.UNLOAD, 0.998, 1.5, 1.003, 1.5) == (Area.IC, 1.003, 1.5)
+    # and goes on up into the unload area
+    assert free.confine(Area.IC, State.UNLOAD, 1.05, 1.998, 1.05, 2.003) == (Area.UA, 1.05, 2.003)
+
+
+def test_s4_goes_from_the_unload_area_down_the_corridor_into_the_working_area(world):
+    assert world.confine(Area.UA, State.RETURN, 1.1, 2.002, 1.1, 1.997) == (Area.IC, 1.1, 1.997)
+    assert world.confine(Area.IC, State.RETURN, 1.002, 1.5, 0.998, 1.5) == (Area.WA, 0.998, 1.5)
+
+
+def test_s4_cannot_cut_across_walls(world):
+    # UA -> WA directly across x = 1 is closed to s4
+    assert world.confine(Area.UA, State.RETURN, 1.002, 2.2, 0.997, 2.2) == (Area.UA, 1.0, 2.2)
+    # the thin wall between the corridor and the working area
+    assert world.confine(Area.IC, State.RETURN, 1.002, 1.8, 0.997, 1.8) == (Area.IC, 1.0, 1.8)
+    # the unload area's bottom beside the corridor
+    assert world.confine(Area.UA, State.RETURN, 1.3, 2.002, 1.3, 1.997) == (Area.UA, 1.3, 2.0)
+
+
+def test_a_robot_may_slide_along_a_wall_and_through_the_end_of_a_portal(world):
+    # moving down-left onto the UA floor just right of the corridor (crossing at x = 1.1512):
+    # it stops on the floor but keeps its sideways motion ...
+    area, x, y = world.confine(Area.UA, State.RETURN, 1.152, 2.001, 1.148, 1.996)
+    assert (area, y) == (Area.UA, 2.0) and x == pytest.approx(1.148)
+    # ... and from there the next move drops into the corridor
+    area, x, y = world.confine(Area.UA, State.RETURN, x, y, x - 0.003, y - 0.004)
+    assert area is Area.IC and x == pytest.approx(1.145) and y == pytest.approx(1.996)
+
+
+def test_vectorised_inside_matches_rect_contains(world):
+    rng = np.random.default_rng(0)
+    P = rng.uniform([-0.2, -0.6], [1.7, 2.7], size=(500, 2))
+    areas = rng.integers(0, 3, 500)
+    inside = world.inside(areas, P)
+    for (x, y), a, ok in zip(P, areas, inside):
+        assert ok == world.rects[Area(a)].contains(x, y)
