@@ -123,6 +123,10 @@ class Parameters:
         if self.duration * self.steps_per_second < 1:
             raise ParameterError(f"duration = {self.duration}: must last at least one step "
                                  f"(1 / steps_per_second = {1 / self.steps_per_second} s)")
+        if self.belt_speed / self.steps_per_second >= self.k2:
+            raise ParameterError(f"belt_speed = {self.belt_speed}: an item must move less than the "
+                                 f"arrival area (k2 = {self.k2} L) in one step, so belt_speed must "
+                                 f"be < k2 * steps_per_second = {self.k2 * self.steps_per_second} L/s")
         # Densest packing of equal discs (hexagonal, pi / sqrt(12)) is a hard limit; random
         # placement (model.spawning) may give up earlier and says so.
         capacity = fleet_capacity(self.k1, self.footprint_diameter)

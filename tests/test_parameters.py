@@ -1,6 +1,7 @@
 """Parameters: defaults from the paper, and one clear error for every bad value."""
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -48,10 +49,10 @@ def test_every_parameter_is_documented():
     ("k4", 0.05, "at least one footprint"),
     ("corridor_length", 2.2, "corridor_length + k3 must be at most k1"),
     ("corridor_opening", 0.8, "must be at most corridor_length"),
+    ("belt_speed", 10.0, "must be < k2 * steps_per_second = 10.0 L/s"),
 ])
 def test_bad_values_raise_one_clear_error(name, value, message):
-    with pytest.raises(ParameterError, match=message.replace("(", r"\(").replace(")", r"\)")
-                       .replace("+", r"\+")) as info:
+    with pytest.raises(ParameterError, match=re.escape(message)) as info:
         Parameters(**{name: value})
     assert name in str(info.value)
     with pytest.raises(ParameterError):
