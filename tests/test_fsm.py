@@ -192,3 +192,15 @@ def test_random_runs_make_only_the_papers_transitions(rule):
     kinds = {(old, new) for _, _, old, new in m.transition_log}
     assert kinds <= TRANSITIONS
     assert kinds == TRANSITIONS  # in 5 minutes every transition happens at least once
+
+
+def test_s1_robots_give_way_to_an_engaged_robot_but_not_the_reverse():
+    """§2.2: r_perc_ea < r_perc, so an s1 robot feels an s2 robot that does not feel it."""
+    m, _ = scene([(0.5, 1.0), (0.5, 1.2)], [(0.7, 0.8)], r_ea=0.3)
+    assert m.r_perc_ea < 0.2 < m.r_perc
+    m.step()
+    a, b = m.fleet
+    assert a.state is State.ENGAGE and b.state is State.COVER
+    # a: only the spring (100 * 0.2, 0) -> straight right; b: pushed straight up, away from a
+    np.testing.assert_allclose(a.position, [0.505, 1.0], atol=1e-12)
+    np.testing.assert_allclose(b.position, [0.5, 1.205], atol=1e-12)
