@@ -18,8 +18,7 @@ WALL_CONTACT = 1e-9
 def f_repulsion(d, r):
     """The scalar f(d, r) of Eq. 1: 1/d if d <= r, else 0 (and 0 at d = 0, where it is undefined)."""
     d = np.asarray(d, dtype=float)
-    with np.errstate(divide="ignore"):
-        return np.where((d <= r) & (d > 0), 1.0 / np.where(d > 0, d, 1.0), 0.0)
+    return np.divide(1.0, d, out=np.zeros_like(d), where=(d <= r) & (d > 0))
 
 
 def perception_radius(working_area: float, n_robots: int) -> float:
@@ -27,14 +26,15 @@ def perception_radius(working_area: float, n_robots: int) -> float:
     return math.sqrt(working_area / n_robots / math.pi)
 
 
-def pair_geometry(positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Differences P_i - P_l (n, n, 2) and distances d_il (n, n) between all robots."""
-    diff = positions[:, None, :] - positions[None, :, :]
-    dist = np.sqrt(diff[..., 0] ** 2 + diff[..., 1] ** 2)
-    return diff, dist
+def pair_geometry(positions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Differences x_i - x_l and y_i - y_l, and distances d_il, between all robots ((n, n) each)."""
+    x, y = positions[:, 0], positions[:, 1]
+    dx = x[:, None] - x[None, :]
+    dy = y[:, None] - y[None, :]
+    return dx, dy, np.sqrt(dx * dx + dy * dy)
 
 
-def robot_repulsion(diff: np.ndarray, dist: np.ndarray, radius) -> np.ndarray:
+def robot_repulsion(dx: np.ndarray, dy: np.ndarray, dist: np.ndarray, radius) -> np.ndarray:
     """Eq. 1 summed over the perceived robots (first sum of Eq. 3 and Eq. 6).
 
     F_il = (P_i - P_l) / ||P_i - P_l|| * f(d_il, r), for every robot l within radius r of robot i.
@@ -44,9 +44,9 @@ def robot_repulsion(diff: np.ndarray, dist: np.ndarray, radius) -> np.ndarray:
     r = np.asarray(radius, dtype=float)
     if r.ndim == 1:
         r = r[:, None]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        weight = np.where((dist <= r) & (dist > 0), 1.0 / (dist * dist), 0.0)  # f(d) / d
-    return np.einsum("il,ilk->ik", weight, diff)
+    d2 = dist * dist
+    weight = np.divide(1.0, d2, out=np.zeros_like(d2), where=(dist <= r) & (dist > 0))  # f(d)/d
+    return np.stack([(weight * dx).sum(axis=1), (weight * dy).sum(axis=1)], axis=1)
 
 
 def edge_repulsion(positions: np.ndarray, walls: np.ndarray, active: np.ndarray, radius) -> np.ndarray:
@@ -57,19 +57,20 @@ def edge_repulsion(positions: np.ndarray, walls: np.ndarray, active: np.ndarray,
     robot's area; ``radius`` is one scalar or one radius per robot. For a robot at distance d <= r
     from a wall the force is f(d, r) = 1/d along the direction from the wall's nearest point to the
     robot: for the bottom edge of the working area (y = 0) that is exactly [0, f(y_i, r)] of Eq. 2.
+    A robot touching a wall (d < WALL_CONTACT) is pushed along the wall's normal instead.
     """
     x, y = positions[:, 0:1], positions[:, 1:2]
-    dx = x - np.clip(x, walls[:, 0], walls[:, 1])
-    dy = y - np.clip(y, walls[:, 2], walls[:, 3])
+    dx = x - np.minimum(np.maximum(x, walls[:, 0]), walls[:, 1])  # to the nearest point of each wall
+    dy = y - np.minimum(np.maximum(y, walls[:, 2]), walls[:, 3])
     d = np.sqrt(dx * dx + dy * dy)
     r = np.asarray(radius, dtype=float)
     if r.ndim == 1:
         r = r[:, None]
     touching = d < WALL_CONTACT
-    safe = np.where(touching, 1.0, d)
-    ux = np.where(touching, walls[:, 4], dx / safe)
-    uy = np.where(touching, walls[:, 5], dy / safe)
-    magnitude = np.where(active & (d <= r), 1.0 / np.maximum(d, WALL_CONTACT), 0.0)
+    d = np.where(touching, WALL_CONTACT, d)
+    ux = np.where(touching, walls[:, 4], dx / d)
+    uy = np.where(touching, walls[:, 5], dy / d)
+    magnitude = np.divide(1.0, d, out=np.zeros_like(d), where=active & (d <= r))
     return np.stack([(ux * magnitude).sum(axis=1), (uy * magnitude).sum(axis=1)], axis=1)
 
 
@@ -79,19 +80,18 @@ def spring_force(robot_x, item_x, k_a: float) -> np.ndarray:
     return np.stack([fx, np.zeros_like(fx)], axis=-1)
 
 
-def goal_attraction(positions: np.ndarray, goal, c: float) -> np.ndarray:
+def goal_attraction(positions: np.ndarray, goal, c) -> np.ndarray:
     """Eq. 7 (goal U, c = c_ua) and Eq. 8 (goal I, c = c_ic): c (G - P_i) / ||G - P_i||.
 
-    ``goal`` is one point (2,) or one goal per robot (n, 2); a robot exactly at its goal feels 0.
+    ``goal`` is one point (2,) or one goal per robot (n, 2), ``c`` one constant or one per robot
+    (n, 1); a robot exactly at its goal feels 0.
     """
     delta = np.asarray(goal, dtype=float) - positions
-    norm = np.sqrt(delta[..., 0] ** 2 + delta[..., 1] ** 2)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(norm[..., None] > 0, c * delta / norm[..., None], 0.0)
+    norm = np.sqrt(delta[..., 0] ** 2 + delta[..., 1] ** 2)[..., None]
+    return np.divide(c * delta, norm, out=np.zeros_like(delta), where=norm > 0)
 
 
 def velocity(resultant: np.ndarray, v_c: float) -> np.ndarray:
     """Eq. 4: v_i = R_i / ||R_i|| v_c, and 0 where R_i = [0, 0]."""
-    norm = np.sqrt(resultant[..., 0] ** 2 + resultant[..., 1] ** 2)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(norm[..., None] > 0, resultant / norm[..., None] * v_c, 0.0)
+    norm = np.sqrt(resultant[..., 0] ** 2 + resultant[..., 1] ** 2)[..., None]
+    return np.divide(resultant * v_c, norm, out=np.zeros_like(resultant), where=norm > 0)

@@ -75,6 +75,10 @@ class FleetModel(Model):
         self.items_total = 0
         self.items_collected = 0
         self.items_lost = 0
+        # each robot's state and area as arrays for the vectorised motion (kept by on_transition
+        # and _move_fleet; the invariant checker compares them with the robots' own attributes)
+        self.state_codes = np.full(p.n_robots, int(State.COVER), dtype=np.int64)
+        self.area_codes = np.full(p.n_robots, int(Area.WA), dtype=np.int64)
         self.state_counts = {s: 0 for s in State}
         self.state_counts[State.COVER] = p.n_robots
         self.overlap_pairs = 0
@@ -203,11 +207,10 @@ class FleetModel(Model):
         pos = self.space.agent_positions
         P = pos[:n].copy()
         fleet = self.fleet
-        states = np.fromiter((r.state for r in fleet), dtype=np.int64, count=n)
-        areas = np.fromiter((r.area for r in fleet), dtype=np.int64, count=n)
+        states, areas = self.state_codes, self.area_codes
 
         radius = np.where(states == State.COVER, self.r_perc, self.r_perc_ea)
-        R = forces.robot_repulsion(self._diff, self._dist, radius)
+        R = forces.robot_repulsion(self._dx, self._dy, self._dist, radius)
         world = self.world
         R += forces.edge_repulsion(P, world.wall_table, world.active_walls(states, areas),
                                    self._edge_radius[states - 1])
@@ -215,25 +218,26 @@ class FleetModel(Model):
         if engaged.size:
             item_x = [self.perception.item_x(fleet[i].item) for i in engaged]
             R[engaged] += forces.spring_force(P[engaged, 0], item_x, self.k_a)  # Eq. 5
-        unloading = states == State.UNLOAD
-        if unloading.any():
-            R[unloading] += forces.goal_attraction(P[unloading], world.U, self.c_ua)  # Eq. 7
-        returning = states == State.RETURN
-        if returning.any():
-            R[returning] += forces.goal_attraction(P[returning], world.I, self.c_ic)  # Eq. 8
+        goal_rows = np.flatnonzero(states >= State.UNLOAD)
+        if goal_rows.size:  # Eq. 7 towards U in s3, Eq. 8 towards I in s4
+            returning = (states[goal_rows] == State.RETURN)[:, None]
+            goals = np.where(returning, world.I, world.U)
+            c = np.where(returning, self.c_ic, self.c_ua)
+            R[goal_rows] += forces.goal_attraction(P[goal_rows], goals, c)
         new = P + forces.velocity(R, self.v_c) * self.dt
 
         for i in np.flatnonzero(~world.inside(areas, new)):
             robot = fleet[i]
             robot.area, new[i, 0], new[i, 1] = world.confine(
                 robot.area, robot.state, P[i, 0], P[i, 1], new[i, 0], new[i, 1])
+            areas[i] = robot.area
         pos[:n] = new
         if self.carried:
             pos[self._rows(self.carried)] = new[[it.carrier.row for it in self.carried]]
 
     def _update_pairs(self) -> None:
         n = self.p.n_robots
-        self._diff, self._dist = forces.pair_geometry(self.space.agent_positions[:n])
+        self._dx, self._dy, self._dist = forces.pair_geometry(self.space.agent_positions[:n])
         self.overlap_pairs = int((np.count_nonzero(self._dist < self.footprint) - n) // 2)
         self.overlap_pairs_max = max(self.overlap_pairs_max, self.overlap_pairs)
 
@@ -283,6 +287,7 @@ class FleetModel(Model):
         item.remove()
 
     def on_transition(self, robot: Robot, old: State, new: State) -> None:
+        self.state_codes[robot.row] = new
         self.state_counts[old] -= 1
         self.state_counts[new] += 1
         if self.transition_log is not None:

@@ -78,6 +78,9 @@ class InvariantChecker:
                 out.append(f"item {item.unique_id} carried again after being collected")
             self._picked.add(item.unique_id)
         self._finished |= self._picked - {item.unique_id for item in model.carried}
+        if [int(r.state) for r in model.fleet] != model.state_codes.tolist() or \
+                [int(r.area) for r in model.fleet] != model.area_codes.tolist():
+            out.append("the model's state/area arrays disagree with the robots")
         counts = {s: 0 for s in State}
         for robot in model.fleet:
             counts[robot.state] += 1

@@ -20,16 +20,16 @@ def test_f_is_one_over_d_inside_the_radius_and_zero_outside():
 
 def test_eq1_repulsion_between_two_robots():
     P = np.array([[0.5, 1.0], [0.6, 1.0]])
-    diff, dist = forces.pair_geometry(P)
-    F = forces.robot_repulsion(diff, dist, 0.2)
+    dx, dy, dist = forces.pair_geometry(P)
+    F = forces.robot_repulsion(dx, dy, dist, 0.2)
     # robot 0: (P0 - P1)/|P0 - P1| * 1/0.1 = (-1, 0) * 10
     np.testing.assert_allclose(F, [[-10.0, 0.0], [10.0, 0.0]], atol=1e-12)
 
 
 def test_eq1_sum_ignores_robots_outside_the_radius_and_accepts_one_radius_per_robot():
     P = np.array([[0.0, 0.0], [0.3, 0.4], [0.0, 0.2], [0.9, 0.9]])
-    diff, dist = forces.pair_geometry(P)
-    F = forces.robot_repulsion(diff, dist, np.array([0.5, 0.1, 0.1, 0.1]))
+    dx, dy, dist = forces.pair_geometry(P)
+    F = forces.robot_repulsion(dx, dy, dist, np.array([0.5, 0.1, 0.1, 0.1]))
     # robot 0 sees robot 1 at d = 0.5: (-0.6, -0.8) * 2, and robot 2 at d = 0.2: (0, -1) * 5
     np.testing.assert_allclose(F[0], [-1.2, -1.6 - 5.0], atol=1e-12)
     # robot 1 (radius 0.1) sees nobody; robot 3 is alone
