@@ -16,6 +16,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from analysis.report import ReportError
 from batch.config import ConfigError, parse_assignments, read_parameter_file
 from model.parameters import ParameterError, Parameters
 
@@ -51,6 +52,49 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--trace", metavar="FILE", help="write the per-step agent table "
                      "(.parquet or .csv)")
     run.set_defaults(func=cmd_run)
+
+    sweep = sub.add_parser("sweep", help="run a grid of configurations x replicates",
+                           description="Run a grid of parameter combinations x replicates into a "
+                           "resumable results folder (one row per run in runs.parquet/runs.csv).")
+    sweep.add_argument("--config", metavar="FILE.toml", help="experiment file (see "
+                       "experiments/paper_fig4.toml)")
+    sweep.add_argument("--robots", metavar="SPEC", help="fleet sizes: 4:34:2 (stop included) "
+                       "or 4,8,16")
+    sweep.add_argument("--replicates", type=int, metavar="N", help="replicates per configuration")
+    sweep.add_argument("--rule", choices=("on", "off", "both"), help="corridor rule")
+    sweep.add_argument("--duration", type=float, metavar="SECONDS", help="simulated run length")
+    sweep.add_argument("--seed", type=int, metavar="S", help="seed of replicate 0; replicate r "
+                       "uses S + r (default 1)")
+    sweep.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                       help="fix any other parameter (repeatable)")
+    sweep.add_argument("--series", nargs="?", const=",".join(DEFAULT_SERIES), metavar="VARS",
+                       help="also keep a time series of these model variables (comma list; "
+                       "default: the item counts, lost_ratio, robots per state)")
+    sweep.add_argument("--processes", type=int, metavar="N", help="parallel processes "
+                       "(default: all cores)")
+    sweep.add_argument("--out", required=True, metavar="DIR", help="results folder")
+    sweep.add_argument("--name", help="experiment name")
+    sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
+    sweep.set_defaults(func=cmd_sweep)
+
+    report = sub.add_parser("report", help="figures and tables from a results folder",
+                            description="Write summary.csv/.md, Fig. 4a/4b (boxplots) and Fig. 4c "
+                            "(a congestion snapshot) into a results folder.")
+    report.add_argument("folder", metavar="DIR")
+    report.add_argument("--no-fig4c", action="store_true", help="skip the Fig. 4c replay")
+    report.set_defaults(func=cmd_report)
+
+    reproduce = sub.add_parser("reproduce", help="reproduce the paper's Fig. 4 (the main job)",
+                               description="Run the paper's sweep (4..34 robots, 7 replicates, "
+                               "rule off and on, 600 s) and write results, figures and tables.")
+    reproduce.add_argument("--out", metavar="DIR", help="results folder (default "
+                           "results/paper_fig4, or results/paper_fig4_quick with --quick)")
+    reproduce.add_argument("--quick", action="store_true", help="a reduced sweep (4 sizes, 2 "
+                           "replicates, 180 s) for a first look and the tests")
+    reproduce.add_argument("--processes", type=int, metavar="N", help="parallel processes "
+                           "(default: all cores)")
+    reproduce.add_argument("--no-progress", action="store_true", help="no progress bar")
+    reproduce.set_defaults(func=cmd_reproduce)
 
     params = sub.add_parser("params", help="list every parameter with its default and unit",
                             description="List every parameter with its default, unit and meaning.")
@@ -88,6 +132,110 @@ def cmd_run(args) -> int:
     else:
         print(_human_summary(summary, wall, trace))
     return 0
+
+
+DEFAULT_SERIES = ("items_total", "items_collected", "items_lost", "items_in_flight", "lost_ratio",
+                  "robots_s1", "robots_s2", "robots_s3", "robots_s4", "overlap_pairs")
+
+
+def build_experiment(args):
+    """The experiment of ``fleet sweep``: the --config file, then the options on top."""
+    from batch.experiment import Experiment, parse_robots
+
+    exp = Experiment.from_toml(args.config) if args.config else Experiment()
+    if args.name:
+        exp.name = args.name
+    if args.robots is not None:
+        exp.fixed.pop("n_robots", None)
+        exp.sweep["n_robots"] = parse_robots(args.robots)
+    if args.rule is not None:
+        exp.fixed.pop("corridor_rule", None)
+        exp.sweep["corridor_rule"] = {"on": [True], "off": [False], "both": [False, True]}[args.rule]
+    for name, value in parse_assignments(args.set).items():
+        exp.sweep.pop(name, None)
+        exp.fixed[name] = value
+    if args.replicates is not None:
+        exp.replicates = args.replicates
+    if args.seed is not None:
+        exp.seed = args.seed
+    if args.duration is not None:
+        exp.fixed.pop("duration", None)
+        exp.duration = args.duration
+    if args.series:
+        exp.series = [v.strip() for v in args.series.split(",") if v.strip()]
+    exp.check("fleet sweep")
+    return exp
+
+
+def _processes(value: int | None) -> int | None:
+    if value is not None and value < 1:
+        raise UsageError(f"--processes {value}: must be at least 1")
+    return value
+
+
+def _run_sweep(exp, out: str, processes: int | None, progress: bool):
+    from analysis.metrics import global_evaluation
+    from batch.sweep import SweepInterrupted, run_experiment
+
+    started = time.perf_counter()
+    try:
+        runs = run_experiment(exp, out, processes=processes, progress=progress)
+    except SweepInterrupted as stop:
+        print(f"fleet: {stop}", file=sys.stderr)
+        raise SystemExit(130) from None
+    wall = time.perf_counter() - started
+    return runs, global_evaluation(runs), wall
+
+
+def cmd_sweep(args) -> int:
+    processes = _processes(args.processes)
+    exp = build_experiment(args)
+    runs, table, wall = _run_sweep(exp, args.out, processes, not args.no_progress)
+    from analysis.metrics import summary_markdown
+
+    print(summary_markdown(table))
+    print(f"{len(runs)} runs in {Path(args.out) / 'runs.parquet'} and runs.csv "
+          f"({wall:.1f} s wall this time)")
+    return 0
+
+
+def cmd_report(args) -> int:
+    from analysis.report import write_report
+
+    result = write_report(args.folder, fig4c=not args.no_fig4c)
+    _print_report(result, Path(args.folder))
+    return 0
+
+
+def cmd_reproduce(args) -> int:
+    from importlib.resources import files
+
+    from analysis.report import write_report
+    from batch.experiment import Experiment
+
+    processes = _processes(args.processes)
+    name = "paper_fig4_quick" if args.quick else "paper_fig4"
+    out = Path(args.out or f"results/{name}")
+    exp = Experiment.from_toml(files("batch") / "experiments" / f"{name}.toml")
+    runs, table, wall = _run_sweep(exp, str(out), processes, not args.no_progress)
+    command = "fleet reproduce" + (" --quick" if args.quick else "")
+    result = write_report(out, command=command)
+    _print_report(result, out)
+    print(f"sweep: {len(runs)} runs, {wall:.1f} s wall this time")
+    return 0
+
+
+def _print_report(result: dict, folder: Path) -> None:
+    from analysis.metrics import summary_markdown
+
+    print(summary_markdown(result["table"]))
+    for f in result["findings"]:
+        print(f"finding {f.number}: {f.mark}: {f.evidence}")
+    print(f"summary: {result['summary']}")
+    print(f"table:   {folder / 'summary.csv'}, {folder / 'summary_table.md'}")
+    print(f"figures: {', '.join(str(p) for p in result['figures'] if p.suffix == '.png')}"
+          + (f", {folder / 'fig4c.png'}" if result["fig4c"] else ""))
+    print(f"runs:    {folder / 'runs.parquet'}, {folder / 'runs.csv'}")
 
 
 def cmd_params(args) -> int:
@@ -166,7 +314,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = parser.parse_args(argv)
         return args.func(args)
-    except (UsageError, ParameterError, ConfigError) as err:
+    except (UsageError, ParameterError, ConfigError, ReportError) as err:
         print(f"fleet: error: {err}" if not str(err).startswith("fleet") else f"{err}",
               file=sys.stderr)
         return EXIT_USAGE

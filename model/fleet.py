@@ -84,6 +84,7 @@ class FleetModel(Model):
         self.overlap_pairs = 0
         self._overlap_sum = 0
         self.overlap_pairs_max = 0
+        self.corridor_incursions = 0
         self.transition_log: list | None = None  # set to a list to record (step, robot, old, new)
         self.checker = None  # set to a model.invariants.InvariantChecker to check every step
         self.perception: Perception | None = None
@@ -143,6 +144,7 @@ class FleetModel(Model):
             "lost_ratio": self.lost_ratio,
             "overlap_pairs_mean": self.overlap_pairs_mean,
             "overlap_pairs_max": self.overlap_pairs_max,
+            "corridor_incursions": self.corridor_incursions,
             "robots_by_state": {s.label: self.state_counts[s] for s in State},
             "r_perc": self.r_perc,
             "r_perc_ea": self.r_perc_ea,
@@ -230,6 +232,8 @@ class FleetModel(Model):
             robot = fleet[i]
             robot.area, new[i, 0], new[i, 1] = world.confine(
                 robot.area, robot.state, P[i, 0], P[i, 1], new[i, 0], new[i, 1])
+            if robot.area is Area.IC and areas[i] != Area.IC and robot.state is State.UNLOAD:
+                self.corridor_incursions += 1  # an s3 robot entered the corridor (no rule, §4)
             areas[i] = robot.area
         pos[:n] = new
         if self.carried:
@@ -312,6 +316,9 @@ MODEL_REPORTERS = {
     "items_carried": "items_carried",
     "lost_ratio": "lost_ratio",
     "overlap_pairs": "overlap_pairs",
+    "overlap_pairs_mean": "overlap_pairs_mean",
+    "overlap_pairs_max": "overlap_pairs_max",
+    "corridor_incursions": "corridor_incursions",
     **{f"robots_{s.label}": _state_count(s) for s in State},
 }
 

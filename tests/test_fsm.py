@@ -204,3 +204,13 @@ def test_s1_robots_give_way_to_an_engaged_robot_but_not_the_reverse():
     # a: only the spring (100 * 0.2, 0) -> straight right; b: pushed straight up, away from a
     np.testing.assert_allclose(a.position, [0.505, 1.0], atol=1e-12)
     np.testing.assert_allclose(b.position, [0.5, 1.205], atol=1e-12)
+
+
+def test_corridor_incursions_are_counted_only_without_the_rule():
+    counts = {}
+    for rule in (True, False):
+        m, _ = scene([(0.8, 1.0)], [(0.8, 0.95)], corridor_rule=rule)
+        for _ in range(600):
+            m.step()
+        counts[rule] = m.corridor_incursions
+    assert counts == {True: 0, False: 1}

@@ -1,0 +1,63 @@
+"""Fig. 4 of the paper from a results table: boxplots of the lost-item ratio against fleet size."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import pandas as pd  # noqa: E402
+import seaborn as sns  # noqa: E402
+
+FORMATS = ("png", "svg", "pdf")
+TITLES = {False: "without the corridor rule", True: "with the corridor rule (§4)"}
+
+
+def _box(ax, runs: pd.DataFrame, sizes: list[int], colour: str) -> None:
+    data = runs.assign(lost_pct=100 * runs["lost_ratio"])
+    sns.boxplot(data=data, x="n_robots", y="lost_pct", order=sizes, ax=ax, color=colour,
+                width=0.6, linewidth=0.8, fliersize=0, whis=1.5)
+    sns.stripplot(data=data, x="n_robots", y="lost_pct", order=sizes, ax=ax, color="k", size=2.5,
+                  alpha=0.6, jitter=0.15)
+    ax.set_xlabel("number of robots")
+    ax.set_ylabel("lost items (% of items picked or lost)")
+    ax.grid(axis="y", lw=0.4, alpha=0.5)
+
+
+def boxplot_figures(runs: pd.DataFrame, out: str | Path, stem: str = "fig4") -> list[Path]:
+    """Write ``fig4a`` (rule off), ``fig4b`` (rule on) and ``fig4ab`` (both) as PNG, SVG, PDF."""
+    out = Path(out)
+    sns.set_theme(style="ticks", context="paper")
+    sizes = sorted(runs["n_robots"].unique())
+    written: list[Path] = []
+    rules = [r for r in (False, True) if (runs["corridor_rule"] == r).any()]
+    colours = {False: "#f4a582", True: "#92c5de"}
+    for rule, letter in ((False, "a"), (True, "b")):
+        if rule not in rules:
+            continue
+        fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=200)
+        _box(ax, runs[runs["corridor_rule"] == rule], sizes, colours[rule])
+        ax.set_title(f"Fig. 4{letter}: lost items vs fleet size, {TITLES[rule]}", fontsize=9)
+        written += _save(fig, out / f"{stem}{letter}")
+    if len(rules) == 2:
+        fig, axes = plt.subplots(1, 2, figsize=(11, 3.8), dpi=200, sharey=True)
+        for ax, rule, letter in zip(axes, (False, True), "ab"):
+            _box(ax, runs[runs["corridor_rule"] == rule], sizes, colours[rule])
+            ax.set_title(f"({letter}) {TITLES[rule]}", fontsize=9)
+        axes[1].set_ylabel("")
+        fig.suptitle("Lost items vs number of robots (boxes: replicates)", fontsize=10)
+        written += _save(fig, out / f"{stem}ab")
+    return written
+
+
+def _save(fig, base: Path) -> list[Path]:
+    fig.tight_layout()
+    paths = []
+    for fmt in FORMATS:
+        path = base.with_suffix(f".{fmt}")
+        fig.savefig(path, bbox_inches="tight")
+        paths.append(path)
+    plt.close(fig)
+    return paths

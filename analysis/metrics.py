@@ -1,0 +1,52 @@
+"""The paper's global evaluation value g_e (Eq. 9) and the summary table of a sweep."""
+
+from __future__ import annotations
+
+import pandas as pd
+
+GROUP = ["n_robots", "corridor_rule"]
+
+
+def global_evaluation(runs: pd.DataFrame, by: list[str] | None = None) -> pd.DataFrame:
+    """Eq. 9 per configuration: g_e = (1/R) sum over the R replicates of n_lost / n_tot.
+
+    ``runs`` has one row per run with a ``lost_ratio`` column (n_lost / n_tot of that run). Returns
+    one row per configuration with g_e (the mean), the median, quartiles, min, max and the number
+    of replicates, plus the mean overlapping robot pairs and corridor incursions where present.
+    """
+    by = list(by) if by is not None else [c for c in GROUP if c in runs.columns]
+    if runs.empty:
+        raise ValueError("global_evaluation: the results table has no runs")
+    g = runs.groupby(by, sort=True)
+    lr = g["lost_ratio"]
+    table = pd.DataFrame({
+        "replicates": lr.size(),
+        "g_e": lr.mean(),
+        "median": lr.median(),
+        "q1": lr.quantile(0.25),
+        "q3": lr.quantile(0.75),
+        "min": lr.min(),
+        "max": lr.max(),
+    })
+    for column, name in (("items_total", "items_total_mean"),
+                         ("overlap_pairs_mean", "overlap_pairs_mean"),
+                         ("corridor_incursions", "corridor_incursions_mean")):
+        if column in runs.columns:
+            table[name] = g[column].mean()
+    return table.reset_index()
+
+
+def summary_markdown(table: pd.DataFrame) -> str:
+    """The g_e table as markdown: one row per fleet size, g_e and spread for each rule."""
+    lines = ["| robots | rule | replicates | g_e (%) | median (%) | IQR (%) | min–max (%) | "
+             "overlapping pairs | s3 corridor entries |",
+             "|---:|:---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for _, r in table.iterrows():
+        rule = "on" if r["corridor_rule"] else "off"
+        lines.append(
+            f"| {int(r['n_robots'])} | {rule} | {int(r['replicates'])} | {100 * r['g_e']:.2f} | "
+            f"{100 * r['median']:.2f} | {100 * r['q1']:.2f}–{100 * r['q3']:.2f} | "
+            f"{100 * r['min']:.2f}–{100 * r['max']:.2f} | "
+            f"{r.get('overlap_pairs_mean', float('nan')):.2f} | "
+            f"{r.get('corridor_incursions_mean', float('nan')):.1f} |")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,177 @@
+"""Figures, tables and ``summary.md`` from a results folder (``fleet report DIR``)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import pandas as pd
+
+from analysis.congestion import pick_run, render_congestion
+from analysis.figures import boxplot_figures
+from analysis.metrics import global_evaluation, summary_markdown
+
+
+class ReportError(ValueError):
+    """A results folder that cannot be reported on."""
+
+
+@dataclass
+class Finding:
+    number: int
+    claim: str
+    holds: bool | None  # None: the sweep does not have what it takes to decide
+    evidence: str
+
+    @property
+    def mark(self) -> str:
+        return {True: "reproduced", False: "not reproduced", None: "not evaluated"}[self.holds]
+
+
+def load_runs(folder: str | Path) -> pd.DataFrame:
+    folder = Path(folder)
+    path = folder / "runs.parquet"
+    if not folder.is_dir():
+        raise ReportError(f"{folder}: no such results folder")
+    if not path.exists():
+        raise ReportError(f"{folder}: no runs.parquet (the sweep has not completed; run the same "
+                          "fleet sweep command again to finish it)")
+    try:
+        runs = pd.read_parquet(path)
+    except Exception as err:  # pyarrow raises several types for a damaged file
+        raise ReportError(f"{path}: cannot be read ({type(err).__name__}); it may be "
+                          "corrupt") from None
+    missing = {"n_robots", "corridor_rule", "lost_ratio", "run_id", "seed"} - set(runs.columns)
+    if missing:
+        raise ReportError(f"{path}: missing columns {', '.join(sorted(missing))}")
+    return runs
+
+
+def _ge(table: pd.DataFrame, n: int, rule: bool) -> float | None:
+    row = table[(table["n_robots"] == n) & (table["corridor_rule"] == rule)]
+    return float(row["g_e"].iloc[0]) if len(row) else None
+
+
+def check_findings(table: pd.DataFrame, runs: pd.DataFrame) -> list[Finding]:
+    """The four findings of the paper's §4, decided from the sweep's numbers."""
+    out = []
+    sizes = sorted(table["n_robots"].unique())
+    pct = lambda v: f"{100 * v:.2f}%"  # noqa: E731
+
+    # 1. the lost ratio falls from the smallest fleet towards 16
+    ev, ok = [], []
+    small = [n for n in sizes if n <= 16]
+    for rule in (False, True):
+        ges = [_ge(table, n, rule) for n in small]
+        if len(small) >= 2 and 16 in small and all(g is not None for g in ges):
+            falls = ges[0] - ges[-1] >= 0.05 and all(b <= a + 0.005 for a, b in zip(ges, ges[1:]))
+            ok.append(falls)
+            ev.append(f"rule {'on' if rule else 'off'}: " + ", ".join(
+                f"{n}: {pct(g)}" for n, g in zip(small, ges)))
+    out.append(Finding(1, "the lost ratio falls as the fleet grows from 4 towards 16 robots "
+                       "(by at least 5 points, never rising by more than 0.5)",
+                       all(ok) if ok else None, "; ".join(ev) or "needs sizes up to 16"))
+
+    # 2. 16 robots intercept (nearly) all items
+    ev, ok = [], []
+    for rule in (False, True):
+        g = _ge(table, 16, rule)
+        if g is not None:
+            ok.append(g <= 0.01)
+            ev.append(f"g_e(16, rule {'on' if rule else 'off'}) = {pct(g)}")
+    out.append(Finding(2, "about 16 robots intercept (nearly) all items: g_e at 16 ≤ 1%",
+                       all(ok) if ok else None, "; ".join(ev) or "needs 16 robots"))
+
+    # 3. with the rule: reliable from 14 to 30, degrading beyond 30
+    mid = [n for n in sizes if 14 <= n <= 30]
+    big = [n for n in sizes if n > 30]
+    if mid and big and 30 in sizes and _ge(table, 30, True) is not None:
+        worst_mid = max(_ge(table, n, True) for n in mid)
+        beyond = {n: _ge(table, n, True) for n in big}
+        holds = worst_mid <= 0.01 and all(g > _ge(table, 30, True) for g in beyond.values()) \
+            and max(beyond.values()) > 0.01
+        ev = (f"with the rule, worst g_e for 14..30 robots = {pct(worst_mid)}; beyond 30: "
+              + ", ".join(f"{n}: {pct(g)}" for n, g in beyond.items()))
+        out.append(Finding(3, "with the rule the fleet is reliable (g_e ≤ 1%) from 14 to 30 "
+                           "robots and degrades (g_e > 1% and above g_e(30)) beyond 30", holds, ev))
+    else:
+        out.append(Finding(3, "with the rule reliable from 14 to 30 robots, degrading beyond",
+                           None, "needs sizes 14..30 and above 30 with the rule"))
+
+    # 4. without the rule: high run-to-run variability at 30-32, from s3 robots in the corridor
+    big_off = runs[(~runs["corridor_rule"]) & runs["n_robots"].isin([30, 32])]
+    mid_off = runs[(~runs["corridor_rule"]) & runs["n_robots"].between(14, 24)]
+    big_on = runs[runs["corridor_rule"] & runs["n_robots"].isin([30, 32])]
+    if len(big_off) >= 2 and len(mid_off) >= 2:
+        spread = lambda d: float(d["lost_ratio"].max() - d["lost_ratio"].min())  # noqa: E731
+        s_big, s_mid = spread(big_off), spread(mid_off)
+        s_on = spread(big_on) if len(big_on) >= 2 else 0.0
+        corr = big_off[["corridor_incursions", "lost_ratio"]].corr().iloc[0, 1] \
+            if "corridor_incursions" in big_off and big_off["lost_ratio"].std() > 0 else float("nan")
+        holds = s_big >= 0.05 and s_big > 2 * max(s_mid, s_on)
+        ev = (f"without the rule, range of lost ratios at 30-32 robots = {pct(s_big)} "
+              f"(worst run {pct(big_off['lost_ratio'].max())}) against {pct(s_mid)} at 14-24 "
+              f"robots and {pct(s_on)} at 30-32 with the rule; mean s3 corridor entries per run "
+              f"{big_off['corridor_incursions'].mean():.1f}, correlation with the lost ratio "
+              f"{corr:.2f}")
+        out.append(Finding(4, "without the rule, fleets of 30-32 robots vary strongly from run to "
+                           "run (range ≥ 5 points and over twice that at 14-24 robots or with the "
+                           "rule), through s3 robots in the corridor", holds, ev))
+    else:
+        out.append(Finding(4, "without the rule, high variability at 30-32 robots", None,
+                           "needs 30-32 and 14-24 robots without the rule"))
+    return out
+
+
+def write_report(folder: str | Path, command: str | None = None, fig4c: bool = True) -> dict:
+    """Write the table (CSV, markdown), Fig. 4a/4b/4ab, Fig. 4c and summary.md into ``folder``."""
+    folder = Path(folder)
+    runs = load_runs(folder)
+    table = global_evaluation(runs)
+    table.to_csv(folder / "summary.csv", index=False)
+    md_table = summary_markdown(table)
+    (folder / "summary_table.md").write_text(md_table, encoding="utf-8")
+    figures = boxplot_figures(runs, folder)
+    snapshot = None
+    if fig4c:
+        snapshot = _fig4c(folder, runs)
+    findings = check_findings(table, runs)
+    lines = ["# Reproduction of Fig. 4 (Formigli et al.)", ""]
+    if command:
+        lines += [f"Command: `{command}`", ""]
+    lines += [f"{len(runs)} runs: fleet sizes {', '.join(map(str, sorted(runs['n_robots'].unique())))}"
+              f"; {runs.groupby(['n_robots', 'corridor_rule']).size().max()} replicates each; "
+              f"{runs['duration_s'].max():g} s simulated per run.", "",
+              "g_e is Eq. 9: the mean over replicates of n_lost / n_tot, where n_tot counts the "
+              "items picked or lost by the end of the run (items still on the belt are left out).",
+              "", md_table, "## Findings of the paper's §4", ""]
+    for f in findings:
+        lines.append(f"{f.number}. **{f.mark}**: {f.claim}. {f.evidence}.")
+    lines += ["", "## Figures", ""]
+    for name, label in (("fig4ab.png", "Fig. 4a and 4b"), ("fig4a.png", "Fig. 4a"),
+                        ("fig4b.png", "Fig. 4b"), ("fig4c.png", "Fig. 4c")):
+        if (folder / name).exists():
+            lines.append(f"- {label}: `{name}`")
+    if snapshot:
+        lines.append(f"- Fig. 4c replays run {snapshot['run_id']} ({snapshot['n_robots']} robots, "
+                     f"rule {'on' if snapshot['corridor_rule'] else 'off'}, seed "
+                     f"{snapshot['seed']}) at t = {snapshot['time_s']:.1f} s, its most congested "
+                     "instant.")
+    (folder / "summary.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return {"table": table, "findings": findings, "figures": figures, "fig4c": snapshot,
+            "summary": folder / "summary.md"}
+
+
+def _fig4c(folder: Path, runs: pd.DataFrame) -> dict | None:
+    meta = folder / "experiment.json"
+    if not meta.exists():
+        return None
+    from batch.experiment import Experiment  # the run's full parameters come from the experiment
+
+    experiment = Experiment.from_dict(json.loads(meta.read_text(encoding="utf-8")))
+    chosen = pick_run(runs)
+    spec = experiment.runs()[int(chosen["run_id"])]
+    info = render_congestion(spec.params, spec.seed, folder / "fig4c.png")
+    info["run_id"] = spec.run_id
+    return info

@@ -1,0 +1,226 @@
+"""Running an experiment's runs in parallel into a resumable results folder.
+
+Every run goes through ``run_one``, the one per-run function: it runs the model with Mesa's
+``batch_run`` (one configuration, one explicit seed) and turns the model's ``DataCollector`` records
+into one tidy row (and, on request, a time series). Executors only decide *where* ``run_one`` runs.
+
+Results folder::
+
+    DIR/experiment.json           the experiment (a resume must match it)
+    DIR/parts/run-000042.json     one file per finished run, written atomically
+    DIR/parts/series-000042.parquet
+    DIR/runs.parquet, runs.csv    all runs, one row each, sorted by run_id, once the sweep completes
+    DIR/series.parquet            the time series of all runs (with --series)
+
+A sweep that is interrupted keeps every finished run; the same command resumes and runs only what is
+missing. Files are written to a temporary name and renamed, so a kill never leaves half a file.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import sys
+import tempfile
+from collections.abc import Callable
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+from mesa.batchrunner import batch_run
+from tqdm.auto import tqdm
+
+from batch.config import ConfigError
+from batch.experiment import Experiment, RunSpec
+from model.fleet import FleetModel
+from model.parameters import Parameters
+
+#: final figures of a run, in the order of the columns of runs.parquet
+METRICS = ["duration_s", "steps", "items_total", "items_collected", "items_lost",
+           "items_in_flight", "items_on_belt", "items_carried", "lost_ratio",
+           "overlap_pairs_mean", "overlap_pairs_max", "corridor_incursions",
+           "robots_s1", "robots_s2", "robots_s3", "robots_s4"]
+
+
+class SweepInterrupted(Exception):
+    def __init__(self, done: int, total: int, out: Path):
+        super().__init__(f"interrupted after {done} of {total} runs; the finished runs are kept "
+                         f"in {out}; run the same command again to resume")
+        self.done, self.total = done, total
+
+
+# -- the per-run function -------------------------------------------------------------------------
+def run_one(spec: RunSpec) -> tuple[dict[str, Any], list[dict[str, Any]] | None]:
+    """Run one configuration with one seed through Mesa's ``batch_run``; return (row, series)."""
+    p = Parameters.from_dict(spec.params)
+    n_steps = max(1, round(p.duration * p.steps_per_second))
+    records = batch_run(FleetModel, parameters=dict(spec.params), rng=[spec.seed],
+                        number_processes=1, max_steps=n_steps,
+                        data_collection_period=1 if spec.series else -1, display_progress=False)
+    last = records[-1]
+    row: dict[str, Any] = {"run_id": spec.run_id}
+    for name in dict.fromkeys([*spec.swept, "n_robots", "corridor_rule"]):
+        row[name] = getattr(p, name)
+    row["replicate"] = spec.replicate
+    row["seed"] = spec.seed
+    row["duration_s"] = float(last["time_s"])
+    row["steps"] = int(last["Step"])
+    for name in METRICS[2:]:
+        row[name] = _plain(last[name])
+    series = None
+    if spec.series:
+        series = [{"run_id": spec.run_id, "step": int(r["Step"]), "time_s": float(r["time_s"]),
+                   **{v: _plain(r[v]) for v in spec.series}} for r in records]
+    return row, series
+
+
+def _plain(value):
+    """numpy scalars to Python values (JSON-safe)."""
+    return value.item() if hasattr(value, "item") else value
+
+
+# -- the results folder ---------------------------------------------------------------------------
+class ResultsFolder:
+    def __init__(self, path: str | Path, experiment: Experiment):
+        self.path = Path(path)
+        self.parts = self.path / "parts"
+        self.experiment = experiment
+
+    def prepare(self) -> None:
+        """Create the folder, or check that an existing one holds this same experiment."""
+        if self.path.exists() and not self.path.is_dir():
+            raise ConfigError(f"--out {self.path}: is a file, not a folder")
+        meta = self.path / "experiment.json"
+        if self.path.is_dir():
+            if meta.exists():
+                try:
+                    stored = json.loads(meta.read_text(encoding="utf-8"))
+                except (json.JSONDecodeError, UnicodeDecodeError):
+                    raise ConfigError(f"{meta}: is not a valid experiment file (corrupt); "
+                                      "use another --out folder") from None
+                if stored != _canonical(self.experiment):
+                    raise ConfigError(
+                        f"--out {self.path}: holds results of a different experiment "
+                        f"('{stored.get('name')}' with other settings); use another folder or "
+                        "remove it to start again")
+            elif any(self.path.iterdir()):
+                raise ConfigError(f"--out {self.path}: exists and is not a results folder (no "
+                                  "experiment.json); give a new or empty folder")
+        try:
+            self.parts.mkdir(parents=True, exist_ok=True)
+            if not meta.exists():
+                atomic_write_text(meta, json.dumps(_canonical(self.experiment), indent=2))
+        except OSError as err:
+            raise ConfigError(f"--out {self.path}: cannot write there ({err.strerror})") from None
+
+    def finished(self, specs: list[RunSpec]) -> set[int]:
+        """run_ids whose results are already in the folder (checked against their specs)."""
+        by_id = {s.run_id: s for s in specs}
+        done = set()
+        for f in sorted(self.parts.glob("run-*.json")):
+            try:
+                data = json.loads(f.read_text(encoding="utf-8"))
+                run_id = int(data["row"]["run_id"])
+                key = data["key"]
+            except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError, ValueError):
+                raise ConfigError(f"{f}: is not a valid run result (corrupt); remove it to run "
+                                  "that run again") from None
+            spec = by_id.get(run_id)
+            if spec is None or spec.key() != key:
+                raise ConfigError(f"{f}: belongs to another experiment; use another --out folder")
+            if spec.series and not self._series_file(run_id).exists():
+                continue
+            done.add(run_id)
+        return done
+
+    def save(self, spec: RunSpec, row: dict, series: list[dict] | None) -> None:
+        if series is not None:
+            atomic_write(self._series_file(spec.run_id),
+                         lambda tmp: pd.DataFrame(series).to_parquet(tmp, index=False))
+        atomic_write_text(self.parts / f"run-{spec.run_id:06d}.json",
+                          json.dumps({"key": spec.key(), "row": row}))
+
+    def collect(self, specs: list[RunSpec]) -> pd.DataFrame:
+        """Write runs.parquet / runs.csv (and series.parquet) from the parts; return the runs."""
+        rows = []
+        for spec in specs:
+            data = json.loads((self.parts / f"run-{spec.run_id:06d}.json").read_text("utf-8"))
+            rows.append(data["row"])
+        runs = pd.DataFrame(rows).sort_values("run_id", kind="stable").reset_index(drop=True)
+        atomic_write(self.path / "runs.parquet", lambda tmp: runs.to_parquet(tmp, index=False))
+        atomic_write(self.path / "runs.csv", lambda tmp: runs.to_csv(tmp, index=False))
+        if specs and specs[0].series:
+            series = pd.concat([pd.read_parquet(self._series_file(s.run_id)) for s in specs],
+                               ignore_index=True)
+            atomic_write(self.path / "series.parquet",
+                         lambda tmp: series.to_parquet(tmp, index=False))
+        return runs
+
+    def _series_file(self, run_id: int) -> Path:
+        return self.parts / f"series-{run_id:06d}.parquet"
+
+
+def _canonical(experiment: Experiment) -> dict:
+    return json.loads(json.dumps(experiment.to_json(), sort_keys=True))
+
+
+def atomic_write(path: Path, write: Callable[[str], None]) -> None:
+    """Write through ``write(tmp_name)`` to a temporary file beside ``path``, then rename."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        write(tmp)
+        with open(tmp, "rb") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    atomic_write(path, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
+
+
+# -- running ----------------------------------------------------------------------------------------
+def run_experiment(experiment: Experiment, out: str | Path, processes: int | None = None,
+                   progress: bool = True) -> pd.DataFrame:
+    """Run every missing run of ``experiment`` into ``out`` and return the table of all runs."""
+    folder = ResultsFolder(out, experiment)
+    folder.prepare()
+    specs = experiment.runs()
+    done = folder.finished(specs)
+    todo = [s for s in specs if s.run_id not in done]
+    processes = processes or os.cpu_count() or 1
+    bar = tqdm(total=len(specs), initial=len(done), unit="run", desc=experiment.name,
+               disable=not progress, file=sys.stderr, dynamic_ncols=True)
+    finished = len(done)
+    try:
+        if processes == 1 or len(todo) <= 1:
+            for spec in todo:
+                folder.save(spec, *run_one(spec))
+                finished += 1
+                bar.update()
+        else:
+            context = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(max_workers=min(processes, len(todo)),
+                                     mp_context=context) as pool:
+                pending = {pool.submit(run_one, spec): spec for spec in todo}
+                try:
+                    while pending:
+                        ready, _ = wait(pending, return_when=FIRST_COMPLETED)
+                        for future in ready:
+                            spec = pending.pop(future)
+                            folder.save(spec, *future.result())
+                            finished += 1
+                            bar.update()
+                except BaseException:
+                    pool.shutdown(wait=False, cancel_futures=True)
+                    raise
+    except KeyboardInterrupt:
+        bar.close()
+        raise SweepInterrupted(finished, len(specs), folder.path) from None
+    bar.close()
+    return folder.collect(specs)
