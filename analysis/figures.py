@@ -4,14 +4,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import pandas as pd  # noqa: E402
-import seaborn as sns  # noqa: E402
+import matplotlib.pyplot as plt
+import pandas as pd
+import seaborn as sns
 
 FORMATS = ("png", "svg", "pdf")
+COLOURS = {False: "#f4a582", True: "#92c5de"}
 TITLES = {False: "without the corridor rule", True: "with the corridor rule (§4)"}
 
 
@@ -33,23 +31,29 @@ def boxplot_figures(runs: pd.DataFrame, out: str | Path, stem: str = "fig4") -> 
     sizes = sorted(runs["n_robots"].unique())
     written: list[Path] = []
     rules = [r for r in (False, True) if (runs["corridor_rule"] == r).any()]
-    colours = {False: "#f4a582", True: "#92c5de"}
     for rule, letter in ((False, "a"), (True, "b")):
         if rule not in rules:
             continue
         fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=200)
-        _box(ax, runs[runs["corridor_rule"] == rule], sizes, colours[rule])
+        _box(ax, runs[runs["corridor_rule"] == rule], sizes, COLOURS[rule])
         ax.set_title(f"Fig. 4{letter}: lost items vs fleet size, {TITLES[rule]}", fontsize=9)
         written += _save(fig, out / f"{stem}{letter}")
     if len(rules) == 2:
-        fig, axes = plt.subplots(1, 2, figsize=(11, 3.8), dpi=200, sharey=True)
-        for ax, rule, letter in zip(axes, (False, True), "ab"):
-            _box(ax, runs[runs["corridor_rule"] == rule], sizes, colours[rule])
-            ax.set_title(f"({letter}) {TITLES[rule]}", fontsize=9)
-        axes[1].set_ylabel("")
-        fig.suptitle("Lost items vs number of robots (boxes: replicates)", fontsize=10)
-        written += _save(fig, out / f"{stem}ab")
+        written += _save(fig4_figure(runs), out / f"{stem}ab")
     return written
+
+
+def fig4_figure(runs: pd.DataFrame):
+    """Fig. 4a and 4b side by side (shared y axis): a Figure for a notebook or a file."""
+    sns.set_theme(style="ticks", context="paper")
+    sizes = sorted(runs["n_robots"].unique())
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8), dpi=200, sharey=True)
+    for ax, rule, letter in zip(axes, (False, True), "ab"):
+        _box(ax, runs[runs["corridor_rule"] == rule], sizes, COLOURS[rule])
+        ax.set_title(f"({letter}) {TITLES[rule]}", fontsize=9)
+    axes[1].set_ylabel("")
+    fig.suptitle("Lost items vs number of robots (boxes: replicates)", fontsize=10)
+    return fig
 
 
 def _save(fig, base: Path) -> list[Path]:

@@ -11,10 +11,11 @@ import pandas as pd
 from analysis.congestion import pick_run, render_congestion
 from analysis.figures import boxplot_figures
 from analysis.metrics import global_evaluation, summary_markdown
+from batch.config import ConfigError
 
 
-class ReportError(ValueError):
-    """A results folder that cannot be reported on."""
+class ReportError(ConfigError):
+    """A results folder that cannot be reported on (bad input: the CLI exits with status 2)."""
 
 
 @dataclass

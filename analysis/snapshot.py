@@ -3,15 +3,12 @@ engagement lines, the waypoint I and the barycentre U."""
 
 from __future__ import annotations
 
-import matplotlib
+import matplotlib.pyplot as plt
+from matplotlib.collections import LineCollection
+from matplotlib.patches import Circle, Rectangle
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib.collections import LineCollection  # noqa: E402
-from matplotlib.patches import Circle, Rectangle  # noqa: E402
-
-from agents.state import State  # noqa: E402
-from model.world import Area  # noqa: E402
+from agents.state import State
+from model.world import Area
 
 STATE_COLOURS = {State.COVER: "#d62728", State.ENGAGE: "#ff7f0e", State.UNLOAD: "#2ca02c",
                  State.RETURN: "#9467bd"}

@@ -16,7 +16,6 @@ import tempfile
 import time
 from pathlib import Path
 
-from analysis.report import ReportError
 from batch.config import ConfigError, parse_assignments, read_parameter_file
 from model.parameters import ParameterError, Parameters
 
@@ -199,7 +198,14 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def _files_only() -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")  # the CLI writes figures to files, never to a window
+
+
 def cmd_report(args) -> int:
+    _files_only()
     from analysis.report import write_report
 
     result = write_report(args.folder, fig4c=not args.no_fig4c)
@@ -210,6 +216,7 @@ def cmd_report(args) -> int:
 def cmd_reproduce(args) -> int:
     from importlib.resources import files
 
+    _files_only()
     from analysis.report import write_report
     from batch.experiment import Experiment
 
@@ -314,7 +321,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = parser.parse_args(argv)
         return args.func(args)
-    except (UsageError, ParameterError, ConfigError, ReportError) as err:
+    except (UsageError, ParameterError, ConfigError) as err:
         print(f"fleet: error: {err}" if not str(err).startswith("fleet") else f"{err}",
               file=sys.stderr)
         return EXIT_USAGE

@@ -1,0 +1,73 @@
+"""fleet reproduce --quick end to end: results, Fig. 4a/4b/4c, tables, summary, the notebook."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import nbformat
+import pandas as pd
+import pytest
+from nbclient import NotebookClient
+
+FLEET = str(Path(sys.executable).parent / "fleet")
+ROOT = Path(__file__).parents[1]
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    out = tmp_path_factory.mktemp("repro") / "quick"
+    res = subprocess.run([FLEET, "reproduce", "--quick", "--out", str(out), "--no-progress"],
+                         capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
+    return out, res.stdout
+
+
+def test_reproduce_writes_results_figures_and_tables(quick):
+    out, stdout = quick
+    for name in ["runs.parquet", "runs.csv", "summary.csv", "summary_table.md", "summary.md",
+                 "fig4c.png", *(f"fig4{x}.{ext}" for x in ("a", "b", "ab")
+                                for ext in ("png", "svg", "pdf"))]:
+        path = out / name
+        assert path.exists() and path.stat().st_size > 1000 or name.endswith((".csv", ".md")), name
+        assert str(out / "summary.md") in stdout or name != "summary.md"
+    runs = pd.read_parquet(out / "runs.parquet")
+    assert len(runs) == 4 * 2 * 2
+    summary = pd.read_csv(out / "summary.csv")
+    assert len(summary) == 8 and {"g_e", "median", "q1", "q3", "min", "max"} <= set(summary)
+    text = (out / "summary.md").read_text()
+    assert "Findings of the paper" in text and "| 16 | on |" in text
+    assert "finding 1:" in stdout and "figures:" in stdout
+
+
+def test_figures_are_real_images(quick):
+    out, _ = quick
+    assert (out / "fig4a.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (out / "fig4c.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (out / "fig4ab.pdf").read_bytes()[:4] == b"%PDF"
+    assert b"<svg" in (out / "fig4b.svg").read_bytes()[:2000]
+
+
+def test_report_command_rewrites_from_the_folder(quick, tmp_path):
+    out, _ = quick
+    (out / "fig4a.png").unlink()
+    res = subprocess.run([FLEET, "report", str(out), "--no-fig4c"], capture_output=True,
+                         text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert (out / "fig4a.png").exists()
+    res = subprocess.run([FLEET, "report", str(tmp_path)], capture_output=True, text=True)
+    assert res.returncode == 2 and "no runs.parquet" in res.stderr
+    assert "Traceback" not in res.stderr
+
+
+def test_the_notebook_runs_top_to_bottom(quick, monkeypatch):
+    out, _ = quick
+    monkeypatch.setenv("FLEET_RESULTS", str(out))
+    path = ROOT / "analysis" / "paper_figures.ipynb"
+    nb = nbformat.read(path, as_version=4)
+    NotebookClient(nb, timeout=300, kernel_name="python3",
+                   resources={"metadata": {"path": str(path.parent)}}).execute()
+    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
+    assert not [o for o in outputs if o.output_type == "error"]
+    assert any("image/png" in o.get("data", {}) for o in outputs)  # the figure was drawn
+    text = "".join(o.get("text", "") for o in outputs)
+    assert "16 runs from" in text and "reproduced" in text

@@ -1,0 +1,190 @@
+"""Sweeps end to end through the CLI: tidy rows, determinism, processes, resume after a real kill."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from analysis.metrics import global_evaluation
+from batch.config import ConfigError
+from batch.experiment import Experiment, parse_range, parse_robots
+
+FLEET = str(Path(sys.executable).parent / "fleet")
+REQUIRED = ["n_robots", "replicate", "seed", "corridor_rule", "items_total", "items_collected",
+            "items_lost", "lost_ratio"]
+
+
+def fleet(*args, **kw):
+    return subprocess.run([FLEET, *args], capture_output=True, text=True, timeout=600, **kw)
+
+
+def sweep(out, *extra, processes=2):
+    res = fleet("sweep", "--robots", "4,8", "--replicates", "2", "--rule", "both",
+                "--duration", "40", "--out", str(out), "--processes", str(processes),
+                "--no-progress", *extra)
+    assert res.returncode == 0, res.stderr
+    return pd.read_parquet(out / "runs.parquet")
+
+
+def test_small_sweep_rows_columns_seeds(tmp_path):
+    runs = sweep(tmp_path / "a")
+    assert len(runs) == 2 * 2 * 2
+    assert set(REQUIRED) <= set(runs.columns)
+    assert not runs.duplicated(["n_robots", "corridor_rule", "replicate"]).any()
+    assert sorted(runs["seed"].unique()) == [1, 2]
+    assert (runs["seed"] == runs["replicate"] + 1).all()
+    assert list(runs["run_id"]) == list(range(8))
+    assert (runs["items_total"] == runs["items_collected"] + runs["items_lost"]
+            + runs["items_in_flight"]).all()
+    assert (runs["duration_s"] == 40.0).all() and (runs["steps"] == 800).all()
+    csv = pd.read_csv(tmp_path / "a" / "runs.csv")
+    pd.testing.assert_frame_equal(csv, runs, check_dtype=False)
+
+
+def test_same_sweep_twice_and_one_or_two_processes_give_identical_rows(tmp_path):
+    a = sweep(tmp_path / "a", processes=2)
+    b = sweep(tmp_path / "b", processes=2)
+    c = sweep(tmp_path / "c", processes=1)
+    pd.testing.assert_frame_equal(a, b)
+    pd.testing.assert_frame_equal(a, c)
+
+
+def test_a_run_of_the_sweep_equals_fleet_run_with_its_seed(tmp_path):
+    runs = sweep(tmp_path / "a", processes=1)
+    row = runs[(runs["n_robots"] == 8) & (~runs["corridor_rule"]) & (runs["replicate"] == 1)].iloc[0]
+    one = json.loads(fleet("run", "--robots", "8", "--no-corridor-rule", "--duration", "40",
+                           "--seed", str(row["seed"]), "--json").stdout)
+    for key in ("items_total", "items_collected", "items_lost", "lost_ratio"):
+        assert one[key] == row[key]
+
+
+def test_rerunning_a_complete_sweep_runs_nothing(tmp_path):
+    sweep(tmp_path / "a")
+    parts = sorted((tmp_path / "a" / "parts").iterdir())
+    mtimes = [p.stat().st_mtime_ns for p in parts]
+    sweep(tmp_path / "a")
+    assert [p.stat().st_mtime_ns for p in parts] == mtimes
+
+
+def test_resume_after_a_real_kill_gives_the_rows_of_an_uninterrupted_sweep(tmp_path):
+    args = ["sweep", "--robots", "6,10,14", "--replicates", "3", "--rule", "both",
+            "--duration", "90", "--processes", "2", "--no-progress"]
+    out = tmp_path / "killed"
+    proc = subprocess.Popen([FLEET, *args, "--out", str(out)], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+    parts = out / "parts"
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list(parts.glob("run-*.json"))) < 4:
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)  # the sweep and its worker processes, no clean-up
+    proc.wait()
+    kept = sorted(parts.glob("run-*.json"))
+    assert 4 <= len(kept) < 18, "the kill must land mid-sweep"
+    assert not (out / "runs.parquet").exists()
+    before = {p.name: p.stat().st_mtime_ns for p in kept}
+    res = fleet(*args, "--out", str(out))
+    assert res.returncode == 0, res.stderr
+    for p in kept:  # finished runs were not run again
+        assert p.stat().st_mtime_ns == before[p.name]
+    resumed = pd.read_parquet(out / "runs.parquet")
+    res = fleet(*args, "--out", str(tmp_path / "whole"))
+    assert res.returncode == 0, res.stderr
+    whole = pd.read_parquet(tmp_path / "whole" / "runs.parquet")
+    pd.testing.assert_frame_equal(resumed, whole)
+    assert not list(out.rglob("*.tmp"))
+
+
+def test_series_table(tmp_path):
+    res = fleet("sweep", "--robots", "4", "--replicates", "2", "--duration", "10",
+                "--series", "lost_ratio,robots_s1", "--out", str(tmp_path / "s"), "--no-progress")
+    assert res.returncode == 0, res.stderr
+    series = pd.read_parquet(tmp_path / "s" / "series.parquet")
+    assert list(series.columns) == ["run_id", "step", "time_s", "lost_ratio", "robots_s1"]
+    assert sorted(series["run_id"].unique()) == [0, 1]
+    assert series.groupby("run_id").size().eq(11).all()  # t = 0, 1, ..., 10 s
+
+
+def test_config_file_sweeps_any_parameter(tmp_path):
+    cfg = tmp_path / "exp.toml"
+    cfg.write_text('name = "belt"\nreplicates = 1\nseed = 5\nduration = 20\n'
+                   '[fixed]\nn_robots = 6\n[sweep]\nbelt_speed = "0.04:0.08:0.02"\n')
+    res = fleet("sweep", "--config", str(cfg), "--out", str(tmp_path / "o"), "--no-progress")
+    assert res.returncode == 0, res.stderr
+    runs = pd.read_parquet(tmp_path / "o" / "runs.parquet")
+    assert list(runs["belt_speed"]) == [0.04, 0.06, 0.08]
+    assert (runs["n_robots"] == 6).all() and (runs["seed"] == 5).all()
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--robots", "4:2"], "stop must not be below start"),
+    (["--robots", "4,x"], "expected whole numbers"),
+    (["--robots", "4:10:0"], "step must be a finite number > 0"),
+    (["--robots", "0,4"], "n_robots = 0: must be >= 1"),
+    (["--replicates", "0"], "replicates = 0: must be a whole number >= 1"),
+    (["--rule", "maybe"], "invalid choice: 'maybe'"),
+    (["--set", "n_robot=3"], "did you mean 'n_robots'"),
+    (["--processes", "0"], "--processes 0: must be at least 1"),
+    (["--series", "speed"], "series variable 'speed' is not a model variable"),
+])
+def test_bad_sweep_input(tmp_path, args, message):
+    res = fleet("sweep", "--out", str(tmp_path / "o"), "--duration", "5", *args)
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert message in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()  # nothing was started
+
+
+def test_resuming_into_a_folder_of_another_experiment_is_refused(tmp_path):
+    sweep(tmp_path / "a")
+    res = fleet("sweep", "--robots", "4", "--replicates", "1", "--duration", "40",
+                "--out", str(tmp_path / "a"))
+    assert res.returncode == 2 and "holds results of a different experiment" in res.stderr
+    assert len(list((tmp_path / "a" / "parts").iterdir())) == 8  # untouched
+    (tmp_path / "f").write_text("x")
+    res = fleet("sweep", "--robots", "4", "--duration", "5", "--out", str(tmp_path / "f"))
+    assert res.returncode == 2 and "is a file" in res.stderr
+
+
+def test_experiment_files_are_checked_before_running(tmp_path):
+    cases = [
+        ('colour = "red"\n', "unknown key 'colour'"),
+        ('[sweep]\nn_robot = [1, 2]\n', "did you mean 'n_robots'"),
+        ('[sweep]\nn_robots = []\n', "sweep of 'n_robots' is empty"),
+        ('[sweep]\nbelt_speed = "a:b"\n', "must be numbers"),
+        ('[fixed]\nn_robots = 4\n[sweep]\nn_robots = [4]\n', "both fixed and swept"),
+        ('[fixed]\nr_ea = -1\n', "r_ea = -1: must be > 0"),
+        ('replicates = 2.5\n', "replicates = 2.5"),
+        ('[sweep\n', "not valid TOML"),
+    ]
+    for text, message in cases:
+        path = tmp_path / "e.toml"
+        path.write_text(text)
+        with pytest.raises(ConfigError, match=message.replace("[", r"\[")):
+            Experiment.from_toml(path)
+
+
+def test_ranges():
+    assert parse_robots("4:34:2") == list(range(4, 35, 2))
+    assert parse_robots("4,8,16") == [4, 8, 16]
+    assert parse_range("x", "0.1:0.3:0.1") == [0.1, 0.2, 0.3]
+
+
+def test_global_evaluation_on_a_hand_made_table():
+    runs = pd.DataFrame({
+        "n_robots": [4, 4, 4, 16, 16, 16],
+        "corridor_rule": [True] * 6,
+        "lost_ratio": [0.3, 0.1, 0.2, 0.0, 0.03, 0.0],
+        "items_total": [100] * 6,
+    })
+    t = global_evaluation(runs).set_index("n_robots")
+    assert t.loc[4, "g_e"] == pytest.approx(0.2)  # Eq. 9: (0.3 + 0.1 + 0.2) / 3
+    assert t.loc[16, "g_e"] == pytest.approx(0.01)
+    assert t.loc[4, "median"] == pytest.approx(0.2)
+    assert (t.loc[4, "min"], t.loc[4, "max"]) == (0.1, 0.3)
+    assert t.loc[4, "q1"] == pytest.approx(0.15) and t.loc[4, "q3"] == pytest.approx(0.25)
+    assert t.loc[16, "replicates"] == 3
