@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from enum import Enum
 
-from mesa.experimental.continuous_space import ContinuousSpaceAgent
+from agents.base import PlacedAgent
 
 
 class ItemStatus(Enum):
@@ -14,7 +14,7 @@ class ItemStatus(Enum):
     LOST = "lost"  #: passed the top of the working area unpicked
 
 
-class Item(ContinuousSpaceAgent):
+class Item(PlacedAgent):
     """An item on the belt. The belt (the model) moves all items at once; a robot picks it.
 
     ``n_engaged`` counts the robots engaging it (condition 2 of §2.2); ``carrier`` is the robot
@@ -38,11 +38,3 @@ class Item(ContinuousSpaceAgent):
     @property
     def state_name(self) -> str:
         return self.status.value
-
-    @property
-    def x(self) -> float:
-        return float(self.position[0])
-
-    @property
-    def y(self) -> float:
-        return float(self.position[1])

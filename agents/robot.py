@@ -8,14 +8,13 @@ state (Eq. 3 in s1, Eq. 6 in s2, Eq. 7 in s3, Eq. 8 in s4, all through Eq. 4).
 
 from __future__ import annotations
 
-from mesa.experimental.continuous_space import ContinuousSpaceAgent
-
+from agents.base import PlacedAgent
 from agents.item import Item, ItemStatus
 from agents.state import TRANSITIONS, State
 from model.world import Area
 
 
-class Robot(ContinuousSpaceAgent):
+class Robot(PlacedAgent):
     """A robot of the fleet: footprint diameter 0.1 L, constant speed v_c (Eq. 4)."""
 
     kind = "robot"
@@ -105,11 +104,3 @@ class Robot(ContinuousSpaceAgent):
     @property
     def state_name(self) -> str:
         return self.state.label
-
-    @property
-    def x(self) -> float:
-        return float(self.position[0])
-
-    @property
-    def y(self) -> float:
-        return float(self.position[1])
