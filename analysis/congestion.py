@@ -26,10 +26,12 @@ def congestion_score(model: FleetModel) -> int:
 
 
 def pick_run(runs: pd.DataFrame) -> pd.Series:
-    """The run to replay: without the rule if there are such runs, the most items lost, then the
+    """The run to replay: without the rule if there are such runs; the most s3 robots entering
+    the corridor against the flow (the congestion of §4), then the most items lost, then the
     largest fleet, then the lowest run_id."""
     pool = runs[~runs["corridor_rule"]] if (~runs["corridor_rule"]).any() else runs
-    order = pool.sort_values(["lost_ratio", "n_robots", "run_id"], ascending=[False, False, True])
+    keys = [k for k in ("corridor_incursions", "lost_ratio", "n_robots") if k in pool.columns]
+    order = pool.sort_values([*keys, "run_id"], ascending=[False] * len(keys) + [True])
     return order.iloc[0]
 
 

@@ -173,6 +173,10 @@ def _fig4c(folder: Path, runs: pd.DataFrame) -> dict | None:
     experiment = Experiment.from_dict(json.loads(meta.read_text(encoding="utf-8")))
     chosen = pick_run(runs)
     spec = experiment.runs()[int(chosen["run_id"])]
+    if spec.seed != chosen["seed"] or spec.params.get("n_robots", chosen["n_robots"]) != \
+            chosen["n_robots"]:
+        raise ReportError(f"{meta}: does not match runs.parquet (run {spec.run_id}); the folder "
+                          "was changed by hand")
     info = render_congestion(spec.params, spec.seed, folder / "fig4c.png")
     info["run_id"] = spec.run_id
     return info

@@ -163,7 +163,8 @@ class ResultsFolder:
 
 
 def _canonical(experiment: Experiment) -> dict:
-    return json.loads(json.dumps(experiment.to_json(), sort_keys=True))
+    """The experiment as stored: plain JSON values, the sweep in its order (it fixes run_ids)."""
+    return json.loads(json.dumps(experiment.to_json()))
 
 
 def atomic_write(path: Path, write: Callable[[str], None]) -> None:
