@@ -8,6 +8,8 @@ import matplotlib.pyplot as plt
 import pandas as pd
 import seaborn as sns
 
+from batch.files import atomic_write
+
 FORMATS = ("png", "svg", "pdf")
 COLOURS = {False: "#f4a582", True: "#92c5de"}
 TITLES = {False: "without the corridor rule", True: "with the corridor rule (§4)"}
@@ -61,7 +63,7 @@ def _save(fig, base: Path) -> list[Path]:
     paths = []
     for fmt in FORMATS:
         path = base.with_suffix(f".{fmt}")
-        fig.savefig(path, bbox_inches="tight")
+        atomic_write(path, lambda tmp, fmt=fmt: fig.savefig(tmp, format=fmt, bbox_inches="tight"))
         paths.append(path)
     plt.close(fig)
     return paths

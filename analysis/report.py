@@ -12,6 +12,7 @@ from analysis.congestion import pick_run, render_congestion
 from analysis.figures import boxplot_figures
 from analysis.metrics import global_evaluation, summary_markdown
 from batch.config import ConfigError
+from batch.files import atomic_write, atomic_write_text
 
 
 class ReportError(ConfigError):
@@ -130,9 +131,9 @@ def write_report(folder: str | Path, command: str | None = None, fig4c: bool = T
     folder = Path(folder)
     runs = load_runs(folder)
     table = global_evaluation(runs)
-    table.to_csv(folder / "summary.csv", index=False)
+    atomic_write(folder / "summary.csv", lambda tmp: table.to_csv(tmp, index=False))
     md_table = summary_markdown(table)
-    (folder / "summary_table.md").write_text(md_table, encoding="utf-8")
+    atomic_write_text(folder / "summary_table.md", md_table)
     figures = boxplot_figures(runs, folder)
     snapshot = None
     if fig4c:
@@ -159,7 +160,7 @@ def write_report(folder: str | Path, command: str | None = None, fig4c: bool = T
                      f"rule {'on' if snapshot['corridor_rule'] else 'off'}, seed "
                      f"{snapshot['seed']}) at t = {snapshot['time_s']:.1f} s, its most congested "
                      "instant.")
-    (folder / "summary.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    atomic_write_text(folder / "summary.md", "\n".join(lines) + "\n")
     return {"table": table, "findings": findings, "figures": figures, "fig4c": snapshot,
             "summary": folder / "summary.md"}
 

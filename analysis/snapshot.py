@@ -8,6 +8,7 @@ from matplotlib.collections import LineCollection
 from matplotlib.patches import Circle, Rectangle
 
 from agents.state import State
+from batch.files import atomic_write
 from model.world import Area
 
 STATE_COLOURS = {State.COVER: "#d62728", State.ENGAGE: "#ff7f0e", State.UNLOAD: "#2ca02c",
@@ -71,5 +72,6 @@ def draw_world(model, ax=None, perception: bool = False, legend: bool = True, ti
 def save_snapshot(model, path, **kwargs) -> None:
     ax = draw_world(model, **kwargs)
     fig = ax.figure
-    fig.savefig(path, bbox_inches="tight")
+    fmt = str(path).rsplit(".", 1)[-1]
+    atomic_write(path, lambda tmp: fig.savefig(tmp, format=fmt, bbox_inches="tight"))
     plt.close(fig)

@@ -22,8 +22,6 @@ import json
 import multiprocessing
 import os
 import sys
-import tempfile
-from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 from typing import Any
@@ -34,6 +32,7 @@ from tqdm.auto import tqdm
 
 from batch.config import ConfigError
 from batch.experiment import Experiment, RunSpec
+from batch.files import atomic_write, atomic_write_text
 from model.fleet import FleetModel
 from model.parameters import Parameters
 
@@ -165,24 +164,6 @@ class ResultsFolder:
 def _canonical(experiment: Experiment) -> dict:
     """The experiment as stored: plain JSON values, the sweep in its order (it fixes run_ids)."""
     return json.loads(json.dumps(experiment.to_json()))
-
-
-def atomic_write(path: Path, write: Callable[[str], None]) -> None:
-    """Write through ``write(tmp_name)`` to a temporary file beside ``path``, then rename."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        write(tmp)
-        with open(tmp, "rb") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    atomic_write(path, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
 
 
 # -- running ----------------------------------------------------------------------------------------

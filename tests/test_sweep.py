@@ -188,3 +188,24 @@ def test_global_evaluation_on_a_hand_made_table():
     assert (t.loc[4, "min"], t.loc[4, "max"]) == (0.1, 0.3)
     assert t.loc[4, "q1"] == pytest.approx(0.15) and t.loc[4, "q3"] == pytest.approx(0.25)
     assert t.loc[16, "replicates"] == 3
+
+
+def test_ctrl_c_stops_cleanly_says_how_far_and_the_sweep_resumes(tmp_path):
+    args = ["sweep", "--robots", "6,10", "--replicates", "4", "--rule", "both", "--duration",
+            "300", "--processes", "2", "--no-progress", "--out", str(tmp_path / "o")]
+    proc = subprocess.Popen([FLEET, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+    parts = tmp_path / "o" / "parts"
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list(parts.glob("run-*.json"))) < 2:
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in a terminal sends to the whole group
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    assert "Traceback" not in err
+    assert "interrupted after" in err and "run the same command again to resume" in err
+    done = len(list(parts.glob("run-*.json")))
+    assert 2 <= done < 16 and f"after {done} of 16 runs" in err
+    res = fleet(*args)
+    assert res.returncode == 0, res.stderr
+    assert len(pd.read_parquet(tmp_path / "o" / "runs.parquet")) == 16
