@@ -93,6 +93,13 @@ def build_parser() -> argparse.ArgumentParser:
     reproduce.add_argument("--no-progress", action="store_true", help="no progress bar")
     reproduce.set_defaults(func=cmd_reproduce)
 
+    app = sub.add_parser("app", help="the live browser app (Solara)",
+                         description="Serve the live browser app: watch, step and tune a fleet.")
+    app.add_argument("--host", default="127.0.0.1", help="interface to listen on (default "
+                     "127.0.0.1: this machine only)")
+    app.add_argument("--port", type=int, default=8765, help="port (default 8765)")
+    app.set_defaults(func=cmd_app)
+
     params = sub.add_parser("params", help="list every parameter with its default and unit",
                             description="List every parameter with its default, unit and meaning.")
     params.set_defaults(func=cmd_params)
@@ -241,6 +248,33 @@ def _print_report(result: dict, folder: Path) -> None:
     print(f"figures: {', '.join(str(p) for p in result['figures'] if p.suffix == '.png')}"
           + (f", {folder / 'fig4c.png'}" if result["fig4c"] else ""))
     print(f"runs:    {folder / 'runs.parquet'}, {folder / 'runs.csv'}")
+
+
+def app_command(host: str, port: int) -> tuple[list[str], dict[str, str]]:
+    """The ``solara run`` command line and environment of ``fleet app`` (offline, no telemetry)."""
+    import importlib.util
+
+    spec = importlib.util.find_spec("app")
+    if spec is None or spec.origin is None:
+        raise UsageError("fleet app: app.py is not installed (pip install -e . in the checkout)")
+    solara = Path(sys.executable).parent / "solara"
+    cmd = [str(solara), "run", spec.origin, "--host", host, "--port", str(port), "--no-open",
+           "--production", "--no-check-version"]
+    env = {**os.environ, "SOLARA_TELEMETRY_MIXPANEL_ENABLE": "False", "MPLBACKEND": "Agg"}
+    return cmd, env
+
+
+def cmd_app(args) -> int:
+    import subprocess
+
+    if not 0 < args.port < 65536:
+        raise UsageError(f"--port {args.port}: must be between 1 and 65535")
+    cmd, env = app_command(args.host, args.port)
+    print(f"fleet app: serving on http://{args.host}:{args.port}/ (Ctrl-C to stop)", flush=True)
+    try:
+        return subprocess.call(cmd, env=env)
+    except KeyboardInterrupt:
+        return 0
 
 
 def cmd_params(args) -> int:

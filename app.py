@@ -1,0 +1,108 @@
+"""The fleet in the browser (Fig. 2b, live): ``fleet app`` or ``solara run app.py``.
+
+Mesa's SolaraViz with our own components: the world drawn each render by ``analysis.snapshot``
+(areas, robots at their footprint coloured by state, items, engagement lines, optional perception
+circles), text read-outs, and plots of the lost ratio and of the robots per state over time.
+"""
+
+from __future__ import annotations
+
+import solara
+from matplotlib.figure import Figure
+from mesa.visualization import Slider, SolaraViz, make_plot_component, solara_viz
+from mesa.visualization.utils import update_counter
+
+from agents.state import State
+from analysis.snapshot import STATE_COLOURS, draw_world
+from model.fleet import FleetModel
+from model.parameters import ParameterError
+
+#: steps per render (and per Step click): 20 steps = 1 simulated s per frame, so that Play runs
+#: faster than real time although each frame (matplotlib) takes a few hundred ms
+RENDER_INTERVAL = 20
+PLAY_INTERVAL_MS = 20
+
+show_perception = solara.reactive(False)
+
+
+class AppModel(FleetModel):
+    """FleetModel with the app's controls: a text seed (SolaraViz passes it as typed) and the
+    ``scenario`` that SolaraViz's Reset adds, which this model does not use."""
+
+    def __init__(self, seed="1", scenario=None, **params):
+        text = str(seed).strip()
+        if not text.isdigit():
+            raise ParameterError(f"seed = {seed!r}: must be a whole number >= 0")
+        super().__init__(rng=int(text), **params)
+
+
+@solara.component
+def WorldView(model):
+    update_counter.get()
+    solara.Checkbox(label="Show perception circles (r_perc in s1, r_perc_ea otherwise)",
+                    value=show_perception)
+    fig = Figure(figsize=(5.4, 7.0), dpi=90)
+    ax = fig.subplots()
+    draw_world(model, ax, perception=show_perception.value)
+    fig.tight_layout()
+    solara.FigureMatplotlib(fig, format="png")
+
+
+@solara.component
+def Readout(model):
+    update_counter.get()
+    counts = ", ".join(f"{s.label} {model.state_counts[s]}" for s in State)
+    lines = [
+        f"Simulated time: {model.sim_time:.2f} s (step {model.steps})",
+        f"Robots: {model.p.n_robots} ({counts})",
+        f"Corridor rule: {'on' if model.p.corridor_rule else 'off'}",
+        f"Items: total {model.items_total}, collected {model.items_collected}, "
+        f"lost {model.items_lost}, in flight {model.items_in_flight}",
+        f"Lost ratio: {model.lost_ratio:.3f}",
+        f"Overlapping robot pairs: {model.overlap_pairs}",
+    ]
+    with solara.Column(gap="2px", classes=["fleet-readout"]):
+        for line in lines:
+            solara.Text(line)
+
+
+def _label(ax):
+    ax.set_xlabel("step")
+
+
+LostPlot = make_plot_component({"lost_ratio": "tab:red"}, post_process=_label)
+StatePlot = make_plot_component({f"robots_{s.label}": STATE_COLOURS[s] for s in State},
+                                post_process=_label)
+
+model_params = {
+    "n_robots": Slider("Number of robots", 16, 1, 60, 1),
+    "corridor_rule": {"type": "Checkbox", "value": True,
+                      "label": "Keep s3 robots out of the inlet corridor (corridor rule, §4)"},
+    "arrival_mean": Slider("Mean time between items μ (s)", 4.0, 0.5, 10.0, 0.5),
+    "arrival_sd": Slider("Spread of the time between items σ (s)", 2.0, 0.0, 5.0, 0.5),
+    "belt_speed": Slider("Belt speed (L/s)", 0.05, 0.01, 0.2, 0.01),
+    "v_max": Slider("Robot speed v_c (L/s)", 0.1, 0.02, 0.3, 0.01),
+    "r_ea": Slider("Engaging radius r_ea (L)", 0.3, 0.1, 0.6, 0.05),
+    "seed": {"type": "InputText", "value": "1", "label": "Seed"},
+    "duration": 3600.0,
+    "record_every": RENDER_INTERVAL,
+}
+
+def _layout(num_components):
+    """A tall card for the world view, the read-outs and the two plots in a column beside it
+    (Mesa 3.5.1's SolaraViz takes no layout argument; this replaces its default grid)."""
+    cards = [dict(x=0, y=0, w=6, h=22), dict(x=6, y=0, w=6, h=6), dict(x=6, y=6, w=6, h=8),
+             dict(x=6, y=14, w=6, h=8)]
+    return [{"i": i, "moved": False, **cards[i % len(cards)]} for i in range(num_components)]
+
+
+solara_viz.make_initial_grid_layout = _layout
+
+@solara.component
+def Page():
+    """One model per browser session (a model made at import would be shared by every visitor)."""
+    model = solara.use_memo(lambda: AppModel(seed="1", duration=3600.0,
+                                             record_every=RENDER_INTERVAL), [])
+    return SolaraViz(model, components=[WorldView, Readout, LostPlot, StatePlot],
+                     model_params=model_params, name="Upside-down robot fleet",
+                     play_interval=PLAY_INTERVAL_MS, render_interval=RENDER_INTERVAL)

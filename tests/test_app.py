@@ -1,0 +1,163 @@
+"""The browser app end to end: `fleet app` on 127.0.0.1, driven by a real headless Chromium."""
+
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+FLEET = str(Path(sys.executable).parent / "fleet")
+CHROMIUM = os.environ.get("FLEET_CHROMIUM", "/usr/bin/chromium")
+LOCAL = ("http://127.0.0.1", "ws://127.0.0.1", "data:", "blob:", "about:")
+
+
+@pytest.fixture(scope="session")
+def browser_type_launch_args(browser_type_launch_args):
+    if not Path(CHROMIUM).exists():
+        pytest.fail(f"no Chromium at {CHROMIUM}: apt-get install chromium (CI does), or set "
+                    "FLEET_CHROMIUM")
+    return {**browser_type_launch_args, "executable_path": CHROMIUM, "headless": True,
+            "args": ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                     "--disable-component-update", "--disable-sync", "--no-first-run"]}
+
+
+@pytest.fixture(scope="module")
+def app_url():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    proc = subprocess.Popen([FLEET, "app", "--port", str(port)], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+    url = f"http://127.0.0.1:{port}/"
+    deadline = time.time() + 90
+    while True:
+        try:
+            with urllib.request.urlopen(url, timeout=2) as r:
+                if r.status == 200:
+                    break
+        except OSError:
+            pass
+        if time.time() > deadline or proc.poll() is not None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            pytest.fail("fleet app did not start serving")
+        time.sleep(0.3)
+    yield url
+    os.killpg(proc.pid, signal.SIGTERM)
+    try:
+        proc.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+
+
+@pytest.fixture
+def app(page, app_url):
+    """The app's page, with every request beyond 127.0.0.1 refused and recorded."""
+    page.external, page.errors = [], []
+
+    def route(r):
+        if r.request.url.startswith(LOCAL):
+            r.continue_()
+        else:
+            page.external.append(r.request.url)
+            r.abort()
+
+    page.route("**/*", route)
+    page.on("console", lambda m: page.errors.append(m.text) if m.type == "error" else None)
+    page.on("pageerror", lambda e: page.errors.append(str(e)))
+    page.set_viewport_size({"width": 1400, "height": 1000})
+    page.goto(app_url)
+    page.get_by_role("button", name="Step").wait_for(timeout=60_000)
+    page.get_by_text("Robots:").first.wait_for(timeout=60_000)
+    return page
+
+
+def readout(page, label):
+    text = page.get_by_text(re.compile(f"^{label}:")).first.inner_text()
+    return text.split(":", 1)[1].strip()
+
+
+def sim_time(page):
+    return float(readout(page, "Simulated time").split()[0])
+
+
+def wait_for(fn, timeout=30):
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        if fn():
+            return True
+        time.sleep(0.2)
+    return False
+
+
+def test_loads_offline_without_errors_and_shows_the_fleet(app, output_path):
+    assert readout(app, "Robots").startswith("16 (s1 16")
+    assert readout(app, "Corridor rule") == "on"
+    # the world view and the two plots, rendered images of real size
+    widths = "() => [...document.images].map(i => i.naturalWidth).filter(w => w > 300).length"
+    assert wait_for(lambda: app.evaluate(widths) >= 3)
+    app.wait_for_timeout(1000)
+    os.makedirs(output_path, exist_ok=True)
+    app.screenshot(path=os.path.join(output_path, "app.png"), full_page=True)
+    assert app.external == [], app.external
+    assert app.errors == [], app.errors
+
+
+def test_step_advances_time(app):
+    assert sim_time(app) == 0.0
+    step = app.get_by_role("button", name="Step")
+    step.click()
+    assert wait_for(lambda: sim_time(app) > 0)
+    app.wait_for_timeout(500)
+    first = sim_time(app)
+    step.click()
+    assert wait_for(lambda: sim_time(app) > first)
+    app.wait_for_timeout(500)
+    assert sim_time(app) == pytest.approx(2 * first)  # each Step advances the same amount
+
+
+def test_play_advances_and_pause_stops(app):
+    app.get_by_role("button", name="▶").click()
+    assert wait_for(lambda: sim_time(app) >= 2.0, timeout=30)
+    app.get_by_role("button", name="❚❚").click()
+    app.wait_for_timeout(1500)
+    stopped = sim_time(app)
+    app.wait_for_timeout(2000)
+    assert sim_time(app) == stopped > 2.0
+    assert app.errors == [], app.errors
+
+
+def test_robot_slider_and_reset_change_the_fleet(app):
+    slider = app.get_by_role("slider").nth(2)  # after the play and render interval sliders
+    slider.focus()
+    for _ in range(4):
+        app.keyboard.press("ArrowRight")
+    app.wait_for_timeout(800)
+    app.get_by_role("button", name="Reset").click()
+    assert wait_for(lambda: readout(app, "Robots").startswith("20 (s1 20"))
+    assert sim_time(app) == 0.0
+
+
+def test_corridor_rule_checkbox_changes_the_model(app):
+    box = app.get_by_role("checkbox", name=re.compile("corridor rule", re.I))
+    assert box.get_attribute("aria-checked") == "true"
+    app.get_by_text("Keep s3 robots out of the inlet corridor").click()  # the label, as a user
+    assert wait_for(lambda: box.get_attribute("aria-checked") == "false")
+    app.wait_for_timeout(800)
+    app.get_by_role("button", name="Reset").click()
+    assert wait_for(lambda: readout(app, "Corridor rule") == "off")
+    assert app.errors == [], app.errors
+
+
+def test_each_browser_session_has_its_own_model(app, context, app_url):
+    app.get_by_role("button", name="Step").click()
+    assert wait_for(lambda: sim_time(app) > 0)
+    other = context.new_page()
+    other.goto(app_url)
+    other.get_by_text("Simulated time:").first.wait_for(timeout=60_000)
+    assert sim_time(other) == 0.0 and sim_time(app) > 0
