@@ -148,9 +148,6 @@ class World:
             return frozenset({Area.WA, Area.UA} | (set() if self.corridor_rule else {Area.IC}))
         return frozenset({Area.UA, Area.IC, Area.WA})  # s4: WA only on the way out (then s1)
 
-    def is_allowed(self, state: State, x: float, y: float) -> bool:
-        return any(self.rects[a].contains(x, y) for a in self.allowed_areas(state))
-
     def walls_for(self, state: State, area: Area) -> np.ndarray:
         """Wall segments (k, 6: x_min, x_max, y_min, y_max, n_x, n_y) bounding ``area`` in ``state``."""
         return self.wall_table[self.wall_member[_combo(state, area)]]
