@@ -183,7 +183,9 @@ class FleetModel(Model):
             pos[self._rows(self.belt), 1] += self.belt_speed * self.dt
         while self._next_arrival <= now + 1e-12:
             x = self.rng.uniform(0.0, self.p.L)
-            y = self.world.belt.y0 + self.belt_speed * (now - self._next_arrival)
+            # where it has got to since it arrived (never below the belt's start: the arrival
+            # time may exceed `now` by a rounding error)
+            y = self.world.belt.y0 + self.belt_speed * max(0.0, now - self._next_arrival)
             self.belt.append(Item(self.space, self, x, y, self._next_arrival))
             self.items_total += 1
             self._next_arrival += self._gap()

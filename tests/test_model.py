@@ -159,3 +159,12 @@ def test_capped_mode_keeps_r_perc_ea_below_r_perc():
     capped = FleetModel(rng=0, n_robots=34, duration=1, r_perc_ea_mode="capped")
     assert fixed.r_perc_ea == 0.18 > fixed.r_perc
     assert capped.r_perc_ea == pytest.approx(0.8 * capped.r_perc)
+
+
+def test_arrivals_on_the_step_boundaries_stay_on_the_belt():
+    """Gaps of exactly one step (0.05 s) add up with rounding errors; no item may start below the
+    belt (regression: it raised 'outside the bounds of the space')."""
+    m = FleetModel(rng=3, n_robots=4, arrival_mean=0.05, arrival_sd=0.0, duration=60)
+    m.checker = InvariantChecker()
+    s = m.run()
+    assert s["items_total"] == 60 * 20
