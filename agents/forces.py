@@ -39,14 +39,16 @@ def robot_repulsion(dx: np.ndarray, dy: np.ndarray, dist: np.ndarray, radius) ->
 
     F_il = (P_i - P_l) / ||P_i - P_l|| * f(d_il, r), for every robot l within radius r of robot i.
     ``radius`` is a scalar or one radius per robot i (r_perc in s1, r_perc_ea otherwise).
-    Returns the (n, 2) sum over l of F_il.
+    Returns the (n, 2) sum over l of F_il, added in ascending l (``np.bincount`` adds in input
+    order), so that a robot summing its neighbours one by one gets the same bits.
     """
     r = np.asarray(radius, dtype=float)
     if r.ndim == 1:
         r = r[:, None]
-    d2 = dist * dist
-    weight = np.divide(1.0, d2, out=np.zeros_like(d2), where=(dist <= r) & (dist > 0))  # f(d)/d
-    return np.stack([(weight * dx).sum(axis=1), (weight * dy).sum(axis=1)], axis=1)
+    i, j = np.nonzero((dist <= r) & (dist > 0))
+    ddx, ddy, d = dx[i, j], dy[i, j], dist[i, j]
+    weight = 1.0 / (d * d)  # f(d) / d
+    return _sum_per_robot(i, weight * ddx, weight * ddy, len(dist))
 
 
 def edge_repulsion(positions: np.ndarray, walls: np.ndarray, active: np.ndarray, radius) -> np.ndarray:
@@ -68,10 +70,21 @@ def edge_repulsion(positions: np.ndarray, walls: np.ndarray, active: np.ndarray,
         r = r[:, None]
     touching = d < WALL_CONTACT
     d = np.where(touching, WALL_CONTACT, d)
-    ux = np.where(touching, walls[:, 4], dx / d)
-    uy = np.where(touching, walls[:, 5], dy / d)
-    magnitude = np.divide(1.0, d, out=np.zeros_like(d), where=active & (d <= r))
-    return np.stack([(ux * magnitude).sum(axis=1), (uy * magnitude).sum(axis=1)], axis=1)
+    i, w = np.nonzero(active & (d <= r))  # robot-major, walls in table order
+    dd = d[i, w]
+    ux = np.where(touching[i, w], walls[w, 4], dx[i, w] / dd)
+    uy = np.where(touching[i, w], walls[w, 5], dy[i, w] / dd)
+    magnitude = 1.0 / dd
+    return _sum_per_robot(i, ux * magnitude, uy * magnitude, len(positions))
+
+
+def _sum_per_robot(i: np.ndarray, fx: np.ndarray, fy: np.ndarray, n: int) -> np.ndarray:
+    """(n, 2) sums of the contributions of rows ``i``, each robot's added in the given order."""
+    out = np.zeros((n, 2))
+    if i.size:
+        out[:, 0] = np.bincount(i, fx, n)
+        out[:, 1] = np.bincount(i, fy, n)
+    return out
 
 
 def spring_force(robot_x, item_x, k_a: float) -> np.ndarray:

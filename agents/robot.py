@@ -2,13 +2,18 @@
 
 Each step has two phases. In ``step`` every robot, in random order, looks at what the vision system
 sees this step (``model.perception``) and makes the transitions of its FSM; the order decides which
-robot wins an item. Then the model moves the whole fleet at once from the forces of each robot's
-state (Eq. 3 in s1, Eq. 6 in s2, Eq. 7 in s3, Eq. 8 in s4, all through Eq. 4).
+robot wins an item. Then the whole fleet moves at once from the forces of each robot's state (Eq. 3
+in s1, Eq. 6 in s2, Eq. 7 in s3, Eq. 8 in s4, all through Eq. 4): computed for all robots together
+by the model (``perception="vectorised"``), or by each robot in ``plan_move`` and ``advance``
+(``perception="reference"``), with the same result.
 """
 
 from __future__ import annotations
 
+import math
+
 from agents.base import PlacedAgent
+from agents.forces import WALL_CONTACT
 from agents.item import Item, ItemStatus
 from agents.state import TRANSITIONS, State
 from model.world import Area
@@ -99,6 +104,64 @@ class Robot(PlacedAgent):
                                  "is not in the paper's state machine")
         self.state = new
         self.model.on_transition(self, old, new)
+
+    # -- the reference path (perception="reference"): sense and sum the forces one robot at a time --
+    def plan_move(self) -> None:
+        """Resultant force of this robot's state (Eq. 3 / 6 / 7 / 8), velocity (Eq. 4), target point.
+
+        Every robot plans from the same positions (no robot has moved yet), adding the terms in
+        the order the vectorised path adds them, so both paths give the same bits.
+        """
+        m, world = self.model, self.model.world
+        x, y = (float(v) for v in self.position)
+        state = self.state
+        r = m.r_perc if state is State.COVER else m.r_perc_ea
+        rx = ry = 0.0
+        near, _ = self.get_neighbors_in_radius(r * (1 + 1e-9))  # a superset; exact test below
+        for other in sorted((a for a in near if isinstance(a, Robot)), key=lambda a: a.row):
+            ox, oy = (float(v) for v in other.position)
+            dx, dy = x - ox, y - oy
+            d = math.sqrt(dx * dx + dy * dy)
+            if 0 < d <= r:  # Eq. 1: (P_i - P_l) / d * (1 / d)
+                weight = 1.0 / (d * d)
+                rx += weight * dx
+                ry += weight * dy
+        ex = ey = 0.0
+        r_edge = float(m._edge_radius[int(state) - 1])
+        for x0, x1, y0, y1, nx, ny in world.walls_for(state, self.area).tolist():  # Eq. 2
+            dx = x - min(max(x, x0), x1)
+            dy = y - min(max(y, y0), y1)
+            d = math.sqrt(dx * dx + dy * dy)
+            touching = d < WALL_CONTACT
+            if touching:
+                d = WALL_CONTACT
+            if d <= r_edge:
+                ux, uy = (nx, ny) if touching else (dx / d, dy / d)
+                magnitude = 1.0 / d
+                ex += ux * magnitude
+                ey += uy * magnitude
+        rx, ry = rx + ex, ry + ey
+        if state is State.ENGAGE:  # Eq. 5
+            rx = rx + m.k_a * (m.perception.item_x(self.item) - x)
+            ry = ry + 0.0
+        elif state is not State.COVER:  # Eq. 7 towards U, Eq. 8 towards I
+            (gx, gy), c = (world.I, m.c_ic) if state is State.RETURN else (world.U, m.c_ua)
+            dx, dy = float(gx) - x, float(gy) - y
+            norm = math.sqrt(dx * dx + dy * dy)
+            if norm > 0:
+                rx, ry = rx + c * dx / norm, ry + c * dy / norm
+        norm = math.sqrt(rx * rx + ry * ry)  # Eq. 4
+        vx, vy = (rx * m.v_c / norm, ry * m.v_c / norm) if norm > 0 else (0.0, 0.0)
+        self._plan = (x, y, x + vx * m.dt, y + vy * m.dt)
+
+    def advance(self) -> None:
+        """Move to the planned point, kept in the areas this state allows (``World.confine``)."""
+        x, y, nx, ny = self._plan
+        area = self.area
+        if not self.model.world.rects[area].contains(nx, ny):
+            area, nx, ny = self.model.world.confine(area, self.state, x, y, nx, ny)
+        self.model.moved(self, area)
+        self.position = (nx, ny)
 
     # -- read-outs ------------------------------------------------------------------------------------
     @property

@@ -23,7 +23,7 @@ from agents.item import Item, ItemStatus
 from agents.robot import Robot
 from agents.state import State
 from model.parameters import Parameters
-from model.perception import Perception
+from model.perception import Perception, ReferencePerception
 from model.spawning import interarrival, place_fleet
 from model.world import Area, World
 
@@ -153,9 +153,16 @@ class FleetModel(Model):
     # -- stepping -------------------------------------------------------------------------------------
     def step(self) -> None:
         self._run_belt()
-        self.perception = self._perceive()
-        self.robots.shuffle_do("step")
-        self._move_fleet()
+        if self.p.perception == "reference":
+            self.perception = ReferencePerception(self, self.belt)
+            self.robots.shuffle_do("step")
+            self.robots.do("plan_move")  # every robot plans from the same positions ...
+            self.robots.do("advance")  # ... then all move
+            self._carry()
+        else:
+            self.perception = self._perceive()
+            self.robots.shuffle_do("step")
+            self._move_fleet()
         self._update_pairs()
         self._overlap_sum += self.overlap_pairs
         if self.checker is not None:
@@ -232,14 +239,25 @@ class FleetModel(Model):
 
         for i in np.flatnonzero(~world.inside(areas, new)):
             robot = fleet[i]
-            robot.area, new[i, 0], new[i, 1] = world.confine(
+            area, new[i, 0], new[i, 1] = world.confine(
                 robot.area, robot.state, P[i, 0], P[i, 1], new[i, 0], new[i, 1])
-            if robot.area is Area.IC and areas[i] != Area.IC and robot.state is State.UNLOAD:
-                self.corridor_incursions += 1  # an s3 robot entered the corridor (no rule, §4)
-            areas[i] = robot.area
+            self.moved(robot, area)
         pos[:n] = new
+        self._carry()
+
+    def moved(self, robot: Robot, area: Area) -> None:
+        """Record that ``robot`` is now in ``area`` (it may have passed an opening)."""
+        if area is not robot.area:
+            if area is Area.IC and robot.state is State.UNLOAD:
+                self.corridor_incursions += 1  # an s3 robot entered the corridor (no rule, §4)
+            robot.area = area
+            self.area_codes[robot.row] = area
+
+    def _carry(self) -> None:
+        """Carried items move with their robots."""
         if self.carried:
-            pos[self._rows(self.carried)] = new[[it.carrier.row for it in self.carried]]
+            pos = self.space.agent_positions
+            pos[self._rows(self.carried)] = pos[[it.carrier.row for it in self.carried]]
 
     def _update_pairs(self) -> None:
         n = self.p.n_robots

@@ -89,6 +89,13 @@ class Parameters:
                                  "open", lo=0, lo_open=True)
     duration: float = _p(600.0, "s", "simulated run length", "open", lo=0, lo_open=True)
 
+    # --- Implementation (never changes the run) ---------------------------------------------------
+    perception: str = _p("vectorised", "", "'vectorised': distances, forces and moves computed once "
+                         "per step for the whole fleet with numpy; 'reference': each robot asks Mesa's "
+                         "continuous space for its neighbours and sums its own forces (the same run, "
+                         "slower; the readable statement of the rules)", "implementation",
+                         choices=("vectorised", "reference"))
+
     # --- Recording (never changes the dynamics) --------------------------------------------------
     record_every: int = _p(20, "steps", "DataCollector interval (the last step is always recorded)",
                            "recording", lo=1)

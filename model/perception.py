@@ -7,6 +7,8 @@ step, so that a robot's ``step`` never scans the agents itself.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -46,3 +48,44 @@ class Perception:
 
     def robot_y(self, row: int) -> float:
         return float(self.robot_xy[row, 1])
+
+
+class ReferencePerception:
+    """The same questions as ``Perception``, answered the plain Mesa way: each robot asks the
+    continuous space for the agents around it and measures the distances itself
+    (``perception="reference"``). Ties in distance are broken by the belt's order, as in
+    ``Perception``."""
+
+    def __init__(self, model, items: list):
+        self.model = model
+        self._order = {item: k for k, item in enumerate(items)}
+
+    def engageable(self, row: int) -> list:
+        robot = self.model.fleet[row]
+        rx, ry = (float(v) for v in robot.position)
+        r_ea = self.model.r_ea
+        near, _ = robot.get_neighbors_in_radius(r_ea * (1 + 1e-9))  # a superset; exact test below
+        found = []
+        for agent in near:
+            if agent in self._order:
+                ix, iy = (float(v) for v in agent.position)
+                dx, dy = ix - rx, iy - ry
+                d = math.sqrt(dx * dx + dy * dy)
+                if d <= r_ea and iy < ry:
+                    found.append((d, self._order[agent], agent))
+        return [item for _, _, item in sorted(found, key=lambda t: (t[0], t[1]))]
+
+    def distance(self, row: int, item) -> float:
+        rx, ry = (float(v) for v in self.model.fleet[row].position)
+        ix, iy = (float(v) for v in item.position)
+        dx, dy = ix - rx, iy - ry
+        return math.sqrt(dx * dx + dy * dy)
+
+    def item_y(self, item) -> float:
+        return float(item.position[1])
+
+    def item_x(self, item) -> float:
+        return float(item.position[0])
+
+    def robot_y(self, row: int) -> float:
+        return float(self.model.fleet[row].position[1])
