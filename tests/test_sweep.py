@@ -209,3 +209,14 @@ def test_ctrl_c_stops_cleanly_says_how_far_and_the_sweep_resumes(tmp_path):
     res = fleet(*args)
     assert res.returncode == 0, res.stderr
     assert len(pd.read_parquet(tmp_path / "o" / "runs.parquet")) == 16
+
+
+def test_results_files_get_the_usual_permissions(tmp_path):
+    from batch.files import atomic_write_text
+
+    old = os.umask(0o022)
+    try:
+        atomic_write_text(tmp_path / "a.txt", "x")
+    finally:
+        os.umask(old)
+    assert (tmp_path / "a.txt").stat().st_mode & 0o777 == 0o644
