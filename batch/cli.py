@@ -265,10 +265,17 @@ def app_command(host: str, port: int) -> tuple[list[str], dict[str, str]]:
 
 
 def cmd_app(args) -> int:
+    import socket
     import subprocess
 
     if not 0 < args.port < 65536:
         raise UsageError(f"--port {args.port}: must be between 1 and 65535")
+    try:
+        with socket.create_server((args.host, args.port)):
+            pass
+    except OSError as err:
+        raise UsageError(f"--host {args.host} --port {args.port}: cannot listen there "
+                         f"({err.strerror or err}); choose another port or host") from None
     cmd, env = app_command(args.host, args.port)
     print(f"fleet app: serving on http://{args.host}:{args.port}/ (Ctrl-C to stop)", flush=True)
     try:

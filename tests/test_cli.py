@@ -132,3 +132,15 @@ def test_params_lists_every_parameter():
     assert out.returncode == 0
     for name in Parameters.names():
         assert name in out.stdout
+
+
+def test_app_refuses_a_port_in_use_with_one_line():
+    import socket
+
+    with socket.create_server(("127.0.0.1", 0)) as busy:
+        port = busy.getsockname()[1]
+        out = fleet("app", "--port", str(port))
+    assert out.returncode == 2 and "cannot listen there" in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1 and "Traceback" not in out.stderr
+    out = fleet("app", "--port", "70000")
+    assert out.returncode == 2 and "must be between 1 and 65535" in out.stderr
