@@ -33,6 +33,6 @@ def test_vectorised_and_reference_paths_give_the_same_run(n, rule, seed):
     assert worst == 0.0  # same operations in the same order: the same bits
 
 
-def test_reference_path_is_selectable_from_the_cli_parameters():
+def test_reference_path_is_selected_by_the_perception_parameter():
     m = FleetModel(rng=1, n_robots=3, duration=1, perception="reference")
     assert m.run()["steps"] == 20
