@@ -46,34 +46,44 @@ def robot_repulsion(dx: np.ndarray, dy: np.ndarray, dist: np.ndarray, radius) ->
     if r.ndim == 1:
         r = r[:, None]
     i, j = np.nonzero((dist <= r) & (dist > 0))
-    ddx, ddy, d = dx[i, j], dy[i, j], dist[i, j]
+    return repulsion_of_pairs(i, dx[i, j], dy[i, j], dist[i, j], len(dist))
+
+
+def repulsion_of_pairs(i: np.ndarray, dx: np.ndarray, dy: np.ndarray, d: np.ndarray,
+                       n: int) -> np.ndarray:
+    """Eq. 1 for a list of perceived pairs (robot i[k] perceives a robot at x_i - x_l = dx[k],
+    y_i - y_l = dy[k], distance d[k]), summed per robot in the order given."""
     weight = 1.0 / (d * d)  # f(d) / d
-    return _sum_per_robot(i, weight * ddx, weight * ddy, len(dist))
+    return _sum_per_robot(i, weight * dx, weight * dy, n)
 
 
-def edge_repulsion(positions: np.ndarray, walls: np.ndarray, active: np.ndarray, radius) -> np.ndarray:
+def edge_repulsion(positions: np.ndarray, walls: np.ndarray, rows: np.ndarray, radius) -> np.ndarray:
     """Eq. 2 for axis-aligned wall segments (second sum of Eq. 3 and Eq. 6).
 
     ``walls`` is a (w, 6) array of segments ``x_min, x_max, y_min, y_max, n_x, n_y`` (n = the unit
-    normal pointing into the area the wall bounds); ``active`` (n, w) says which walls bound each
-    robot's area; ``radius`` is one scalar or one radius per robot. For a robot at distance d <= r
-    from a wall the force is f(d, r) = 1/d along the direction from the wall's nearest point to the
-    robot: for the bottom edge of the working area (y = 0) that is exactly [0, f(y_i, r)] of Eq. 2.
-    A robot touching a wall (d < WALL_CONTACT) is pushed along the wall's normal instead.
+    normal pointing into the area the wall bounds); ``rows`` (n, k) lists for each robot the walls
+    bounding its area, ascending, padded with -1; ``radius`` is one scalar or one radius per robot.
+    For a robot at distance d <= r from a wall the force is f(d, r) = 1/d along the direction from
+    the wall's nearest point to the robot: for the bottom edge of the working area (y = 0) that is
+    exactly [0, f(y_i, r)] of Eq. 2. A robot touching a wall (d < WALL_CONTACT) is pushed along
+    the wall's normal instead. Each robot's walls are added in the order of ``rows``.
     """
+    rows = np.asarray(rows)
+    valid = rows >= 0
+    W = walls[np.where(valid, rows, 0)]  # (n, k, 6)
     x, y = positions[:, 0:1], positions[:, 1:2]
-    dx = x - np.minimum(np.maximum(x, walls[:, 0]), walls[:, 1])  # to the nearest point of each wall
-    dy = y - np.minimum(np.maximum(y, walls[:, 2]), walls[:, 3])
+    dx = x - np.minimum(np.maximum(x, W[..., 0]), W[..., 1])  # to the nearest point of each wall
+    dy = y - np.minimum(np.maximum(y, W[..., 2]), W[..., 3])
     d = np.sqrt(dx * dx + dy * dy)
     r = np.asarray(radius, dtype=float)
     if r.ndim == 1:
         r = r[:, None]
     touching = d < WALL_CONTACT
     d = np.where(touching, WALL_CONTACT, d)
-    i, w = np.nonzero(active & (d <= r))  # robot-major, walls in table order
+    i, w = np.nonzero(valid & (d <= r))  # robot-major, walls in the order of rows
     dd = d[i, w]
-    ux = np.where(touching[i, w], walls[w, 4], dx[i, w] / dd)
-    uy = np.where(touching[i, w], walls[w, 5], dy[i, w] / dd)
+    ux = np.where(touching[i, w], W[i, w, 4], dx[i, w] / dd)
+    uy = np.where(touching[i, w], W[i, w, 5], dy[i, w] / dd)
     magnitude = 1.0 / dd
     return _sum_per_robot(i, ux * magnitude, uy * magnitude, len(positions))
 

@@ -23,9 +23,10 @@ class Item(PlacedAgent):
 
     kind = "item"
 
-    def __init__(self, space, model, x: float, y: float, spawn_time: float):
+    def __init__(self, space, model, x: float, y: float, spawn_time: float, belt: int = 0):
         super().__init__(space, model)
         self.position = (x, y)
+        self.belt = belt  # which belt carries it (the scaled world has several)
         self.spawn_time = spawn_time
         self.status = ItemStatus.ON_BELT
         self.n_engaged = 0

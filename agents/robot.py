@@ -24,10 +24,12 @@ class Robot(PlacedAgent):
 
     kind = "robot"
 
-    def __init__(self, space, model, x: float, y: float):
+    def __init__(self, space, model, x: float, y: float, cell):
         super().__init__(space, model)
         self.row = len(space.active_agents) - 1  # row in space.agent_positions; robots come first
         self.position = (x, y)
+        self.cell = cell  # the World (belt, working area, unload area, corridor) it serves
+        self.belt = cell.index
         self.state = State.COVER
         self.area = Area.WA
         self.item: Item | None = None  # the engaged item in s2, the carried one in s3
@@ -77,8 +79,8 @@ class Robot(PlacedAgent):
         return self.model.perception.item_y(item) > self.model.perception.robot_y(self.row)
 
     def engage(self, item: Item) -> None:
-        self._go(State.ENGAGE)
         self.item = item
+        self._go(State.ENGAGE)
         item.n_engaged += 1
 
     def release(self) -> None:
@@ -112,7 +114,7 @@ class Robot(PlacedAgent):
         Every robot plans from the same positions (no robot has moved yet), adding the terms in
         the order the vectorised path adds them, so both paths give the same bits.
         """
-        m, world = self.model, self.model.world
+        m, world = self.model, self.cell
         x, y = (float(v) for v in self.position)
         state = self.state
         r = m.r_perc if state is State.COVER else m.r_perc_ea
@@ -158,8 +160,8 @@ class Robot(PlacedAgent):
         """Move to the planned point, kept in the areas this state allows (``World.confine``)."""
         x, y, nx, ny = self._plan
         area = self.area
-        if not self.model.world.rects[area].contains(nx, ny):
-            area, nx, ny = self.model.world.confine(area, self.state, x, y, nx, ny)
+        if not self.cell.rects[area].contains(nx, ny):
+            area, nx, ny = self.cell.confine(area, self.state, x, y, nx, ny)
         self.model.moved(self, area)
         self.position = (nx, ny)
 

@@ -23,15 +23,16 @@ def draw_world(model, ax=None, perception: bool = False, legend: bool = True, ti
     """Draw ``model`` on ``ax`` (a new figure if None) and return the axes."""
     if ax is None:
         _, ax = plt.subplots(figsize=(4.2, 6.4), dpi=120)
-    world = model.world
-    for area, (colour, label) in AREA_STYLE.items():
-        r = world.rects[area]
-        ax.add_patch(Rectangle((r.x0, r.y0), r.x1 - r.x0, r.y1 - r.y0, facecolor=colour,
-                               edgecolor="#555555", lw=0.8, label=label, zorder=0))
-    ax.plot(*world.U, marker="+", color="k", ms=8, zorder=3)
-    ax.annotate("U", world.U, xytext=(4, 4), textcoords="offset points", fontsize=8)
-    ax.plot(*world.I, marker="x", color="k", ms=6, zorder=3)
-    ax.annotate("I", world.I, xytext=(-10, 4), textcoords="offset points", fontsize=8)
+    for world in model.floor.cells:  # one cell per belt (the paper's world has one)
+        for area, (colour, label) in AREA_STYLE.items():
+            r = world.rects[area]
+            ax.add_patch(Rectangle((r.x0, r.y0), r.x1 - r.x0, r.y1 - r.y0, facecolor=colour,
+                                   edgecolor="#555555", lw=0.8, zorder=0,
+                                   label=label if world.index == 0 else None))
+        ax.plot(*world.U, marker="+", color="k", ms=8, zorder=3)
+        ax.annotate("U", world.U, xytext=(4, 4), textcoords="offset points", fontsize=8)
+        ax.plot(*world.I, marker="x", color="k", ms=6, zorder=3)
+        ax.annotate("I", world.I, xytext=(-10, 4), textcoords="offset points", fontsize=8)
 
     radius = model.footprint / 2
     lines = []
@@ -56,8 +57,8 @@ def draw_world(model, ax=None, perception: bool = False, legend: bool = True, ti
             ax.scatter([], [], s=40, color=STATE_COLOURS[state], edgecolor="k", lw=0.4,
                        label=STATE_NAMES[state])
         ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7, frameon=False)
-    x0, x1 = world.dimensions[0]
-    y0, y1 = world.dimensions[1]
+    x0, x1 = model.floor.dimensions[0]
+    y0, y1 = model.floor.dimensions[1]
     ax.set_xlim(x0 - 0.05, x1 + 0.05)
     ax.set_ylim(y0 - 0.05, y1 + 0.05)
     ax.set_aspect("equal")

@@ -22,10 +22,11 @@ from agents import forces
 from agents.item import Item, ItemStatus
 from agents.robot import Robot
 from agents.state import State
+from model.kernels import NumpyKernel, Tables, make_kernel
 from model.parameters import Parameters
 from model.perception import Perception, ReferencePerception
 from model.spawning import interarrival, place_fleet
-from model.world import Area, World
+from model.world import Area, Floor
 
 
 class FleetModel(Model):
@@ -42,11 +43,12 @@ class FleetModel(Model):
         super().__init__(rng=rng)
         self.p = p
         self.seed = self._seed
-        self.world = World(p)
+        self.floor = Floor(p)  # `belts` copies of Fig. 2a side by side (one: the paper's world)
+        self.world = self.floor.cells[0]  # the (first) belt's geometry
         self.dt = 1.0 / p.steps_per_second
         self.n_steps = max(1, round(p.duration * p.steps_per_second))
         L = p.L
-        self.r_perc = forces.perception_radius(self.world.working_area, p.n_robots)  # Eq. 10
+        self.r_perc = forces.perception_radius(self.floor.working_area, p.n_robots)  # Eq. 10
         r_ea_reduced = p.r_perc_ea * L
         if p.r_perc_ea_mode == "capped":
             r_ea_reduced = min(r_ea_reduced, p.r_perc_ea_cap * self.r_perc)
@@ -63,11 +65,14 @@ class FleetModel(Model):
         # edge-repulsion radius for each state (s1: r_perc, Eq. 2; s2: r_perc_ea, Eq. 6; s3, s4)
         self._edge_radius = np.array([self.r_perc, self.r_perc_ea, self.r_edge_nav, self.r_edge_nav])
 
-        self.space = ContinuousSpace(self.world.dimensions, torus=False, random=self.random,
-                                     n_agents=p.n_robots + 64)
-        wa = self.world.rects[Area.WA]
-        start = place_fleet(self.rng, p.n_robots, wa.x1 - wa.x0, wa.y1 - wa.y0, self.footprint)
-        self.fleet: list[Robot] = [Robot(self.space, self, x, y) for x, y in start]
+        self.space = ContinuousSpace(self.floor.dimensions, torus=False, random=self.random,
+                                     n_agents=p.n_robots + 64 * p.belts)
+        self.fleet: list[Robot] = []
+        for cell in self.floor.cells:  # robots spread evenly over the belts, rows belt by belt
+            share = p.n_robots // p.belts + (cell.index < p.n_robots % p.belts)
+            wa = cell.rects[Area.WA]
+            start = place_fleet(self.rng, share, wa.x1 - wa.x0, wa.y1 - wa.y0, self.footprint)
+            self.fleet += [Robot(self.space, self, cell.x0 + x, y, cell) for x, y in start]
         self.robots = self.agents_by_type[Robot]
         self.belt: list[Item] = []  # items on the belt, highest (oldest) first
         self.carried: list[Item] = []
@@ -79,6 +84,8 @@ class FleetModel(Model):
         # and _move_fleet; the invariant checker compares them with the robots' own attributes)
         self.state_codes = np.full(p.n_robots, int(State.COVER), dtype=np.int64)
         self.area_codes = np.full(p.n_robots, int(Area.WA), dtype=np.int64)
+        self.belt_codes = np.array([r.belt for r in self.fleet], dtype=np.int64)
+        self.target_x = np.zeros(p.n_robots)  # x of the item each s2 robot engages (Eq. 5)
         self.state_counts = {s: 0 for s in State}
         self.state_counts[State.COVER] = p.n_robots
         self.overlap_pairs = 0
@@ -88,7 +95,11 @@ class FleetModel(Model):
         self.transition_log: list | None = None  # set to a list to record (step, robot, old, new)
         self.checker = None  # set to a model.invariants.InvariantChecker to check every step
         self.perception: Perception | None = None
-        self._next_arrival = self._gap()
+        self._next_arrival = [self._gap() for _ in self.floor.cells]  # one arrival process per belt
+        if p.perception == "reference":
+            self.kernel = NumpyKernel(Tables(self))  # only to count overlapping footprints
+        else:
+            self.kernel = make_kernel(self)
         self._update_pairs()
         self.datacollector = DataCollector(model_reporters=MODEL_REPORTERS,
                                            agent_reporters=AGENT_REPORTERS if p.trace else None)
@@ -161,7 +172,11 @@ class FleetModel(Model):
             self._carry()
         else:
             self.perception = self._perceive()
-            self.robots.shuffle_do("step")
+            # in the order Mesa's shuffle_do would use; robots with nothing to decide this step
+            # are skipped: their step would do nothing
+            fleet = self.fleet
+            for i in self.kernel.awake_in_order(self.random, self.perception.awake):
+                fleet[i].step()
             self._move_fleet()
         self._update_pairs()
         self._overlap_sum += self.overlap_pairs
@@ -186,16 +201,11 @@ class FleetModel(Model):
         """Move the belt, let new items arrive, and lose the ones that passed the working area."""
         pos = self.space.agent_positions
         now = self.sim_time
-        if self.belt:
-            pos[self._rows(self.belt), 1] += self.belt_speed * self.dt
-        while self._next_arrival <= now + 1e-12:
-            x = self.rng.uniform(0.0, self.p.L)
-            # where it has got to since it arrived (never below the belt's start: the arrival
-            # time may exceed `now` by a rounding error)
-            y = self.world.belt.y0 + self.belt_speed * max(0.0, now - self._next_arrival)
-            self.belt.append(Item(self.space, self, x, y, self._next_arrival))
-            self.items_total += 1
-            self._next_arrival += self._gap()
+        # rows n.. of the positions are all items; carried ones move too, but _carry puts them
+        # back on their robots before anyone looks (one slice is cheaper than picking rows)
+        pos[self.p.n_robots:, 1] += self.belt_speed * self.dt
+        if min(self._next_arrival) <= now + 1e-12:
+            self._arrive(now)
         top = self.world.rects[Area.WA].y1
         if self.belt and self.belt[0].position[1] > top:  # the oldest item is the highest
             lost = [it for it in self.belt if it.position[1] > top]
@@ -205,41 +215,49 @@ class FleetModel(Model):
                 self.items_lost += 1
                 item.remove()
 
+    def _arrive(self, now: float) -> None:
+        """Items whose arrival time has come start on their belts (§3: inter-arrival times from
+        a normal of mean mu and sd sigma on each belt; x uniform across the belt)."""
+        arrivals = []
+        for b, cell in enumerate(self.floor.cells):
+            while self._next_arrival[b] <= now + 1e-12:
+                arrivals.append((self._next_arrival[b], b, cell.x0 + self.rng.uniform(0.0, self.p.L)))
+                self._next_arrival[b] += self._gap()
+        for t, b, x in sorted(arrivals):  # in order of arrival: the belt list stays highest first
+            # where it has got to since it arrived (never below the belt's start: the arrival
+            # time may exceed `now` by a rounding error)
+            y = self.world.belt.y0 + self.belt_speed * max(0.0, now - t)
+            self.belt.append(Item(self.space, self, x, y, t, belt=b))
+            self.items_total += 1
+
     def _perceive(self) -> Perception:
         pos = self.space.agent_positions
         n = self.p.n_robots
         items = self.belt
-        item_xy = pos[self._rows(items)] if items else np.zeros((0, 2))
-        return Perception(pos[:n].copy(), items, item_xy, self.r_ea)
+        if items:
+            item_xy = pos[self._rows(items)]
+            if self.p.belts == 1:
+                item_belt = np.zeros(len(items), dtype=np.int64)
+            else:
+                item_belt = np.array([it.belt for it in items], dtype=np.int64)
+        else:
+            item_xy, item_belt = np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
+        robot_xy = pos[:n].copy()
+        frame = self.kernel.perceive(robot_xy, self.belt_codes, item_xy, item_belt, self.r_ea,
+                                     self.state_codes, self.area_codes)
+        return Perception(robot_xy, items, item_xy, *frame)
 
     def _move_fleet(self) -> None:
         """All robots move at once under the forces of their states (Eq. 3, 6, 7, 8 -> Eq. 4)."""
         n = self.p.n_robots
         pos = self.space.agent_positions
         P = pos[:n].copy()
+        new, outside = self.kernel.move(P, self.state_codes, self.area_codes, self.belt_codes,
+                                        self.target_x)
         fleet = self.fleet
-        states, areas = self.state_codes, self.area_codes
-
-        radius = np.where(states == State.COVER, self.r_perc, self.r_perc_ea)
-        R = forces.robot_repulsion(self._dx, self._dy, self._dist, radius)
-        world = self.world
-        R += forces.edge_repulsion(P, world.wall_table, world.active_walls(states, areas),
-                                   self._edge_radius[states - 1])
-        engaged = np.flatnonzero(states == State.ENGAGE)
-        if engaged.size:
-            item_x = [self.perception.item_x(fleet[i].item) for i in engaged]
-            R[engaged] += forces.spring_force(P[engaged, 0], item_x, self.k_a)  # Eq. 5
-        goal_rows = np.flatnonzero(states >= State.UNLOAD)
-        if goal_rows.size:  # Eq. 7 towards U in s3, Eq. 8 towards I in s4
-            returning = (states[goal_rows] == State.RETURN)[:, None]
-            goals = np.where(returning, world.I, world.U)
-            c = np.where(returning, self.c_ic, self.c_ua)
-            R[goal_rows] += forces.goal_attraction(P[goal_rows], goals, c)
-        new = P + forces.velocity(R, self.v_c) * self.dt
-
-        for i in np.flatnonzero(~world.inside(areas, new)):
+        for i in outside.tolist():  # rows whose move would leave their area
             robot = fleet[i]
-            area, new[i, 0], new[i, 1] = world.confine(
+            area, new[i, 0], new[i, 1] = robot.cell.confine(
                 robot.area, robot.state, P[i, 0], P[i, 1], new[i, 0], new[i, 1])
             self.moved(robot, area)
         pos[:n] = new
@@ -256,13 +274,12 @@ class FleetModel(Model):
     def _carry(self) -> None:
         """Carried items move with their robots."""
         if self.carried:
-            pos = self.space.agent_positions
-            pos[self._rows(self.carried)] = pos[[it.carrier.row for it in self.carried]]
+            pos, index = self.space.agent_positions, self.space._agent_to_index
+            for item in self.carried:
+                pos[index[item]] = pos[item.carrier.row]
 
     def _update_pairs(self) -> None:
-        n = self.p.n_robots
-        self._dx, self._dy, self._dist = forces.pair_geometry(self.space.agent_positions[:n])
-        self.overlap_pairs = int((np.count_nonzero(self._dist < self.footprint) - n) // 2)
+        self.overlap_pairs = self.kernel.overlaps(self.space.agent_positions[:self.p.n_robots])
         self.overlap_pairs_max = max(self.overlap_pairs_max, self.overlap_pairs)
 
     def _rows(self, agents) -> list[int]:
@@ -277,18 +294,19 @@ class FleetModel(Model):
         n = self.p.n_robots
         if xy.shape != (n, 2):
             raise ValueError(f"place_robots: expected {n} positions (shape ({n}, 2)), got {xy.shape}")
-        wa = self.world.rects[Area.WA]
-        for x, y in xy:
-            if not wa.contains(x, y):
-                raise ValueError(f"place_robots: ({x}, {y}) is outside the working area")
+        for robot, (x, y) in zip(self.fleet, xy):
+            if not robot.cell.rects[Area.WA].contains(x, y):
+                raise ValueError(f"place_robots: ({x}, {y}) is outside the working area of "
+                                 f"robot {robot.unique_id}'s belt {robot.belt}")
         self.space.agent_positions[:n] = xy
         self._update_pairs()
 
     def add_item(self, x: float, y: float) -> Item:
         """Put an item on the belt at (x, y) now (besides the random arrivals)."""
-        if not self.world.belt.contains(x, y):
-            raise ValueError(f"add_item: ({x}, {y}) is not on the belt")
-        item = Item(self.space, self, x, y, self.sim_time)
+        cells = [c for c in self.floor.cells if c.belt.contains(x, y)]
+        if not cells:
+            raise ValueError(f"add_item: ({x}, {y}) is not on a belt")
+        item = Item(self.space, self, x, y, self.sim_time, belt=cells[0].index)
         self.belt.append(item)
         self.belt.sort(key=lambda it: -it.position[1])  # keep the highest first
         self.items_total += 1
@@ -312,6 +330,8 @@ class FleetModel(Model):
 
     def on_transition(self, robot: Robot, old: State, new: State) -> None:
         self.state_codes[robot.row] = new
+        if new is State.ENGAGE:  # items move along y only: the spring's target x is fixed
+            self.target_x[robot.row] = self.perception.item_x(robot.item)
         self.state_counts[old] -= 1
         self.state_counts[new] += 1
         if self.transition_log is not None:

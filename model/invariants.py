@@ -31,7 +31,7 @@ class InvariantChecker:
 
     def problems(self, model) -> list[str]:
         out: list[str] = []
-        world, p = model.world, model.p
+        world, p = model.world, model.p  # (allowed areas are the same on every belt)
         total = model.items_collected + model.items_lost + len(model.belt) + len(model.carried)
         if model.items_total != total:
             out.append(f"items_total {model.items_total} != collected + lost + on belt + carried "
@@ -44,12 +44,12 @@ class InvariantChecker:
                 out.append(f"item {item.unique_id} on the belt list has status {item.status}")
             if item.unique_id in self._picked or item.unique_id in self._finished:
                 out.append(f"item {item.unique_id} is back on the belt after being picked or lost")
-            if not world.belt.contains(*item.position):
+            if not model.floor.cells[item.belt].belt.contains(*item.position):
                 out.append(f"item {item.unique_id} at {item.position} is off the belt")
         engaged: dict = {}
         for robot in model.fleet:
             x, y = robot.position
-            if not world.rects[robot.area].contains(x, y):
+            if not robot.cell.rects[robot.area].contains(x, y):
                 out.append(f"robot {robot.unique_id} at ({x}, {y}) is not in its area "
                            f"{robot.area.name}")
             if robot.area not in world.allowed_areas(robot.state):

@@ -89,6 +89,12 @@ class Parameters:
                                  "open", lo=0, lo_open=True)
     duration: float = _p(600.0, "s", "simulated run length", "open", lo=0, lo_open=True)
 
+    # --- The scaled world (beyond the paper, issue 5) -----------------------------------------------
+    belts: int = _p(1, "", "copies of the Fig. 2a world side by side, each with its own belt, arrivals "
+                    "(mu, sigma each), unload area and corridor; n_robots is the whole fleet, spread "
+                    "evenly. belts = B with n_robots = 16 B keeps the paper's 16-robot density",
+                    "open (scaled world)", lo=1, hi=1000)
+
     # --- Implementation (never changes the run) ---------------------------------------------------
     perception: str = _p("vectorised", "", "'vectorised': distances, forces and moves computed once "
                          "per step for the whole fleet with numpy; 'reference': each robot asks Mesa's "
@@ -136,11 +142,12 @@ class Parameters:
                                  f"be < k2 * steps_per_second = {self.k2 * self.steps_per_second} L/s")
         # Densest packing of equal discs (hexagonal, pi / sqrt(12)) is a hard limit; random
         # placement (model.spawning) may give up earlier and says so.
-        capacity = fleet_capacity(self.k1, self.footprint_diameter)
+        capacity = fleet_capacity(self.k1, self.footprint_diameter) * self.belts
         if self.n_robots > capacity:
+            where = "the" if self.belts == 1 else f"the {self.belts} belts'"
             raise ParameterError(f"n_robots = {self.n_robots}: that many footprints of diameter "
-                                 f"{self.footprint_diameter} L cannot fit without overlap in the "
-                                 f"1 x {self.k1} L working area (at most {capacity})")
+                                 f"{self.footprint_diameter} L cannot fit without overlap in "
+                                 f"{where} 1 x {self.k1} L working area (at most {capacity})")
 
     # -- conversions ------------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:

@@ -13,21 +13,20 @@ import numpy as np
 
 
 class Perception:
-    def __init__(self, robot_xy: np.ndarray, items: list, item_xy: np.ndarray, r_ea: float):
+    """One frame: ``dist`` (robots x items), ``eligible`` (within r_ea, below the robot, on its
+    belt), ``any_`` (a robot has an eligible item) and ``awake`` (the rows whose FSM can make a
+    transition), as computed by ``model.kernels``."""
+
+    def __init__(self, robot_xy: np.ndarray, items: list, item_xy: np.ndarray, dist, eligible,
+                 any_, awake):
         self.robot_xy = robot_xy
         self.items = list(items)  # a frame: the belt list changes as robots pick
         self.item_xy = item_xy
-        self._col = {item: k for k, item in enumerate(self.items)}
-        if len(items):
-            delta = item_xy[None, :, :] - robot_xy[:, None, :]
-            self.dist = np.sqrt(delta[..., 0] ** 2 + delta[..., 1] ** 2)
-            # condition 1 of §2.2 (within r_ea) and the item still below the robot
-            eligible = (self.dist <= r_ea) & (item_xy[None, :, 1] < robot_xy[:, None, 1])
-            self._any = eligible.any(axis=1)
-            self._eligible = eligible
-        else:
-            self.dist = np.zeros((len(robot_xy), 0))
-            self._any = np.zeros(len(robot_xy), dtype=bool)
+        self._col = dict(zip(self.items, range(len(self.items))))
+        self.dist = dist
+        self._eligible = eligible
+        self._any = any_
+        self.awake = awake
 
     def engageable(self, row: int) -> list:
         """Items within r_ea of robot ``row`` and below it, nearest first."""
@@ -53,8 +52,8 @@ class Perception:
 class ReferencePerception:
     """The same questions as ``Perception``, answered the plain Mesa way: each robot asks the
     continuous space for the agents around it and measures the distances itself
-    (``perception="reference"``). Ties in distance are broken by the belt's order, as in
-    ``Perception``."""
+    (``perception="reference"``). Only items on the robot's own belt count. Ties in distance are
+    broken by the belt's order, as in ``Perception``."""
 
     def __init__(self, model, items: list):
         self.model = model
@@ -67,7 +66,7 @@ class ReferencePerception:
         near, _ = robot.get_neighbors_in_radius(r_ea * (1 + 1e-9))  # a superset; exact test below
         found = []
         for agent in near:
-            if agent in self._order:
+            if agent in self._order and agent.belt == robot.belt:
                 ix, iy = (float(v) for v in agent.position)
                 dx, dy = ix - rx, iy - ry
                 d = math.sqrt(dx * dx + dy * dy)

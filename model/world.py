@@ -93,27 +93,32 @@ class Portal:
 
 
 class World:
-    """Geometry of Fig. 2a for one parameter set (scaled by L) and corridor rule."""
+    """Geometry of Fig. 2a for one parameter set (scaled by L) and corridor rule: one belt with
+    its working area, unload area and corridor. ``x0`` shifts it along x (``Floor`` puts several
+    side by side); ``index`` is its belt number."""
 
-    def __init__(self, params: Parameters):
+    def __init__(self, params: Parameters, x0: float = 0.0, index: int = 0):
         L = params.L
         k1, k2, k3, k4 = (params.k1 * L, params.k2 * L, params.k3 * L, params.k4 * L)
         c0 = k1 - k3 - params.corridor_length * L
         c1 = c0 + params.corridor_opening * L
+        self.index = index
+        self.x0 = x0
         self.corridor_rule = params.corridor_rule
-        self.belt = Rect(0.0, L, -k2, k1)
+        X1 = x0 + L  # the working area's right side
+        self.belt = Rect(x0, X1, -k2, k1)
         self.rects = {
-            Area.WA: Rect(0.0, L, 0.0, k1),
-            Area.UA: Rect(L, L + k3, k1 - k3, k1),
-            Area.IC: Rect(L, L + k4, c0, k1 - k3),
-            Area.ARRIVAL: Rect(0.0, L, -k2, 0.0),
+            Area.WA: Rect(x0, X1, 0.0, k1),
+            Area.UA: Rect(X1, X1 + k3, k1 - k3, k1),
+            Area.IC: Rect(X1, X1 + k4, c0, k1 - k3),
+            Area.ARRIVAL: Rect(x0, X1, -k2, 0.0),
         }
         #: barycentre of the unload area (goal of Eq. 7)
         self.U = np.array(self.rects[Area.UA].centre)
         #: waypoint at the working-area end of the inlet corridor (goal of Eq. 8)
-        self.I = np.array([L - k4 / 2, (c0 + c1) / 2])
+        self.I = np.array([X1 - k4 / 2, (c0 + c1) / 2])
         #: the space's bounds: belt plus the unload area and corridor beside it
-        self.dimensions = [[0.0, L + k3], [-k2, k1]]
+        self.dimensions = [[x0, X1 + k3], [-k2, k1]]
 
         corridor_users = frozenset({State.RETURN} | (set() if self.corridor_rule else {State.UNLOAD}))
         unload_users = frozenset({State.UNLOAD})
@@ -122,8 +127,8 @@ class World:
             Portal(Area.UA, "left", k1 - k3, k1, Area.WA, unload_users),
             Portal(Area.WA, "right", c0, c1, Area.IC, corridor_users),
             Portal(Area.IC, "left", c0, c1, Area.WA, corridor_users),
-            Portal(Area.IC, "top", L, L + k4, Area.UA, corridor_users),
-            Portal(Area.UA, "bottom", L, L + k4, Area.IC, corridor_users),
+            Portal(Area.IC, "top", X1, X1 + k4, Area.UA, corridor_users),
+            Portal(Area.UA, "bottom", X1, X1 + k4, Area.IC, corridor_users),
         )
         self._build_wall_table()
 
@@ -178,17 +183,7 @@ class World:
         self.rect_bounds = np.array([[r.x0, r.x1, r.y0, r.y1] for a, r in self.rects.items()
                                      if a in ROBOT_AREAS])
 
-    def active_walls(self, states: np.ndarray, areas: np.ndarray) -> np.ndarray:
-        """(n, w) mask: which rows of ``wall_table`` bound each robot (state values 1..4, areas)."""
-        return self.wall_member[(states - 1) * len(ROBOT_AREAS) + areas]
-
     # -- motion ----------------------------------------------------------------------------------
-    def inside(self, areas: np.ndarray, positions: np.ndarray) -> np.ndarray:
-        """Whether each robot's position lies in its area (inclusive of the edges)."""
-        b = self.rect_bounds[areas]
-        x, y = positions[:, 0], positions[:, 1]
-        return (b[:, 0] <= x) & (x <= b[:, 1]) & (b[:, 2] <= y) & (y <= b[:, 3])
-
     def confine(self, area: Area, state: State, x0: float, y0: float,
                 x1: float, y1: float) -> tuple[Area, float, float]:
         """Where a robot in ``area`` and ``state`` moving from (x0, y0) towards (x1, y1) ends up.
@@ -218,6 +213,52 @@ class World:
                 return p.dst, cx, cy
         cx, cy = rect.clip(x1, y1)
         return area, cx, cy
+
+
+class Floor:
+    """The whole simulated floor: ``belts`` copies of Fig. 2a side by side along x (the scaled
+    world of issue 5; one belt is the paper's world). Cell b spans x in [b w, (b + 1) w] with
+    w = (1 + k3) L: its unload area's right side is the next working area's left wall. Robots
+    stay in their own cell (walls all round), but Eq. 1 has no occlusion, so robots on either side
+    of a shared wall still repel each other when within r_perc, as on one ceiling.
+
+    Besides the cells, it holds the tables the vectorised motion uses for the whole fleet at once,
+    indexed by each robot's belt, state and area.
+    """
+
+    def __init__(self, params: Parameters):
+        pitch = (1.0 + params.k3) * params.L
+        self.cells = [World(params, x0=b * pitch, index=b) for b in range(params.belts)]
+        first = self.cells[0]
+        self.dimensions = [[0.0, params.belts * pitch], list(first.dimensions[1])]
+        self.corridor_rule = params.corridor_rule
+        self.U = np.array([c.U for c in self.cells])  # (belts, 2)
+        self.I = np.array([c.I for c in self.cells])
+        # all wall segments, cell after cell; for each (belt, state, area) the rows bounding it,
+        # ascending (padded with -1): the order in which a robot adds its edge forces
+        offsets = np.cumsum([0] + [len(c.wall_table) for c in self.cells])
+        self.wall_table = np.concatenate([c.wall_table for c in self.cells])
+        members = [np.flatnonzero(m) + offsets[b]
+                   for b, c in enumerate(self.cells) for m in c.wall_member]
+        self.combo_walls = np.full((len(members), max(len(m) for m in members)), -1, dtype=np.int64)
+        for k, m in enumerate(members):
+            self.combo_walls[k, :len(m)] = m
+        self.rect_bounds = np.concatenate([c.rect_bounds for c in self.cells])  # (belts * 3, 4)
+
+    @property
+    def working_area(self) -> float:
+        """Total area of the working areas (Eq. 10 with the whole fleet)."""
+        return sum(c.working_area for c in self.cells)
+
+    def inside(self, belts: np.ndarray, areas: np.ndarray, positions: np.ndarray) -> np.ndarray:
+        """Whether each robot's position lies in its area on its belt (inclusive of the edges)."""
+        b = self.rect_bounds[belts * len(ROBOT_AREAS) + areas]
+        x, y = positions[:, 0], positions[:, 1]
+        return (b[:, 0] <= x) & (x <= b[:, 1]) & (b[:, 2] <= y) & (y <= b[:, 3])
+
+    def combos(self, belts: np.ndarray, states: np.ndarray, areas: np.ndarray) -> np.ndarray:
+        """Row of ``combo_walls`` for each robot (belt, state values 1..4, area)."""
+        return (belts * len(State) + states - 1) * len(ROBOT_AREAS) + areas
 
 
 def _combo(state: State, area: Area) -> int:

@@ -45,7 +45,7 @@ def world():
 def _edges(world, P, state=State.COVER, area=Area.WA, r=0.2):
     walls = world.walls_for(state, area)
     P = np.atleast_2d(np.asarray(P, dtype=float))
-    return forces.edge_repulsion(P, walls, np.ones((len(P), len(walls)), bool), r)
+    return forces.edge_repulsion(P, walls, np.tile(np.arange(len(walls)), (len(P), 1)), r)
 
 
 def test_eq2_bottom_edge_of_the_working_area(world):

@@ -5,7 +5,7 @@ import pytest
 
 from agents.state import State
 from model.parameters import Parameters
-from model.world import Area, World
+from model.world import Area, Floor, World
 
 
 @pytest.fixture
@@ -114,10 +114,30 @@ def test_a_robot_may_slide_along_a_wall_and_through_the_end_of_a_portal(world):
     assert area is Area.IC and x == pytest.approx(1.145) and y == pytest.approx(1.996)
 
 
-def test_vectorised_inside_matches_rect_contains(world):
+def test_vectorised_inside_matches_rect_contains_on_every_belt():
+    floor = Floor(Parameters(belts=3))
     rng = np.random.default_rng(0)
-    P = rng.uniform([-0.2, -0.6], [1.7, 2.7], size=(500, 2))
-    areas = rng.integers(0, 3, 500)
-    inside = world.inside(areas, P)
-    for (x, y), a, ok in zip(P, areas, inside):
-        assert ok == world.rects[Area(a)].contains(x, y)
+    P = rng.uniform([-0.2, -0.6], [4.7, 2.7], size=(1500, 2))
+    areas = rng.integers(0, 3, 1500)
+    belts = rng.integers(0, 3, 1500)
+    inside = floor.inside(belts, areas, P)
+    for (x, y), a, b, ok in zip(P, areas, belts, inside):
+        assert ok == floor.cells[b].rects[Area(a)].contains(x, y)
+    assert 0 < inside.sum() < len(P)
+
+
+def test_floor_puts_belts_side_by_side_each_a_shifted_copy_of_fig_2a():
+    one, three = Floor(Parameters()), Floor(Parameters(belts=3))
+    assert three.dimensions == [[0.0, 4.5], [-0.5, 2.5]]
+    assert three.working_area == pytest.approx(3 * one.working_area)
+    for b, cell in enumerate(three.cells):
+        assert cell.index == b and cell.x0 == pytest.approx(1.5 * b)
+        np.testing.assert_allclose(cell.U, one.cells[0].U + [1.5 * b, 0])
+        np.testing.assert_allclose(cell.I, one.cells[0].I + [1.5 * b, 0])
+        shifted = one.cells[0].wall_table + [1.5 * b, 1.5 * b, 0, 0, 0, 0]
+        np.testing.assert_allclose(cell.wall_table, shifted)
+        # a robot of this belt in s3 gets this belt's walls, in table order
+        combo = three.combos(np.array([b]), np.array([3]), np.array([0]))[0]
+        rows = three.combo_walls[combo]
+        np.testing.assert_allclose(three.wall_table[rows[rows >= 0]],
+                                   cell.walls_for(State.UNLOAD, Area.WA))
