@@ -2,8 +2,8 @@
 
 Each step the model asks three questions about the whole fleet at once:
 
-* ``perceive``: the vision frame (robot-item distances, engageable items, §2.2) and which robots
-  have a decision to make this step (the others' ``Robot.step`` would do nothing);
+* ``perceive``: the vision frame (each robot's engageable items, nearest first, §2.2) and which
+  robots have a decision to make this step (the others' ``Robot.step`` would do nothing);
 * ``move``: each robot's resultant force (Eq. 1 + 2 -> Eq. 3 in s1, Eq. 6 in s2 with Eq. 5,
   Eq. 7 in s3, Eq. 8 in s4), its velocity (Eq. 4), its next position, and the rows whose next
   position leaves their area (the model then calls ``World.confine`` for those robots);
@@ -95,6 +95,8 @@ class NumpyKernel:
         return [i for i in order if awake[i]]
 
     def perceive(self, robot_xy, robot_belt, item_xy, item_belt, r_ea, states, areas):
+        """(start, cols, awake): each robot's engageable item columns, nearest first (ties by
+        column), as ``cols[start[i]:start[i + 1]]``, and ``awake_mask``."""
         n, m = len(robot_xy), len(item_xy)
         if m:
             delta = item_xy[None, :, :] - robot_xy[:, None, :]
@@ -102,12 +104,16 @@ class NumpyKernel:
             # condition 1 of §2.2 (within r_ea), the item still below the robot, on its belt
             eligible = ((dist <= r_ea) & (item_xy[None, :, 1] < robot_xy[:, None, 1])
                         & (item_belt[None, :] == robot_belt[:, None]))
-            any_ = eligible.any(axis=1)
+            i, k = np.nonzero(eligible)
+            order = np.lexsort((k, dist[i, k], i))
+            cols = k[order]
+            counts = np.bincount(i, minlength=n)
         else:
-            dist = np.zeros((n, 0))
-            eligible = np.zeros((n, 0), dtype=bool)
-            any_ = np.zeros(n, dtype=bool)
-        return dist, eligible, any_, awake_mask(states, areas, any_)
+            cols = np.zeros(0, dtype=np.int64)
+            counts = np.zeros(n, dtype=np.int64)
+        start = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(counts, out=start[1:])
+        return start, cols, awake_mask(states, areas, counts > 0)
 
     def _pairs(self, P, radius):
         """Perceived pairs (i, l), i-major and l ascending, with x_i - x_l, y_i - y_l, d."""
@@ -159,25 +165,50 @@ if numba is not None:
     _jit = numba.njit(cache=True, nogil=True)
 
     @_jit
-    def _nb_perceive(rxy, rbelt, ixy, ibelt, r_ea, states, areas):
+    def _nb_perceive(rxy, rbelt, ixy, ibelt, n_belts, r_ea, states, areas):
         n, m = rxy.shape[0], ixy.shape[0]
-        dist = np.empty((n, m))
-        eligible = np.zeros((n, m), dtype=np.bool_)
-        any_ = np.zeros(n, dtype=np.bool_)
+        # the items of each belt, in column order (counting sort)
+        bstart = np.zeros(n_belts + 1, dtype=np.int64)
+        for k in range(m):
+            bstart[ibelt[k] + 1] += 1
+        for b in range(n_belts):
+            bstart[b + 1] += bstart[b]
+        fill = bstart[:-1].copy()
+        bitems = np.empty(m, dtype=np.int64)
+        for k in range(m):
+            bitems[fill[ibelt[k]]] = k
+            fill[ibelt[k]] += 1
+        start = np.zeros(n + 1, dtype=np.int64)
+        cols = np.empty(16, dtype=np.int64)
+        dists = np.empty(16)
         awake = np.zeros(n, dtype=np.bool_)
+        count = 0
         for i in range(n):
-            for k in range(m):
+            b = rbelt[i]
+            first = count
+            for q in range(bstart[b], bstart[b + 1]):
+                k = bitems[q]
                 dx = ixy[k, 0] - rxy[i, 0]
                 dy = ixy[k, 1] - rxy[i, 1]
                 d = np.sqrt(dx * dx + dy * dy)
-                dist[i, k] = d
-                if d <= r_ea and ixy[k, 1] < rxy[i, 1] and ibelt[k] == rbelt[i]:
-                    eligible[i, k] = True
-                    any_[i] = True
+                if d <= r_ea and ixy[k, 1] < rxy[i, 1]:
+                    if count == cols.shape[0]:
+                        cols = np.concatenate((cols, np.empty(count, dtype=np.int64)))
+                        dists = np.concatenate((dists, np.empty(count)))
+                    # insertion: nearest first, ties by column (k ascending within a belt)
+                    p = count
+                    while p > first and (dists[p - 1] > d or (dists[p - 1] == d and cols[p - 1] > k)):
+                        cols[p] = cols[p - 1]
+                        dists[p] = dists[p - 1]
+                        p -= 1
+                    cols[p] = k
+                    dists[p] = d
+                    count += 1
+            start[i + 1] = count
             s = states[i]
-            awake[i] = (s == 2 or (s == 1 and any_[i]) or (s == 3 and areas[i] == 1)
+            awake[i] = (s == 2 or (s == 1 and count > first) or (s == 3 and areas[i] == 1)
                         or (s == 4 and areas[i] == 0))
-        return dist, eligible, any_, awake
+        return start, cols[:count].copy(), awake
 
     @_jit
     def _nb_awake_in_order(words, at, awake):
@@ -382,7 +413,8 @@ class NumbaKernel:
         self._at = 0
 
     def perceive(self, robot_xy, robot_belt, item_xy, item_belt, r_ea, states, areas):
-        return _nb_perceive(robot_xy, robot_belt, item_xy, item_belt, r_ea, states, areas)
+        return _nb_perceive(robot_xy, robot_belt, item_xy, item_belt, len(self.t.U), r_ea,
+                            states, areas)
 
     def move(self, P, states, areas, belts, target_x):
         t = self.t

@@ -1,8 +1,8 @@
 """What the vision system sees at the start of a step, computed once for the whole fleet (§2).
 
 The paper's fleet is steered by a camera that tracks every robot and item. ``Perception`` is one
-frame of it: robot-item distances and each robot's engageable items, computed with numpy once per
-step, so that a robot's ``step`` never scans the agents itself.
+frame of it: each robot's engageable items, computed for the whole fleet once per step
+(``model.kernels``), so that a robot's ``step`` never scans the agents itself.
 """
 
 from __future__ import annotations
@@ -13,31 +13,34 @@ import numpy as np
 
 
 class Perception:
-    """One frame: ``dist`` (robots x items), ``eligible`` (within r_ea, below the robot, on its
-    belt), ``any_`` (a robot has an eligible item) and ``awake`` (the rows whose FSM can make a
-    transition), as computed by ``model.kernels``."""
+    """One frame, as computed by ``model.kernels``: for each robot row its engageable items
+    (within r_ea, below the robot, on its belt; nearest first, ties in belt order) as columns
+    ``cols[start[row]:start[row + 1]]`` of ``items``, and ``awake`` (the rows whose FSM can make
+    a transition). Distances are measured when asked, from the frame's positions, with the same
+    arithmetic as the kernels."""
 
-    def __init__(self, robot_xy: np.ndarray, items: list, item_xy: np.ndarray, dist, eligible,
-                 any_, awake):
+    def __init__(self, robot_xy: np.ndarray, items: list, item_xy: np.ndarray, start, cols, awake):
         self.robot_xy = robot_xy
         self.items = list(items)  # a frame: the belt list changes as robots pick
         self.item_xy = item_xy
         self._col = dict(zip(self.items, range(len(self.items))))
-        self.dist = dist
-        self._eligible = eligible
-        self._any = any_
+        self._start = start
+        self._cols = cols
         self.awake = awake
 
     def engageable(self, row: int) -> list:
-        """Items within r_ea of robot ``row`` and below it, nearest first."""
-        if not self._any[row]:
+        """Items within r_ea of robot ``row``, below it and on its belt, nearest first."""
+        a, b = self._start[row], self._start[row + 1]
+        if a == b:
             return []
-        cols = np.flatnonzero(self._eligible[row])
-        cols = cols[np.argsort(self.dist[row, cols], kind="stable")]
-        return [self.items[k] for k in cols]
+        items = self.items
+        return [items[k] for k in self._cols[a:b].tolist()]
 
     def distance(self, row: int, item) -> float:
-        return float(self.dist[row, self._col[item]])
+        k = self._col[item]
+        dx = float(self.item_xy[k, 0]) - float(self.robot_xy[row, 0])
+        dy = float(self.item_xy[k, 1]) - float(self.robot_xy[row, 1])
+        return math.sqrt(dx * dx + dy * dy)
 
     def item_y(self, item) -> float:
         return float(self.item_xy[self._col[item], 1])
