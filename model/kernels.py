@@ -41,7 +41,7 @@ except ImportError:  # pragma: no cover - exercised by FLEET_KERNEL=numpy and in
 
 #: fleet size from which neighbour search uses a cell grid / k-d tree instead of all pairs
 #: (measured with ``benchmarks/step_rate.py --crossover``, see docs/performance.md)
-GRID_FROM = 200
+GRID_FROM = 250
 
 
 class Tables:

@@ -1,0 +1,328 @@
+"""Speed of the simulator, measured: prints the tables and writes docs/performance.md.
+
+One command (by hand; CI runs ``--quick`` as a smoke test of the script)::
+
+    python benchmarks/performance.py [--repeats 5] [--out docs/performance.md] [--no-reproduce]
+                                     [--quick]
+
+* steps per second for 4, 16, 34, 100 robots in the paper's world and 100, 300, 1000 robots in the
+  scaled world (``belts`` = robots / 16, the paper's 16-robot density), on the fast path (numba
+  kernels), its numpy fallback and the reference path, and the ratios, all in this one run;
+* where a step's time goes at 34 robots;
+* all-pairs against grid neighbour search by fleet size (where the switch pays off);
+* the wall time of the full ``fleet reproduce`` and the peak memory of runs.
+
+Figures are medians over ``--repeats`` seeds; the paths alternate within each repeat so that a
+noisy machine affects them alike. Nothing here asserts a time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import datetime
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from model import kernels  # noqa: E402
+from model.fleet import FleetModel  # noqa: E402
+
+WARMUP = 100  # steps before timing (items have arrived, robots are at work)
+
+# (robots, belts, timed steps: fast, numpy, reference)
+FULL = [(4, 1, 4000, 2000, 1000), (16, 1, 4000, 2000, 800), (34, 1, 4000, 2000, 400),
+        (100, 1, 2000, 1000, 150), (100, 6, 2000, 1000, 150), (300, 19, 1000, 400, 40),
+        (1000, 62, 500, 100, 10)]
+QUICK = [(4, 1, 200, 100, 50), (16, 1, 200, 100, 50), (100, 6, 100, 50, 10)]
+CROSSOVER = [50, 100, 200, 300, 500, 1000]
+
+
+def _model(n, belts, steps, seed, perception="vectorised", backend=None, grid=None):
+    m = FleetModel(rng=seed, n_robots=n, belts=belts, duration=(WARMUP + steps) / 20,
+                   perception=perception)
+    if perception == "vectorised":
+        saved = kernels.GRID_FROM
+        if grid is not None:
+            kernels.GRID_FROM = 0 if grid else 10**9
+        m.kernel = kernels.make_kernel(m, backend)
+        kernels.GRID_FROM = saved
+    return m
+
+
+def rate(n, belts, steps, seed, **kw) -> float:
+    """Steps per second after the warm-up."""
+    m = _model(n, belts, steps, seed, **kw)
+    for _ in range(WARMUP):
+        m.step()
+    start = time.perf_counter()
+    while m.running:
+        m.step()
+    return (m.steps - WARMUP) / (time.perf_counter() - start)
+
+
+def step_table(sizes, repeats, have_numba):
+    rows = []
+    for n, belts, s_fast, s_np, s_ref in sizes:
+        fast, fallback, ref = [], [], []
+        for seed in range(repeats):
+            if have_numba:
+                fast.append(rate(n, belts, s_fast, seed, backend="numba"))
+            fallback.append(rate(n, belts, s_np, seed, backend="numpy"))
+            ref.append(rate(n, belts, s_ref, seed, perception="reference"))
+        f = statistics.median(fast) if fast else float("nan")
+        rows.append((n, belts, f, statistics.median(fallback), statistics.median(ref)))
+        print(f"  {n} robots, {belts} belt(s): fast {rows[-1][2]:,.0f}, numpy {rows[-1][3]:,.0f}, "
+              f"reference {rows[-1][4]:,.0f} steps/s", flush=True)
+    return rows
+
+
+def phases(n=34, steps=6000, seed=1):
+    """Time per step in each phase (perf_counter around each call; adds ~1 µs per phase)."""
+    m = FleetModel(rng=seed, n_robots=n, duration=steps / 20)
+    spent = collections.Counter()
+    clock = time.perf_counter
+
+    def timed(name, fn):
+        def wrapper(*a, **k):
+            t = clock()
+            out = fn(*a, **k)
+            spent[name] += clock() - t
+            return out
+        return wrapper
+
+    m._run_belt = timed("belt: move items, arrivals, losses", m._run_belt)
+    m._perceive = timed("perception frame (kernel)", m._perceive)
+    m.kernel.awake_in_order = timed("robot order (as shuffle_do)", m.kernel.awake_in_order)
+    m._move_fleet = timed("motion: Eq. 1-8, Eq. 4, confinement, carried items", m._move_fleet)
+    m._update_pairs = timed("overlap count", m._update_pairs)
+    m.datacollector.collect = timed("DataCollector (every 20 steps)", m.datacollector.collect)
+    from agents.robot import Robot
+    original = Robot.step
+    Robot.step = timed("FSM: Robot.step of awake robots", original)
+    try:
+        start = clock()
+        m.run()
+        total = clock() - start
+    finally:
+        Robot.step = original
+    per = {k: v / m.steps * 1e6 for k, v in spent.items()}
+    per["Mesa's step machinery, the model's step body"] = total / m.steps * 1e6 - sum(per.values())
+    return total / m.steps * 1e6, sorted(per.items(), key=lambda kv: -kv[1])
+
+
+def crossover(sizes, repeats, have_numba):
+    rows = []
+    for n in sizes:
+        belts = max(1, round(n / 16))
+        steps = max(100, 40000 // n)
+        out = [n, belts]
+        for backend in (["numba"] if have_numba else []) + ["numpy"]:
+            for grid in (False, True):
+                out.append(statistics.median(
+                    rate(n, belts, steps, seed, backend=backend, grid=grid) for seed in range(repeats)))
+        rows.append(out)
+        print(f"  crossover {n}: {', '.join(f'{v:,.0f}' for v in out[2:])}", flush=True)
+    return rows
+
+
+PEAK = ("print([int(l.split()[1]) for l in open('/proc/self/status') if l.startswith('VmHWM')]"
+        "[0] / 1024)")
+
+
+def peak_rss_mb(code: str) -> float:
+    """Peak resident memory (MB, VmHWM: ru_maxrss would include the forking parent's) of a fresh
+    Python process running ``code``."""
+    script = f"import sys; sys.path.insert(0, {str(ROOT)!r})\n{code}\n{PEAK}"
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
+    return float(out.stdout.split()[-1])
+
+
+def _tree_rss_mb(pid: int) -> float:
+    """Resident memory (MB) of a process and all its descendants now (from /proc)."""
+    total, todo = 0.0, [pid]
+    while todo:
+        p = todo.pop()
+        try:
+            status = Path(f"/proc/{p}/status").read_text()
+            rss = next(line for line in status.splitlines() if line.startswith("VmRSS"))
+            total += int(rss.split()[1]) / 1024
+            for task in Path(f"/proc/{p}/task").iterdir():
+                todo += [int(c) for c in (task / "children").read_text().split()]
+        except (OSError, StopIteration, ValueError):
+            pass  # the process ended meanwhile
+    return total
+
+
+def reproduce():
+    """Wall time of ``fleet reproduce`` in a fresh process, and the peak resident memory of its
+    whole process tree (sampled every 0.2 s)."""
+    fleet = Path(sys.executable).with_name("fleet")
+    cmd = [str(fleet)] if fleet.exists() else [sys.executable, "-m", "batch.cli"]
+    peak = 0.0
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        proc = subprocess.Popen(cmd + ["reproduce", "--out", str(Path(tmp) / "fig4")],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT)
+        while proc.poll() is None:
+            peak = max(peak, _tree_rss_mb(proc.pid))
+            time.sleep(0.2)
+        wall = time.perf_counter() - start
+        if proc.returncode:
+            raise SystemExit(f"fleet reproduce failed with status {proc.returncode}")
+    return wall, peak
+
+
+def _fmt(v, digits=0):
+    return "–" if v != v else f"{v:,.{digits}f}"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--out", default=str(ROOT / "docs" / "performance.md"))
+    ap.add_argument("--no-reproduce", action="store_true", help="skip timing `fleet reproduce`")
+    ap.add_argument("--quick", action="store_true", help="a few short runs (a smoke test)")
+    args = ap.parse_args()
+    have_numba = kernels.numba is not None
+    repeats = 1 if args.quick else args.repeats
+    started = time.perf_counter()
+
+    print("steps per second ...", flush=True)
+    table = step_table(QUICK if args.quick else FULL, repeats, have_numba)
+    print("phases ...", flush=True)
+    total, split = phases(steps=400 if args.quick else 6000)
+    print("crossover ...", flush=True)
+    cross = crossover([50, 300] if args.quick else CROSSOVER, 1 if args.quick else 3, have_numba)
+    print("memory ...", flush=True)
+    mem_import = peak_rss_mb("import model.fleet")
+    mem16 = peak_rss_mb("from model.fleet import FleetModel\n"
+                        "FleetModel(rng=1, n_robots=16, duration=600).run()")
+    secs = 5 if args.quick else 60
+    mem1000 = peak_rss_mb("from model.fleet import FleetModel\n"
+                          f"FleetModel(rng=1, n_robots=1000, belts=62, duration={secs}).run()")
+    repro = None
+    if not (args.quick or args.no_reproduce):
+        print("fleet reproduce ...", flush=True)
+        repro = reproduce()
+
+    text = render(args, table, total, split, cross, (mem_import, mem16, mem1000), repro, have_numba,
+                  time.perf_counter() - started)
+    Path(args.out).write_text(text, encoding="utf-8")
+    print(text)
+    print(f"written to {args.out}")
+
+
+def render(args, table, total, split, cross, mem, repro, have_numba, elapsed) -> str:
+    import mesa
+    import numpy
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                            cwd=ROOT).stdout.strip() or "unknown"
+    cpu = next((line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
+                if line.startswith("model name")), platform.processor()) if Path("/proc/cpuinfo").exists() \
+        else platform.processor()
+    versions = (f"Python {platform.python_version()}, numpy {numpy.__version__}, mesa {mesa.__version__}, "
+                f"numba {kernels.numba.__version__ if have_numba else 'not installed'}")
+    flags = " --quick" if args.quick else f" --repeats {args.repeats}"
+    flags += " --no-reproduce" if args.no_reproduce and not args.quick else ""
+    L = [
+        "# Performance",
+        "",
+        f"Written by `python benchmarks/performance.py{flags}` on {datetime.date.today()} (commit "
+        f"{commit}, {os.cpu_count()} cores, {cpu}; {versions}; {elapsed / 60:.1f} min). Medians of "
+        f"{1 if args.quick else args.repeats} seeds per row, paths alternating within each seed, "
+        f"timed after a {WARMUP}-step warm-up. The machine is noisy: compare figures of one run.",
+        "",
+        "## Steps per second: fast path, numpy fallback, reference path",
+        "",
+        "The **fast path** is `perception=\"vectorised\"` with the compiled kernels of `model/kernels.py` "
+        "(numba, the default when installed); the **numpy** column is the same path with "
+        "`FLEET_KERNEL=numpy`; the **reference** path (`perception=\"reference\"`) is the plain Mesa "
+        "way, each robot asking the continuous space for its neighbours (`get_neighbors_in_radius`) "
+        "and summing its own forces in Python. All three give the same run bit for bit "
+        "(`tests/test_reference.py`). Paper world: one belt (Fig. 2a, at most 288 robots); scaled "
+        "world: `belts` copies of it side by side with 16 robots per belt.",
+        "",
+        "| robots | world | fast steps/s | µs/step | µs per robot-step | numpy steps/s | reference steps/s "
+        "| fast / reference | numpy / reference |",
+        "|---:|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for n, belts, f, npy, ref in table:
+        world = "paper (1 belt)" if belts == 1 else f"scaled ({belts} belts)"
+        L.append(f"| {n} | {world} | {_fmt(f)} | {_fmt(1e6 / f, 1)} | {_fmt(1e6 / f / n, 2)} | "
+                 f"{_fmt(npy)} | {_fmt(ref)} | {_fmt(f / ref, 1)}× | {_fmt(npy / ref, 1)}× |")
+    by = {(n, b): f for n, b, f, _, _ in table}
+    if (100, 6) in by and (1000, 62) in by:
+        growth = (1e6 / by[(1000, 62)] / 1000) / (1e6 / by[(100, 6)] / 100)
+        L += ["", f"Per-robot cost in the scaled world grows by {growth:.2f}× from 100 to 1000 robots "
+              f"({1e6 / by[(100, 6)] / 100:.2f} → {1e6 / by[(1000, 62)] / 1000:.2f} µs per robot-step); "
+              f"1000 robots run {by[(1000, 62)]:,.0f} steps/s, "
+              f"{by[(1000, 62)] / 20:.0f}× real time at 20 steps per simulated second."]
+    L += ["", "## Where a step's time goes (fast path, 34 robots, paper world)", "",
+          f"{total:.1f} µs per step in all (`phases()` in the script: a timer around each phase, "
+          "which adds about 1 µs per phase).", "", "| phase | µs per step |", "|---|---:|"]
+    L += [f"| {name} | {us:.1f} |" for name, us in split]
+    L += [
+        "",
+        "What made it fast (each measured with the profile at hand, cProfile and the phase timers):",
+        "",
+        "* one compiled call per phase instead of ~60 small numpy calls (numpy's per-call overhead of "
+        "1-2 µs on small arrays dominated: the numpy fallback is 3-5× slower at small fleets);",
+        "* robots with nothing to decide this step (s1 with no engageable item, s3 outside the unload "
+        "area, s4 outside the working area) skip `Robot.step`, which would do nothing;",
+        "* the robots' random order is exactly the permutation Mesa's `shuffle_do` draws from "
+        "`model.random` (same 32-bit words, same rejection sampling), computed in the kernel from "
+        "words drawn in blocks: the runs are bit-identical to those of the previous release;",
+        "* the perception frame lists each robot's engageable items per belt (sparse), not a "
+        "robots × items matrix; distances are measured when a robot asks;",
+        "* the belt moves all item rows as one slice; carried items are then put on their robots.",
+        "",
+        "What remains is Python: Mesa's step machinery (the event list behind `Model.step`), "
+        "the FSM of the awake robots, Mesa's agent bookkeeping for arriving and leaving items, and the "
+        "model's step body. Going further would mean leaving Mesa's `Model.step`/`Agent` per-step "
+        "protocol, which the design keeps.",
+        "",
+        "## Neighbour search: all pairs against a grid",
+        "",
+        "Scaled world, 16 robots per belt; steps/s (medians of 3). The numba kernels use a uniform "
+        "cell grid (cells as wide as the largest interaction radius), the numpy fallback scipy's "
+        "`cKDTree`; neighbours are visited in ascending robot order either way, so the results are "
+        "the same bits.",
+        "",
+    ]
+    if have_numba:
+        L += ["| robots | belts | numba all pairs | numba grid | numpy all pairs | numpy k-d tree |",
+              "|---:|---:|---:|---:|---:|---:|"]
+        L += [f"| {r[0]} | {r[1]} | " + " | ".join(_fmt(v) for v in r[2:]) + " |" for r in cross]
+    else:
+        L += ["| robots | belts | numpy all pairs | numpy k-d tree |", "|---:|---:|---:|---:|"]
+        L += [f"| {r[0]} | {r[1]} | " + " | ".join(_fmt(v) for v in r[2:]) + " |" for r in cross]
+    L += ["", f"The model switches to the grid from `model.kernels.GRID_FROM` = {kernels.GRID_FROM} "
+          "robots, near where the grid starts to win in this table.", ""]
+    L += ["## Peak memory", "",
+          "Peak resident set (VmHWM) of a fresh Python process:", "",
+          "| what | peak MB |", "|---|---:|",
+          f"| importing the model (Python, numpy, scipy, Mesa, numba) | {mem[0]:.0f} |",
+          f"| one 600 s run, 16 robots | {mem[1]:.0f} |",
+          f"| one {5 if args.quick else 60} s run, 1000 robots on 62 belts | {mem[2]:.0f} |"]
+    if repro is not None:
+        L += [f"| `fleet reproduce`, all its processes together (sampled) | {repro[1]:.0f} |", "",
+              "## The full Fig. 4 reproduction", "",
+              f"`fleet reproduce` (224 runs: 16 fleet sizes × 7 replicates × 2 rules, 600 s each, on "
+              f"{os.cpu_count()} processes, with the report and figures): **{repro[0]:.0f} s** wall time. "
+              "The independent pure-numpy prototype of `../shared/calibration-notes.md` needed 289 s "
+              f"for the sweep alone: {289 / repro[0]:.1f}× that."]
+    L.append("")
+    return "\n".join(L)
+
+
+if __name__ == "__main__":
+    main()
