@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 from batch.config import ConfigError, parse_assignments, read_parameter_file
+from model import kernels
 from model.parameters import ParameterError, Parameters
 
 EXIT_USAGE = 2
@@ -352,8 +353,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
+        kernels.default_backend()  # a bad FLEET_KERNEL fails here, not inside every run
         return args.func(args)
-    except (UsageError, ParameterError, ConfigError) as err:
+    except (UsageError, ParameterError, ConfigError, kernels.KernelError) as err:
         print(f"fleet: error: {err}" if not str(err).startswith("fleet") else f"{err}",
               file=sys.stderr)
         return EXIT_USAGE

@@ -44,6 +44,10 @@ except ImportError:  # pragma: no cover - exercised by FLEET_KERNEL=numpy and in
 GRID_FROM = 250
 
 
+class KernelError(ValueError):
+    """FLEET_KERNEL names no backend, or one that is not installed."""
+
+
 class Tables:
     """What the kernels need that is fixed for a model: radii, walls, goals, constants."""
 
@@ -162,7 +166,13 @@ class NumpyKernel:
 
 
 if numba is not None:
-    _jit = numba.njit(cache=True, nogil=True)
+    def _jit(fn):
+        """Compile ``fn`` (strict IEEE arithmetic: no fastmath, so the bits match numpy's),
+        caching the machine code on disk (next to this file, or numba's user cache)."""
+        try:
+            return numba.njit(cache=True, nogil=True)(fn)
+        except RuntimeError:  # no writable cache location: compile once per process instead
+            return numba.njit(nogil=True)(fn)
 
     @_jit
     def _nb_perceive(rxy, rbelt, ixy, ibelt, n_belts, r_ea, states, areas):
@@ -388,7 +398,7 @@ class NumbaKernel:
 
     def __init__(self, tables: Tables):
         if numba is None:
-            raise RuntimeError("FLEET_KERNEL=numba: numba is not installed (pip install numba)")
+            raise KernelError("the numba kernels need numba (pip install numba)")
         self.t = tables
         self._words = np.zeros(0, dtype=np.uint32)  # model.random's next 32-bit words
         self._at = 0
@@ -434,7 +444,10 @@ def default_backend() -> str:
     name = os.environ.get("FLEET_KERNEL", "").strip().lower()
     if name:
         if name not in BACKENDS:
-            raise ValueError(f"FLEET_KERNEL={name!r}: allowed values are numba, numpy")
+            raise KernelError(f"FLEET_KERNEL={name!r}: allowed values are numba, numpy")
+        if name == "numba" and numba is None:
+            raise KernelError("FLEET_KERNEL=numba: numba is not installed (pip install numba), "
+                              "or use FLEET_KERNEL=numpy")
         return name
     return "numba" if numba is not None else "numpy"
 

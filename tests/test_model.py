@@ -6,6 +6,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from agents.item import ItemStatus
+from model import kernels
 from model.fleet import FleetModel
 from model.invariants import InvariantChecker
 from model.spawning import interarrival, place_fleet
@@ -22,6 +23,24 @@ def test_invariants_hold_on_random_runs(n, rule, seed, belt, mean, sd, n_eng_max
     assert s["items_total"] == s["items_collected"] + s["items_lost"] + s["items_in_flight"]
     assert 0.0 <= s["lost_ratio"] <= 1.0
     assert np.isfinite(m.space.agent_positions).all()
+
+
+@given(belts=st.integers(2, 4), per_belt=st.integers(1, 20), rule=st.booleans(),
+       seed=st.integers(0, 2**32 - 1), grid=st.booleans(),
+       backend=st.sampled_from(["numpy"] + (["numba"] if kernels.numba is not None else [])))
+def test_invariants_hold_in_the_scaled_world(belts, per_belt, rule, seed, grid, backend):
+    m = FleetModel(rng=seed, n_robots=belts * per_belt, belts=belts, corridor_rule=rule,
+                   arrival_mean=2.0, duration=40)
+    saved = kernels.GRID_FROM
+    kernels.GRID_FROM = 0 if grid else 10**9
+    try:
+        m.kernel = kernels.make_kernel(m, backend)
+    finally:
+        kernels.GRID_FROM = saved
+    m.checker = InvariantChecker()  # robots stay in their own belt's areas, items on their belts
+    s = m.run()
+    assert s["items_total"] == s["items_collected"] + s["items_lost"] + s["items_in_flight"]
+    assert sorted({r.belt for r in m.fleet}) == list(range(belts))
 
 
 @pytest.mark.parametrize("rule", [True, False])
