@@ -40,7 +40,7 @@ except ImportError:  # pragma: no cover - exercised by FLEET_KERNEL=numpy and in
     numba = None
 
 #: fleet size from which neighbour search uses a cell grid / k-d tree instead of all pairs
-#: (measured with ``benchmarks/step_rate.py --crossover``, see docs/performance.md)
+#: (measured by ``benchmarks/performance.py``, see docs/performance.md)
 GRID_FROM = 250
 
 
