@@ -52,7 +52,7 @@ def _model(n, belts, steps, seed, perception="vectorised", backend=None, grid=No
     if perception == "vectorised":
         saved = kernels.GRID_FROM
         if grid is not None:
-            kernels.GRID_FROM = 0 if grid else 10**9
+            kernels.GRID_FROM = dict.fromkeys(saved, 0 if grid else 10**9)
         m.kernel = kernels.make_kernel(m, backend)
         kernels.GRID_FROM = saved
     return m
@@ -305,8 +305,9 @@ def render(args, table, total, split, cross, mem, repro, have_numba, elapsed) ->
     else:
         L += ["| robots | belts | numpy all pairs | numpy k-d tree |", "|---:|---:|---:|---:|"]
         L += [f"| {r[0]} | {r[1]} | " + " | ".join(_fmt(v) for v in r[2:]) + " |" for r in cross]
-    L += ["", f"The model switches to the grid from `model.kernels.GRID_FROM` = {kernels.GRID_FROM} "
-          "robots, near where the grid starts to win in this table.", ""]
+    L += ["", f"The model switches to the grid from `model.kernels.GRID_FROM` robots: "
+          f"{kernels.GRID_FROM['numba']} with numba, {kernels.GRID_FROM['numpy']} with numpy, near "
+          "where the grid starts to win in this table.", ""]
     L += ["## Peak memory", "",
           "Peak resident set (VmHWM) of a fresh Python process:", "",
           "| what | peak MB |", "|---|---:|",

@@ -97,7 +97,7 @@ class FleetModel(Model):
         self.perception: Perception | None = None
         self._next_arrival = [self._gap() for _ in self.floor.cells]  # one arrival process per belt
         if p.perception == "reference":
-            self.kernel = NumpyKernel(Tables(self))  # only to count overlapping footprints
+            self.kernel = NumpyKernel(Tables(self, "numpy"))  # only to count overlapping footprints
         else:
             self.kernel = make_kernel(self)
         self._update_pairs()

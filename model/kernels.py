@@ -39,9 +39,9 @@ try:  # optional: the numpy backend gives the same numbers
 except ImportError:  # pragma: no cover - exercised by FLEET_KERNEL=numpy and installs without it
     numba = None
 
-#: fleet size from which neighbour search uses a cell grid / k-d tree instead of all pairs
-#: (measured by ``benchmarks/performance.py``, see docs/performance.md)
-GRID_FROM = 250
+#: fleet size from which neighbour search uses a cell grid (numba) / k-d tree (numpy) instead of
+#: all pairs: near where it starts paying off (``benchmarks/performance.py``, docs/performance.md)
+GRID_FROM = {"numba": 250, "numpy": 100}
 
 
 class KernelError(ValueError):
@@ -51,7 +51,7 @@ class KernelError(ValueError):
 class Tables:
     """What the kernels need that is fixed for a model: radii, walls, goals, constants."""
 
-    def __init__(self, model):
+    def __init__(self, model, backend: str):
         self.floor = floor = model.floor
         self.r_state = np.array([model.r_perc, model.r_perc_ea, model.r_perc_ea, model.r_perc_ea])
         self.edge_r = np.asarray(model._edge_radius, dtype=float)
@@ -68,7 +68,7 @@ class Tables:
         self.gx0, self.gy0 = float(x0), float(y0)
         self.gnx = max(1, math.ceil((x1 - x0) / self.cell))
         self.gny = max(1, math.ceil((y1 - y0) / self.cell))
-        self.grid = model.p.n_robots >= GRID_FROM
+        self.grid = model.p.n_robots >= GRID_FROM[backend]
         # the same, packed for the compiled kernels (fewer arguments: numba's dispatch costs ~0.1 µs
         # per argument)
         self.consts = np.array([self.k_a, self.c_ua, self.c_ic, self.v_c, self.dt, self.cell,
@@ -453,4 +453,6 @@ def default_backend() -> str:
 
 
 def make_kernel(model, backend: str | None = None):
-    return BACKENDS[backend or default_backend()](Tables(model))
+    """The kernels for ``model``: ``backend`` 'numba' or 'numpy', or ``default_backend()``."""
+    backend = backend or default_backend()
+    return BACKENDS[backend](Tables(model, backend))

@@ -32,7 +32,7 @@ def test_invariants_hold_in_the_scaled_world(belts, per_belt, rule, seed, grid, 
     m = FleetModel(rng=seed, n_robots=belts * per_belt, belts=belts, corridor_rule=rule,
                    arrival_mean=2.0, duration=40)
     saved = kernels.GRID_FROM
-    kernels.GRID_FROM = 0 if grid else 10**9
+    kernels.GRID_FROM = dict.fromkeys(saved, 0 if grid else 10**9)
     try:
         m.kernel = kernels.make_kernel(m, backend)
     finally:

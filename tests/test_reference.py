@@ -53,7 +53,8 @@ def test_vectorised_and_reference_paths_give_the_same_run(backend, n, rule, seed
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("rule", [True, False])
 def test_grid_neighbour_search_on_several_belts_gives_the_reference_run(backend, rule, monkeypatch):
-    monkeypatch.setattr(kernels, "GRID_FROM", 0)  # the grid / k-d tree even for a small fleet
+    # the grid / k-d tree even for a small fleet
+    monkeypatch.setattr(kernels, "GRID_FROM", {"numba": 0, "numpy": 0})
     kw = dict(n_robots=50, belts=3, corridor_rule=rule, duration=110, arrival_mean=2.0)
     fast = fast_model(backend, 7, **kw)
     assert fast.kernel.t.grid
