@@ -36,17 +36,28 @@ def global_evaluation(runs: pd.DataFrame, by: list[str] | None = None) -> pd.Dat
     return table.reset_index()
 
 
+STATS = {"n_robots", "corridor_rule", "replicates", "g_e", "median", "q1", "q3", "min", "max",
+         "items_total_mean", "overlap_pairs_mean", "corridor_incursions_mean"}
+
+
 def summary_markdown(table: pd.DataFrame) -> str:
-    """The g_e table as markdown: one row per fleet size, g_e and spread for each rule."""
-    lines = ["| robots | rule | replicates | g_e (%) | median (%) | IQR (%) | min–max (%) | "
-             "overlapping pairs | s3 corridor entries |",
-             "|---:|:---:|---:|---:|---:|---:|---:|---:|---:|"]
+    """The g_e table as markdown: one row per configuration (other varied parameters first, then
+    the fleet size), g_e and spread for each rule."""
+    extra = [c for c in table.columns if c not in STATS]
+    lines = ["| " + "".join(f"{c} | " for c in extra) + "robots | rule | replicates | g_e (%) | "
+             "median (%) | IQR (%) | min–max (%) | overlapping pairs | s3 corridor entries |",
+             "|" + "---:|" * len(extra) + "---:|:---:|---:|---:|---:|---:|---:|---:|---:|"]
     for _, r in table.iterrows():
         rule = "on" if r["corridor_rule"] else "off"
+        cells = "".join(f"{_cell(r[c])} | " for c in extra)
         lines.append(
-            f"| {int(r['n_robots'])} | {rule} | {int(r['replicates'])} | {100 * r['g_e']:.2f} | "
+            f"| {cells}{int(r['n_robots'])} | {rule} | {int(r['replicates'])} | {100 * r['g_e']:.2f} | "
             f"{100 * r['median']:.2f} | {100 * r['q1']:.2f}–{100 * r['q3']:.2f} | "
             f"{100 * r['min']:.2f}–{100 * r['max']:.2f} | "
             f"{r.get('overlap_pairs_mean', float('nan')):.2f} | "
             f"{r.get('corridor_incursions_mean', float('nan')):.1f} |")
     return "\n".join(lines) + "\n"
+
+
+def _cell(value) -> str:
+    return f"{value:.4g}" if isinstance(value, float) else str(value)

@@ -70,7 +70,11 @@ def build_parser() -> argparse.ArgumentParser:
                        "default: the item counts, lost_ratio, robots per state)")
     sweep.add_argument("--processes", type=int, metavar="N", help="parallel processes "
                        "(default: all cores)")
-    sweep.add_argument("--out", required=True, metavar="DIR", help="results folder")
+    sweep.add_argument("--scheduler", metavar="ADDRESS", help="run on Dask: 'local' (a "
+                       "LocalCluster of --processes workers on this machine) or a running "
+                       "scheduler's tcp://HOST:PORT (docs/distributed.md); default: local processes")
+    sweep.add_argument("--out", metavar="DIR", help="results folder (default: the experiment "
+                       "file's `out`, else results/NAME)")
     sweep.add_argument("--name", help="experiment name")
     sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
     sweep.set_defaults(func=cmd_sweep)
@@ -91,6 +95,8 @@ def build_parser() -> argparse.ArgumentParser:
                            "replicates, 180 s) for a first look and the tests")
     reproduce.add_argument("--processes", type=int, metavar="N", help="parallel processes "
                            "(default: all cores)")
+    reproduce.add_argument("--scheduler", metavar="ADDRESS", help="run on Dask: 'local' or "
+                           "tcp://HOST:PORT (docs/distributed.md)")
     reproduce.add_argument("--no-progress", action="store_true", help="no progress bar")
     reproduce.set_defaults(func=cmd_reproduce)
 
@@ -178,28 +184,40 @@ def _processes(value: int | None) -> int | None:
     return value
 
 
-def _run_sweep(exp, out: str, processes: int | None, progress: bool):
+def _run_sweep(exp, out: str, processes: int | None, progress: bool, scheduler: str | None = None):
+    from concurrent.futures import BrokenExecutor
+
     from analysis.metrics import global_evaluation
-    from batch.sweep import SweepInterrupted, run_experiment
+    from batch.sweep import ResultsFolder, SweepInterrupted, run_experiment
 
     started = time.perf_counter()
     try:
-        runs = run_experiment(exp, out, processes=processes, progress=progress)
+        runs = run_experiment(exp, out, processes=processes, progress=progress, scheduler=scheduler)
     except SweepInterrupted as stop:
         print(f"fleet: {stop}", file=sys.stderr)
         raise SystemExit(130) from None
+    except BrokenExecutor as err:
+        raise UsageError(f"a worker process died ({err}); the finished runs are kept in {out}; "
+                         "run the same command again to resume") from None
     wall = time.perf_counter() - started
-    return runs, global_evaluation(runs), wall
+    failed = ResultsFolder(out, exp).failures(exp.runs())
+    if len(failed):
+        print(f"fleet: {len(failed)} of {len(failed) + len(runs)} runs failed (first: run "
+              f"{failed.run_id.iloc[0]}: {failed.error.iloc[0]}); their parameters and errors are "
+              f"in {Path(out) / 'failed.csv'}; the same command tries them again", file=sys.stderr)
+    by = [c for c in dict.fromkeys([*exp.varied, "n_robots", "corridor_rule"]) if c in runs.columns]
+    return runs, global_evaluation(runs, by=by), wall
 
 
 def cmd_sweep(args) -> int:
     processes = _processes(args.processes)
     exp = build_experiment(args)
-    runs, table, wall = _run_sweep(exp, args.out, processes, not args.no_progress)
+    out = args.out or exp.out or f"results/{exp.name}"
+    runs, table, wall = _run_sweep(exp, out, processes, not args.no_progress, args.scheduler)
     from analysis.metrics import summary_markdown
 
     print(summary_markdown(table))
-    print(f"{len(runs)} runs in {Path(args.out) / 'runs.parquet'} and runs.csv "
+    print(f"{len(runs)} runs in {Path(out) / 'runs.parquet'} and runs.csv "
           f"({wall:.1f} s wall this time)")
     return 0
 
@@ -230,7 +248,7 @@ def cmd_reproduce(args) -> int:
     name = "paper_fig4_quick" if args.quick else "paper_fig4"
     out = Path(args.out or f"results/{name}")
     exp = Experiment.from_toml(files("batch") / "experiments" / f"{name}.toml")
-    runs, table, wall = _run_sweep(exp, str(out), processes, not args.no_progress)
+    runs, table, wall = _run_sweep(exp, str(out), processes, not args.no_progress, args.scheduler)
     command = "fleet reproduce" + (" --quick" if args.quick else "")
     result = write_report(out, command=command)
     _print_report(result, out)

@@ -11,27 +11,43 @@ TOML form (see ``experiments/paper_fig4.toml``)::
     seed = 1
     duration = 600          # simulated seconds per run
     series = ["lost_ratio"] # optional: per-step time series of these model variables
+    out = "results/fig4"    # optional: the results folder (relative to where fleet runs)
     [fixed]                 # parameters held at one value
     belt_speed = 0.05
     [sweep]                 # parameters crossed with each other: lists or "start:stop:step"
     n_robots = "4:34:2"     # 4, 6, ..., 34 (stop included)
     corridor_rule = [false, true]
+
+Instead of ``replicates``/``seed``, ``seeds = [11, 12, 13]`` gives each replicate's seed. A Latin
+hypercube sample (``scipy.stats.qmc.LatinHypercube``) of N points over ranges, crossed with the grid
+of ``[sweep]`` (if any)::
+
+    [lhs]
+    points = 40             # N configurations, one per stratum of every range
+    seed = 3                # of the sample (default: the experiment's seed)
+    k_a = [30.0, 200.0]     # parameter = [low, high]; whole-number parameters get whole numbers
+    arrival_mean = [2.0, 6.0]
 """
 
 from __future__ import annotations
 
 import itertools
 import json
+import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from batch.config import ConfigError
 from model.fleet import MODEL_REPORTERS
 from model.parameters import ParameterError, Parameters, unknown_name_message
 
-TOP_KEYS = {"name", "replicates", "seed", "duration", "series", "fixed", "sweep"}
+TOP_KEYS = {"name", "replicates", "seed", "seeds", "duration", "series", "out", "fixed", "sweep",
+            "lhs"}
+LHS_KEYS = {"points", "seed"}
 
 
 @dataclass(frozen=True)
@@ -58,6 +74,9 @@ class Experiment:
     seed: int = 1
     duration: float | None = None
     series: list[str] = field(default_factory=list)
+    seeds: list[int] | None = None  # explicit seed per replicate (else seed, seed + 1, ...)
+    out: str | None = None  # default results folder
+    lhs: dict[str, Any] = field(default_factory=dict)  # {"points": N, "seed": S, "ranges": {...}}
 
     # -- building ---------------------------------------------------------------------------------
     @classmethod
@@ -81,14 +100,35 @@ class Experiment:
             if key not in TOP_KEYS:
                 raise ConfigError(f"{source}: unknown key '{key}' (allowed: "
                                   f"{', '.join(sorted(TOP_KEYS))})")
-        for table in ("fixed", "sweep"):
+        for table in ("fixed", "sweep", "lhs"):
             if not isinstance(data.get(table, {}), dict):
                 raise ConfigError(f"{source}: '{table}' must be a table of parameter = value")
+        series = data.get("series", [])
+        if not isinstance(series, list):
+            raise ConfigError(f"{source}: series must be a list of model variable names")
+        seeds = data.get("seeds")
+        if seeds is not None:
+            if not isinstance(seeds, list) or not seeds:
+                raise ConfigError(f"{source}: seeds must be a non-empty list of whole numbers")
+            if "replicates" in data and data["replicates"] != len(seeds):
+                raise ConfigError(f"{source}: replicates = {data['replicates']!r} but seeds lists "
+                                  f"{len(seeds)}; give one of them, or make them agree")
+            if "seed" in data:
+                raise ConfigError(f"{source}: give seed (of replicate 0) or seeds (one per "
+                                  "replicate), not both")
+        out = data.get("out")
+        if out is not None and (not isinstance(out, str) or not out.strip()):
+            raise ConfigError(f"{source}: out must be a folder name (a non-empty string)")
         exp = cls(name=data.get("name", "sweep"), fixed=dict(data.get("fixed", {})),
-                  replicates=data.get("replicates", 1), seed=data.get("seed", 1),
-                  duration=data.get("duration"), series=list(data.get("series", [])))
+                  replicates=len(seeds) if seeds is not None else data.get("replicates", 1),
+                  seed=data.get("seed", 1), duration=data.get("duration"), series=list(series),
+                  seeds=list(seeds) if seeds is not None else None, out=out)
         for name, value in data.get("sweep", {}).items():
             exp.sweep[name] = parse_values(name, value, source)
+        if "lhs" in data:
+            exp.lhs = parse_lhs(data["lhs"], source)
+            if exp.lhs["seed"] is None:
+                exp.lhs["seed"] = exp.seed if _whole(exp.seed) else 0
         exp.check(source)
         return exp
 
@@ -100,15 +140,31 @@ class Experiment:
                 or self.replicates < 1:
             raise ConfigError(f"{source}: replicates = {self.replicates!r}: must be a whole "
                               "number >= 1")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+        if not _whole(self.seed) or self.seed < 0:
             raise ConfigError(f"{source}: seed = {self.seed!r}: must be a whole number >= 0")
+        if self.seeds is not None:
+            bad = [s for s in self.seeds if not _whole(s) or s < 0]
+            if bad:
+                raise ConfigError(f"{source}: seeds: {bad[0]!r} is not a whole number >= 0")
+            if len(set(self.seeds)) != len(self.seeds):
+                raise ConfigError(f"{source}: seeds must all differ (replicates with one seed "
+                                  "would be the same run)")
+            if self.replicates != len(self.seeds):
+                raise ConfigError(f"{source}: replicates = {self.replicates} but seeds lists "
+                                  f"{len(self.seeds)}")
         names = set(Parameters.names())
-        for name in [*self.fixed, *self.sweep]:
+        ranges = self.lhs.get("ranges", {})
+        for name in [*self.fixed, *self.sweep, *ranges]:
             if name not in names:
                 raise ConfigError(f"{source}: {unknown_name_message(name)}")
-        both = set(self.fixed) & set(self.sweep)
-        if both:
-            raise ConfigError(f"{source}: '{sorted(both)[0]}' is both fixed and swept")
+        for a, b, what in ((self.fixed, self.sweep, "both fixed and swept"),
+                           (self.fixed, ranges, "both fixed and sampled ([lhs])"),
+                           (self.sweep, ranges, "both swept and sampled ([lhs])")):
+            both = set(a) & set(b)
+            if both:
+                raise ConfigError(f"{source}: '{sorted(both)[0]}' is {what}")
+        if self.lhs:
+            check_lhs(self.lhs, source)
         if "duration" in self.fixed or "duration" in self.sweep:
             if self.duration is not None:
                 raise ConfigError(f"{source}: give duration once (top level or as a parameter)")
@@ -126,29 +182,110 @@ class Experiment:
             raise ConfigError(f"{source}: {err}") from None
 
     # -- expanding --------------------------------------------------------------------------------
+    @property
+    def varied(self) -> tuple[str, ...]:
+        """The parameters that differ between configurations: swept, then sampled."""
+        return (*self.sweep, *self.lhs.get("ranges", {}))
+
     def combinations(self) -> list[dict[str, Any]]:
+        """The grid of ``[sweep]`` (in order), each crossed with the Latin hypercube points."""
         base = dict(self.fixed)
         if self.duration is not None:
             base["duration"] = float(self.duration)
         names = list(self.sweep)
-        return [{**base, **dict(zip(names, values))}
-                for values in itertools.product(*(self.sweep[n] for n in names))]
+        points = lhs_points(self.lhs) if self.lhs else [{}]
+        return [{**base, **dict(zip(names, values)), **point}
+                for values in itertools.product(*(self.sweep[n] for n in names))
+                for point in points]
+
+    def replicate_seeds(self) -> list[int]:
+        return list(self.seeds) if self.seeds is not None else \
+            [self.seed + r for r in range(self.replicates)]
 
     def runs(self) -> list[RunSpec]:
-        """Configurations (in grid order) x replicates; replicate r of every configuration has
-        seed ``seed + r`` (common random numbers across configurations)."""
+        """Configurations x replicates; replicate r of every configuration has the same seed
+        (``seeds[r]``, or ``seed + r``: common random numbers across configurations)."""
         out = []
+        seeds = self.replicate_seeds()
         for params in self.combinations():
-            for r in range(self.replicates):
-                out.append(RunSpec(run_id=len(out), replicate=r, seed=self.seed + r,
-                                   params=params, swept=tuple(self.sweep),
-                                   series=tuple(self.series)))
+            for r, seed in enumerate(seeds):
+                out.append(RunSpec(run_id=len(out), replicate=r, seed=seed, params=params,
+                                   swept=self.varied, series=tuple(self.series)))
         return out
 
     def to_json(self) -> dict:
-        return {"name": self.name, "fixed": self.fixed, "sweep": self.sweep,
+        data = {"name": self.name, "fixed": self.fixed, "sweep": self.sweep,
                 "replicates": self.replicates, "seed": self.seed, "duration": self.duration,
                 "series": self.series}
+        if self.seeds is not None:  # (only when used: older results folders stay resumable)
+            data["seeds"] = self.seeds
+        if self.lhs:
+            data["lhs"] = self.lhs
+        return data
+
+
+def _whole(value) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def parse_lhs(table: dict, source: str) -> dict:
+    """``[lhs]``: points, an optional seed, and parameter = [low, high] ranges."""
+    ranges = {k: v for k, v in table.items() if k not in LHS_KEYS}
+    return {"points": table.get("points"), "seed": table.get("seed"), "ranges": ranges}
+
+
+def check_lhs(lhs: dict, source: str) -> None:
+    where = f"{source}: [lhs]"
+    points, seed, ranges = lhs.get("points"), lhs.get("seed"), lhs.get("ranges", {})
+    if points is None:
+        raise ConfigError(f"{where}: points = N (the number of sampled configurations) is missing")
+    if not _whole(points) or points < 1:
+        raise ConfigError(f"{where}: points = {points!r}: must be a whole number >= 1")
+    if seed is not None and (not _whole(seed) or seed < 0):
+        raise ConfigError(f"{where}: seed = {seed!r}: must be a whole number >= 0")
+    if not ranges:
+        raise ConfigError(f"{where}: no ranges; add lines like k_a = [30.0, 200.0]")
+    for name, bounds in ranges.items():
+        kind = type(Parameters.spec(name).default)
+        if kind not in (int, float):
+            raise ConfigError(f"{where}: {name} is a {kind.__name__} parameter; only numbers can "
+                              "be sampled (sweep it in [sweep] instead)")
+        ok = (isinstance(bounds, list) and len(bounds) == 2
+              and all(isinstance(v, int | float) and not isinstance(v, bool) for v in bounds))
+        if not ok:
+            raise ConfigError(f"{where}: {name} = {bounds!r}: expected [low, high] (two numbers)")
+        lo, hi = bounds
+        if not all(math.isfinite(v) for v in bounds) or not lo < hi:
+            raise ConfigError(f"{where}: {name} = {bounds!r}: expected finite low < high")
+        if kind is int and not (float(lo).is_integer() and float(hi).is_integer()):
+            raise ConfigError(f"{where}: {name} = {bounds!r}: {name} is a whole number; give "
+                              "whole-number bounds")
+
+
+def lhs_points(lhs: dict) -> list[dict[str, Any]]:
+    """The Latin hypercube sample: ``points`` configurations, one in each of ``points`` equal
+    strata of every range (scipy.stats.qmc.LatinHypercube; whole-number parameters take
+    low + floor(u (high - low + 1)))."""
+    from scipy.stats import qmc
+
+    ranges = lhs["ranges"]
+    names = list(ranges)
+    rng = np.random.default_rng(lhs["seed"] if lhs.get("seed") is not None else 0)
+    try:
+        unit = qmc.LatinHypercube(d=len(names), rng=rng).random(lhs["points"])
+    except TypeError:  # scipy < 1.15 names it seed
+        unit = qmc.LatinHypercube(d=len(names), seed=rng).random(lhs["points"])
+    points = []
+    for u in unit:
+        point = {}
+        for name, value in zip(names, u.tolist()):
+            lo, hi = ranges[name]
+            if type(Parameters.spec(name).default) is int:
+                point[name] = min(int(lo) + math.floor(value * (int(hi) - int(lo) + 1)), int(hi))
+            else:
+                point[name] = float(lo) + value * (float(hi) - float(lo))
+        points.append(point)
+    return points
 
 
 def parse_values(name: str, value: Any, source: str = "sweep") -> list:

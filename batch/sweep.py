@@ -9,20 +9,22 @@ Results folder::
     DIR/experiment.json           the experiment (a resume must match it)
     DIR/parts/run-000042.json     one file per finished run, written atomically
     DIR/parts/series-000042.parquet
+    DIR/parts/failed-000043.json  a run that raised: its parameters, seed and error
     DIR/runs.parquet, runs.csv    all runs, one row each, sorted by run_id, once the sweep completes
+    DIR/failed.csv                the runs that failed (only when some did)
     DIR/series.parquet            the time series of all runs (with --series)
 
 A sweep that is interrupted keeps every finished run; the same command resumes and runs only what is
-missing. Files are written to a temporary name and renamed, so a kill never leaves half a file.
+missing (failed runs are tried again). Files are written to a temporary name and renamed, so a kill
+never leaves half a file. A run that raises is recorded as failed and the sweep goes on.
 """
 
 from __future__ import annotations
 
 import json
-import multiprocessing
-import os
 import sys
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+import traceback
+from concurrent.futures import FIRST_COMPLETED, BrokenExecutor, wait
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +33,7 @@ from mesa.batchrunner import batch_run
 from tqdm.auto import tqdm
 
 from batch.config import ConfigError
+from batch.executors import describe, make_executor
 from batch.experiment import Experiment, RunSpec
 from batch.files import atomic_write, atomic_write_text
 from model.fleet import FleetModel
@@ -73,6 +76,17 @@ def run_one(spec: RunSpec) -> tuple[dict[str, Any], list[dict[str, Any]] | None]
         series = [{"run_id": spec.run_id, "step": int(r["Step"]), "time_s": float(r["time_s"]),
                    **{v: _plain(r[v]) for v in spec.series}} for r in records]
     return row, series
+
+
+def run_safely(spec: RunSpec) -> dict[str, Any]:
+    """``run_one`` on any executor: a run that raises comes back as a failure record (its error
+    and a short traceback) instead of stopping the sweep."""
+    try:
+        row, series = run_one(spec)
+    except Exception as err:
+        return {"ok": False, "error": f"{type(err).__name__}: {err}",
+                "traceback": traceback.format_exc(limit=6)}
+    return {"ok": True, "row": row, "series": series}
 
 
 def _plain(value):
@@ -140,13 +154,44 @@ class ResultsFolder:
                          lambda tmp: pd.DataFrame(series).to_parquet(tmp, index=False))
         atomic_write_text(self.parts / f"run-{spec.run_id:06d}.json",
                           json.dumps({"key": spec.key(), "row": row}))
+        self._failed_file(spec.run_id).unlink(missing_ok=True)  # (it failed on an earlier try)
 
-    def collect(self, specs: list[RunSpec]) -> pd.DataFrame:
-        """Write runs.parquet / runs.csv (and series.parquet) from the parts; return the runs."""
+    def save_failure(self, spec: RunSpec, error: str, trace: str = "") -> None:
+        """Record that ``spec`` raised: its parameters, seed and error (tried again on resume)."""
+        atomic_write_text(self._failed_file(spec.run_id), json.dumps({
+            "key": spec.key(), "run_id": spec.run_id, "replicate": spec.replicate,
+            "seed": spec.seed, "params": spec.params, "error": error, "traceback": trace}))
+
+    def failures(self, specs: list[RunSpec]) -> pd.DataFrame:
+        """The failed runs of ``specs`` (run_id, replicate, seed, parameters, error)."""
         rows = []
         for spec in specs:
-            data = json.loads((self.parts / f"run-{spec.run_id:06d}.json").read_text("utf-8"))
-            rows.append(data["row"])
+            f = self._failed_file(spec.run_id)
+            if f.exists() and not (self.parts / f"run-{spec.run_id:06d}.json").exists():
+                data = json.loads(f.read_text(encoding="utf-8"))
+                rows.append({"run_id": spec.run_id, "replicate": spec.replicate, "seed": spec.seed,
+                             "parameters": json.dumps(spec.params, sort_keys=True),
+                             "error": data.get("error", "")})
+        return pd.DataFrame(rows, columns=["run_id", "replicate", "seed", "parameters", "error"])
+
+    def collect(self, specs: list[RunSpec]) -> pd.DataFrame:
+        """Write runs.parquet / runs.csv (and series.parquet, failed.csv) from the parts; return the
+        finished runs (the failed ones are in ``failures``)."""
+        rows, ok = [], []
+        for spec in specs:
+            path = self.parts / f"run-{spec.run_id:06d}.json"
+            if path.exists():
+                rows.append(json.loads(path.read_text("utf-8"))["row"])
+                ok.append(spec)
+        failed = self.failures(specs)
+        if len(failed):
+            atomic_write(self.path / "failed.csv", lambda tmp: failed.to_csv(tmp, index=False))
+        else:
+            (self.path / "failed.csv").unlink(missing_ok=True)
+        specs = ok
+        if not rows:
+            raise ConfigError(f"{self.path}: every run failed; the errors are in "
+                              f"{self.path / 'failed.csv'}")
         runs = pd.DataFrame(rows).sort_values("run_id", kind="stable").reset_index(drop=True)
         atomic_write(self.path / "runs.parquet", lambda tmp: runs.to_parquet(tmp, index=False))
         atomic_write(self.path / "runs.csv", lambda tmp: runs.to_csv(tmp, index=False))
@@ -160,6 +205,9 @@ class ResultsFolder:
     def _series_file(self, run_id: int) -> Path:
         return self.parts / f"series-{run_id:06d}.parquet"
 
+    def _failed_file(self, run_id: int) -> Path:
+        return self.parts / f"failed-{run_id:06d}.json"
+
 
 def _canonical(experiment: Experiment) -> dict:
     """The experiment as stored: plain JSON values, the sweep in its order (it fixes run_ids)."""
@@ -168,41 +216,56 @@ def _canonical(experiment: Experiment) -> dict:
 
 # -- running ----------------------------------------------------------------------------------------
 def run_experiment(experiment: Experiment, out: str | Path, processes: int | None = None,
-                   progress: bool = True) -> pd.DataFrame:
-    """Run every missing run of ``experiment`` into ``out`` and return the table of all runs."""
+                   progress: bool = True, scheduler: str | None = None) -> pd.DataFrame:
+    """Run every missing run of ``experiment`` into ``out`` and return the table of all runs.
+
+    ``scheduler``: None for local processes (``processes`` of them, default all cores), "local"
+    for a Dask LocalCluster, or a Dask scheduler's address. Failed runs are in ``failed.csv`` and
+    ``ResultsFolder(out, experiment).failures(...)``.
+    """
     folder = ResultsFolder(out, experiment)
     folder.prepare()
     specs = experiment.runs()
     done = folder.finished(specs)
     todo = [s for s in specs if s.run_id not in done]
-    processes = processes or os.cpu_count() or 1
     bar = tqdm(total=len(specs), initial=len(done), unit="run", desc=experiment.name,
                disable=not progress, file=sys.stderr, dynamic_ncols=True)
     finished = len(done)
     try:
-        if processes == 1 or len(todo) <= 1:
-            for spec in todo:
-                folder.save(spec, *run_one(spec))
-                finished += 1
-                bar.update()
-        else:
-            context = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=min(processes, len(todo)),
-                                     mp_context=context) as pool:
-                pending = {pool.submit(run_one, spec): spec for spec in todo}
-                try:
-                    while pending:
-                        ready, _ = wait(pending, return_when=FIRST_COMPLETED)
-                        for future in ready:
-                            spec = pending.pop(future)
-                            folder.save(spec, *future.result())
-                            finished += 1
-                            bar.update()
-                except BaseException:
-                    pool.shutdown(wait=False, cancel_futures=True)
-                    raise
+        if todo:
+            executor = make_executor(scheduler, processes, len(todo))
+            bar.set_postfix_str(describe(executor), refresh=True)
+            try:
+                pending = {executor.submit(run_safely, spec): spec for spec in todo}
+                while pending:
+                    ready, _ = wait(pending, return_when=FIRST_COMPLETED)
+                    for future in ready:
+                        spec = pending.pop(future)
+                        _record(folder, spec, future)
+                        finished += 1
+                        bar.update()
+            except BaseException:
+                executor.shutdown(wait=False, cancel_futures=True)
+                raise
+            executor.shutdown()
     except KeyboardInterrupt:
         bar.close()
         raise SweepInterrupted(finished, len(specs), folder.path) from None
     bar.close()
     return folder.collect(specs)
+
+
+def _record(folder: ResultsFolder, spec: RunSpec, future) -> None:
+    """Save one finished run, or its failure (also when the engine itself lost it: a Dask task
+    whose workers kept dying comes back as KilledWorker)."""
+    try:
+        result = future.result()
+    except BrokenExecutor:
+        raise  # the local pool itself broke (a worker process was killed): stop, resume later
+    except Exception as err:
+        folder.save_failure(spec, f"{type(err).__name__}: {err}")
+        return
+    if result["ok"]:
+        folder.save(spec, result["row"], result["series"])
+    else:
+        folder.save_failure(spec, result["error"], result["traceback"])

@@ -1,0 +1,95 @@
+"""Where a sweep's runs run. The sweep talks to one interface, ``concurrent.futures.Executor``
+(``submit`` -> a ``concurrent.futures.Future``, ``shutdown``), whichever engine is behind it:
+
+* ``Inline`` — in this process, one run after another (``--processes 1``);
+* local processes — ``ProcessPoolExecutor`` with spawned workers (the default);
+* Dask distributed — ``--scheduler local`` starts a ``LocalCluster`` on this machine (127.0.0.1);
+  ``--scheduler tcp://HOST:PORT`` connects to a running scheduler (``docs/distributed.md``). Tasks
+  are submitted with ``pure=False``: Dask would otherwise treat two calls with equal arguments as
+  one (each run's spec also carries its run_id and seed, so none are equal anyway).
+
+Every engine runs the same per-run function, ``batch.sweep.run_safely``.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing
+import os
+from concurrent.futures import Executor, Future, ProcessPoolExecutor
+
+from batch.config import ConfigError
+
+
+class Inline(Executor):
+    """Runs each submitted call at once, in this process."""
+
+    def submit(self, fn, /, *args, **kwargs) -> Future:
+        future: Future = Future()
+        try:
+            future.set_result(fn(*args, **kwargs))
+        except BaseException as err:  # KeyboardInterrupt must stop the sweep, not one run
+            if not isinstance(err, Exception):
+                raise
+            future.set_exception(err)
+        return future
+
+
+class DaskExecutor(Executor):
+    """A Dask ``Client``'s executor, with the client (and a ``LocalCluster``) it owns."""
+
+    def __init__(self, scheduler: str, processes: int | None):
+        try:
+            from distributed import Client, LocalCluster
+        except ImportError:
+            raise ConfigError(f"--scheduler {scheduler}: Dask is not installed; "
+                              "pip install 'upside-down-fleet[dask]'") from None
+        self.cluster = None
+        if scheduler == "local":
+            workers = processes or os.cpu_count() or 1
+            self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                        host="127.0.0.1", dashboard_address=None,
+                                        silence_logs=logging.ERROR)
+            self.client = Client(self.cluster)
+        else:
+            if not scheduler.startswith(("tcp://", "tls://")) or scheduler.count(":") < 2:
+                raise ConfigError(f"--scheduler {scheduler!r}: expected 'local' or the scheduler's "
+                                  "address, tcp://HOST:PORT")
+            try:
+                self.client = Client(scheduler, timeout="15s")
+            except (OSError, TimeoutError, ValueError) as err:
+                raise ConfigError(f"--scheduler {scheduler}: cannot reach a Dask scheduler there "
+                                  f"({type(err).__name__}: {err})") from None
+        self.description = (f"Dask LocalCluster of {len(self.cluster.workers)} workers"
+                            if self.cluster else f"Dask scheduler {scheduler}")
+        self._executor = self.client.get_executor(pure=False)
+
+    def submit(self, fn, /, *args, **kwargs) -> Future:
+        return self._executor.submit(fn, *args, **kwargs)
+
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        try:
+            self._executor.shutdown(wait=wait and not cancel_futures)
+        finally:
+            self.client.close()
+            if self.cluster is not None:
+                self.cluster.close()
+
+
+def make_executor(scheduler: str | None, processes: int | None, runs: int) -> Executor:
+    """The executor for ``runs`` runs: Dask if ``scheduler`` is given, else local processes."""
+    if scheduler:
+        return DaskExecutor(scheduler, processes)
+    processes = processes or os.cpu_count() or 1
+    if processes == 1 or runs <= 1:
+        return Inline()
+    return ProcessPoolExecutor(max_workers=min(processes, runs),
+                               mp_context=multiprocessing.get_context("spawn"))
+
+
+def describe(executor: Executor) -> str:
+    if isinstance(executor, DaskExecutor):
+        return executor.description
+    if isinstance(executor, ProcessPoolExecutor):
+        return f"{executor._max_workers} local processes"
+    return "this process"
