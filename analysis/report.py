@@ -144,8 +144,13 @@ def write_report(folder: str | Path, command: str | None = None, fig4c: bool = T
         lines += [f"Command: `{command}`", ""]
     lines += [f"{len(runs)} runs: fleet sizes {', '.join(map(str, sorted(runs['n_robots'].unique())))}"
               f"; {runs.groupby(['n_robots', 'corridor_rule']).size().max()} replicates each; "
-              f"{runs['duration_s'].max():g} s simulated per run.", "",
-              "g_e is Eq. 9: the mean over replicates of n_lost / n_tot, where n_tot counts the "
+              f"{runs['duration_s'].max():g} s simulated per run.", ""]
+    failed = folder / "failed.csv"
+    if failed.exists():
+        n_failed = len(pd.read_csv(failed))
+        lines += [f"**{n_failed} runs failed** and are left out of every figure below; their "
+                  "parameters and errors are in `failed.csv`.", ""]
+    lines += ["g_e is Eq. 9: the mean over replicates of n_lost / n_tot, where n_tot counts the "
               "items picked or lost by the end of the run (items still on the belt are left out).",
               "", md_table, "## Findings of the paper's §4", ""]
     for f in findings:
