@@ -13,9 +13,12 @@ Every engine runs the same per-run function, ``batch.sweep.run_safely``.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import multiprocessing
 import os
+import signal
+import threading
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
 
 from batch.config import ConfigError
@@ -47,9 +50,12 @@ class DaskExecutor(Executor):
         self.cluster = None
         if scheduler == "local":
             workers = processes or os.cpu_count() or 1
-            self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                        host="127.0.0.1", dashboard_address=None,
-                                        silence_logs=logging.ERROR)
+            # the worker processes inherit an ignored SIGINT: Ctrl-C (sent to the whole process
+            # group) stops the sweep here, once, instead of a traceback from every worker
+            with _sigint_ignored():
+                self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
+                                            processes=True, host="127.0.0.1",
+                                            dashboard_address=None, silence_logs=logging.CRITICAL)
             self.client = Client(self.cluster)
         else:
             if not scheduler.startswith(("tcp://", "tls://")) or scheduler.count(":") < 2:
@@ -74,6 +80,17 @@ class DaskExecutor(Executor):
             self.client.close()
             if self.cluster is not None:
                 self.cluster.close()
+
+
+@contextlib.contextmanager
+def _sigint_ignored():
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    try:
+        yield
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, previous)
 
 
 def make_executor(scheduler: str | None, processes: int | None, runs: int) -> Executor:

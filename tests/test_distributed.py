@@ -203,3 +203,26 @@ def test_experiment_file_out_is_the_default_folder(tmp_path):
     res = fleet("sweep", "--config", str(exp), "--no-progress")
     assert res.returncode == 0, res.stderr
     assert len(pd.read_parquet(tmp_path / "from_file" / "runs.parquet")) == 1
+
+
+def test_ctrl_c_stops_a_dask_sweep_cleanly_and_local_processes_finish_it(tmp_path):
+    out = tmp_path / "o"
+    args = ["sweep", "--config", str(Path(__file__).parents[1] / "experiments" /
+                                     "paper_fig4_quick.toml"), "--out", str(out), "--no-progress"]
+    proc = subprocess.Popen([FLEET, *args, "--scheduler", "local", "--processes", "2"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    deadline = time.time() + 300
+    while len(list((out / "parts").glob("run-*.json"))) < 2:
+        assert proc.poll() is None and time.time() < deadline, proc.stderr.read()
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in a terminal sends to the whole group
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130
+    assert err.strip().splitlines() == [line for line in err.strip().splitlines()
+                                        if line.startswith("fleet: interrupted after")], err
+    done = len(list((out / "parts").glob("run-*.json")))
+    assert f"after {done} of 16 runs" in err
+    res = fleet(*args)  # resumed on the other executor
+    assert res.returncode == 0, res.stderr
+    assert list(pd.read_parquet(out / "runs.parquet").run_id) == list(range(16))
