@@ -15,7 +15,7 @@ from mesa.visualization.utils import update_counter
 from agents.state import State
 from analysis.snapshot import STATE_COLOURS, draw_world
 from model.fleet import FleetModel
-from model.parameters import ParameterError
+from model.parameters import ParameterError, Parameters
 
 #: steps per render (and per Step click): 20 steps = 1 simulated s per frame, so that Play runs
 #: faster than real time although each frame (matplotlib) takes a few hundred ms
@@ -25,15 +25,31 @@ PLAY_INTERVAL_MS = 20
 show_perception = solara.reactive(False)
 
 
+def parse_seed(text) -> tuple[int, str | None]:
+    """The seed typed in the app: (seed, None), or (1, what is wrong and what is allowed)."""
+    t = str(text).strip()
+    if t.isascii() and t.isdigit():
+        return int(t), None
+    return 1, f"seed {str(text)!r} is not allowed: type a whole number >= 0 (running seed 1)"
+
+
 class AppModel(FleetModel):
     """FleetModel with the app's controls: a text seed (SolaraViz passes it as typed) and the
-    ``scenario`` that SolaraViz's Reset adds, which this model does not use."""
+    ``scenario`` that SolaraViz's Reset adds, which this model does not use.
+
+    Bad input never breaks the page: a seed that is not a whole number >= 0, or a parameter the
+    model refuses, runs the defaults instead and ``input_error`` says what was wrong (the read-outs
+    show it in red)."""
 
     def __init__(self, seed="1", scenario=None, **params):
-        text = str(seed).strip()
-        if not text.isdigit():
-            raise ParameterError(f"seed = {seed!r}: must be a whole number >= 0")
-        super().__init__(rng=int(text), **params)
+        value, error = parse_seed(seed)
+        try:
+            Parameters().replace(**params)
+        except ParameterError as err:
+            error = f"{err} (running the default fleet)" + (f"; {error}" if error else "")
+            params = {k: v for k, v in params.items() if k in ("duration", "record_every")}
+        super().__init__(rng=value, **params)
+        self.input_error = error
 
 
 @solara.component
@@ -62,6 +78,9 @@ def Readout(model):
         f"Overlapping robot pairs: {model.overlap_pairs}",
     ]
     with solara.Column(gap="2px", classes=["fleet-readout"]):
+        if getattr(model, "input_error", None):
+            solara.Text(f"Input error: {model.input_error}",
+                        style={"color": "#b00020", "font-weight": "bold"})
         for line in lines:
             solara.Text(line)
 

@@ -137,7 +137,10 @@ def cmd_run(args) -> int:
     summary = model.run()
     wall = time.perf_counter() - started
     if trace is not None:
-        _write_trace(model, trace)
+        try:
+            _write_trace(model, trace)
+        except OSError as err:
+            raise UsageError(f"--trace {trace}: could not write it ({err.strerror or err})") from None
     if args.json:
         print(json.dumps({**summary, "parameters": p.to_dict()}, sort_keys=False))
     else:
@@ -322,8 +325,15 @@ def _check_output(name: str) -> Path:
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():
         raise UsageError(f"--trace {name}: folder {parent} does not exist")
-    if not os.access(parent, os.W_OK):
-        raise UsageError(f"--trace {name}: folder {parent} is not writable")
+    try:  # try for real (permissions alone do not tell, e.g. for root or a read-only mount)
+        import tempfile
+
+        fd, probe = tempfile.mkstemp(dir=parent, prefix=".fleet-probe-", suffix=".tmp")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as err:
+        raise UsageError(f"--trace {name}: cannot write in folder {parent} "
+                         f"({err.strerror or err})") from None
     return path
 
 

@@ -19,6 +19,7 @@ import multiprocessing
 import os
 import signal
 import threading
+import warnings
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
 
 from batch.config import ConfigError
@@ -52,10 +53,12 @@ class DaskExecutor(Executor):
             workers = processes or os.cpu_count() or 1
             # the worker processes inherit an ignored SIGINT: Ctrl-C (sent to the whole process
             # group) stops the sweep here, once, instead of a traceback from every worker
-            with _sigint_ignored():
+            with _sigint_ignored(), warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # (Dask's start-up notices are not ours to show)
                 self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
                                             processes=True, host="127.0.0.1",
-                                            dashboard_address=None, silence_logs=logging.CRITICAL)
+                                            dashboard_address="127.0.0.1:0",
+                                            silence_logs=logging.CRITICAL)
             self.client = Client(self.cluster)
         else:
             if not scheduler.startswith(("tcp://", "tls://")) or scheduler.count(":") < 2:

@@ -21,6 +21,7 @@ never leaves half a file. A run that raises is recorded as failed and the sweep 
 
 from __future__ import annotations
 
+import fcntl
 import json
 import sys
 import traceback
@@ -118,15 +119,31 @@ class ResultsFolder:
                         f"--out {self.path}: holds results of a different experiment "
                         f"('{stored.get('name')}' with other settings); use another folder or "
                         "remove it to start again")
-            elif any(self.path.iterdir()):
+            elif any(p.name != ".lock" and not p.name.endswith(".tmp") for p in self.path.iterdir()):
                 raise ConfigError(f"--out {self.path}: exists and is not a results folder (no "
                                   "experiment.json); give a new or empty folder")
-        try:
-            self.parts.mkdir(parents=True, exist_ok=True)
+        try:  # experiment.json first: a kill right after mkdir leaves an empty folder
+            self.path.mkdir(parents=True, exist_ok=True)
             if not meta.exists():
                 atomic_write_text(meta, json.dumps(_canonical(self.experiment), indent=2))
+            self.parts.mkdir(exist_ok=True)
+            self._lock()
         except OSError as err:
             raise ConfigError(f"--out {self.path}: cannot write there ({err.strerror})") from None
+        # temporary files of writes a kill interrupted (never read; the rename did not happen)
+        for stale in [*self.path.glob(".*.tmp"), *self.parts.glob(".*.tmp")]:
+            stale.unlink(missing_ok=True)
+
+    def _lock(self) -> None:
+        """One sweep at a time per folder: an exclusive lock held until this process ends (the
+        system drops it even if the process is killed)."""
+        self._lock_file = open(self.path / ".lock", "a+")  # noqa: SIM115 (held while we run)
+        try:
+            fcntl.flock(self._lock_file, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            self._lock_file.close()
+            raise ConfigError(f"--out {self.path}: another sweep is writing into this folder; "
+                              "wait for it to finish or use another folder") from None
 
     def finished(self, specs: list[RunSpec]) -> set[int]:
         """run_ids whose results are already in the folder (checked against their specs)."""

@@ -50,7 +50,7 @@ arrival_mean = [2.0, 6.0]
 def cluster():
     """A real Dask cluster on this machine: 2 worker processes (each restarted by its nanny)."""
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  host="127.0.0.1", dashboard_address=None) as c, \
+                                  host="127.0.0.1", dashboard_address="127.0.0.1:0") as c, \
             distributed.Client(c) as client:
         yield c, client
 
