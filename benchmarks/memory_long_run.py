@@ -60,13 +60,13 @@ def main() -> None:
                                 ("recording only at the end", args.minutes * 60 * 20)):
         rows, growth, steps = run(args.robots, args.minutes, record_every)
         print(f"\n{args.robots} robots, {args.minutes} simulated min ({steps:,} steps), {label}")
-        print("| sim min | Python heap KB | of it DataCollector KB | RSS MB | rows collected |")
+        print("| sim min | Python heap KB | of it in Mesa's datacollection.py, KB | RSS MB | rows |")
         print("|---:|---:|---:|---:|---:|")
         for t, heap, coll, rss, n in rows:
             print(f"| {t:.0f} | {heap:,.0f} | {coll:,.0f} | {rss:.1f} | {n:,} |")
         span = rows[-1][0] - rows[0][0]
         print(f"heap growth from minute {rows[0][0]:.0f} to {rows[-1][0]:.0f}: {growth:,.0f} KB "
-              f"({growth / span:,.1f} KB per simulated minute); DataCollector "
+              f"({growth / span:,.1f} KB per simulated minute); allocated in datacollection.py "
               f"{rows[-1][2] - rows[0][2]:,.0f} KB of it")
 
 

@@ -27,33 +27,47 @@ def snapshot(folder: Path) -> dict[str, bytes]:
             if p.is_file() and p.name != ".lock"}
 
 
+def _parts(out: Path) -> list[Path]:
+    return sorted((out / "parts").glob("run-*.json")) if (out / "parts").exists() else []
+
+
 def test_sigkill_at_random_moments_then_resume_equals_an_uninterrupted_sweep(tmp_path):
-    out = tmp_path / "killed"
-    rng = random.Random(2026)  # the moments are random but the test is repeatable
-    kills, seen = 0, []
-    for _ in range(8):
-        proc = subprocess.Popen([FLEET, *SWEEP, "--out", str(out)], stdout=subprocess.DEVNULL,
-                                stderr=subprocess.PIPE, text=True, start_new_session=True)
-        time.sleep(rng.uniform(0.3, 3.0))  # start-up, mid-run, mid-write: wherever it lands
-        if proc.poll() is not None:
-            break
-        os.killpg(proc.pid, signal.SIGKILL)  # the sweep and its workers, no clean-up
-        proc.wait()
-        kills += 1
-        parts = sorted((out / "parts").glob("run-*.json")) if (out / "parts").exists() else []
-        for p in parts:  # only whole files: each parses and names its run
-            assert json.loads(p.read_text())["row"]["run_id"] == int(p.stem.split("-")[1])
-        seen.append(len(parts))
-    res = fleet(*SWEEP, "--out", str(out))
-    assert res.returncode == 0, res.stderr
-    assert kills >= 3, f"only {kills} kills landed before the sweep finished"
-    assert seen == sorted(seen)  # finished runs are never lost
-    resumed = pd.read_parquet(out / "runs.parquet")
     res = fleet(*SWEEP, "--out", str(tmp_path / "whole"))
     assert res.returncode == 0, res.stderr
-    pd.testing.assert_frame_equal(resumed, pd.read_parquet(tmp_path / "whole" / "runs.parquet"))
+    whole = pd.read_parquet(tmp_path / "whole" / "runs.parquet")
+    out = tmp_path / "killed"
+    rng = random.Random(2026)  # the moments are random but the test is repeatable
+    # one kill during start-up, then kills after a random number of finished runs plus a random
+    # delay (mid-run, mid-write: wherever it lands)
+    moments = [("start-up", rng.uniform(0.05, 1.0))] + \
+        [("after runs", k) for k in sorted(rng.sample(range(2, 22), 4))]
+    seen = []
+    for kind, value in moments:
+        proc = subprocess.Popen([FLEET, *SWEEP, "--out", str(out)], stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL, start_new_session=True)
+        if kind == "start-up":
+            time.sleep(value)
+        else:
+            deadline = time.time() + 120
+            while len(_parts(out)) < value and proc.poll() is None and time.time() < deadline:
+                time.sleep(0.01)
+            time.sleep(rng.uniform(0.0, 0.2))
+        assert proc.poll() is None, "the sweep finished before the kill"
+        os.killpg(proc.pid, signal.SIGKILL)  # the sweep and its workers, no clean-up
+        proc.wait()
+        parts = _parts(out)
+        for p in parts:  # only whole files: each parses and names its run
+            assert json.loads(p.read_text())["row"]["run_id"] == int(p.stem.split("-")[1])
+        assert not (out / "runs.parquet").exists()
+        seen.append(len(parts))
+    assert seen == sorted(seen) and 0 < seen[-1] < 24, seen  # nothing finished is ever lost
+    res = fleet(*SWEEP, "--out", str(out))
+    assert res.returncode == 0, res.stderr
+    resumed = pd.read_parquet(out / "runs.parquet")
+    pd.testing.assert_frame_equal(resumed, whole)
     assert list(resumed.run_id) == list(range(24))  # none lost, none twice
     assert not list(out.rglob("*.tmp"))  # temporary files of interrupted writes are cleared
+    print(f"{len(moments)} kills, finished runs after each: {seen}")
 
 
 @pytest.fixture
@@ -138,3 +152,24 @@ def test_an_output_folder_inside_a_file_is_one_line(tmp_path):
     res = fleet("sweep", "--robots", "4", "--duration", "5", "--out", str(tmp_path / "file" / "x"))
     assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1, res.stderr
     assert (tmp_path / "file").read_text() == "keep me"
+
+
+def test_memory_stays_flat_over_a_long_run_beyond_the_data_asked_for():
+    """20 simulated minutes at 34 robots, recording only at the end: the Python heap after minute
+    2 does not grow (benchmarks/memory_long_run.py measures the full hour)."""
+    import tracemalloc
+
+    from model.fleet import FleetModel
+
+    model = FleetModel(rng=3, n_robots=34, duration=1200, record_every=10**9)
+    for _ in range(2 * 60 * 20):
+        model.step()
+    tracemalloc.start()
+    try:
+        base = tracemalloc.take_snapshot()
+        model.run()
+        grown = sum(s.size_diff for s in tracemalloc.take_snapshot().compare_to(base, "filename"))
+    finally:
+        tracemalloc.stop()
+    assert model.steps == 24000 and model.items_total > 250
+    assert grown < 64 * 1024, f"the heap grew by {grown} bytes over 18 simulated minutes"
