@@ -48,6 +48,8 @@ from model.parameters import ParameterError, Parameters, unknown_name_message
 TOP_KEYS = {"name", "replicates", "seed", "seeds", "duration", "series", "out", "fixed", "sweep",
             "lhs"}
 LHS_KEYS = {"points", "seed"}
+#: most runs one experiment may hold (a typo like 4:100000000 should not hang the check)
+MAX_RUNS = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -175,6 +177,12 @@ class Experiment:
         for name, values in self.sweep.items():
             if not values:
                 raise ConfigError(f"{source}: sweep of '{name}' is empty")
+        total = self.replicates * (self.lhs.get("points") or 1)
+        for values in self.sweep.values():
+            total *= len(values)
+        if total > MAX_RUNS:
+            raise ConfigError(f"{source}: {total:,} runs (configurations x replicates); at most "
+                              f"{MAX_RUNS:,} in one experiment: split it")
         try:
             for params in self.combinations():
                 Parameters.from_dict(params)
@@ -315,6 +323,8 @@ def parse_range(name: str, text: str, source: str = "sweep") -> list:
     if stop < start:
         raise ConfigError(f"{source}: {name} = {text!r}: stop must not be below start")
     count = int((stop - start) / step + 1e-9) + 1
+    if count > MAX_RUNS:
+        raise ConfigError(f"{source}: {name} = {text!r}: {count:,} values; at most {MAX_RUNS:,}")
     values = [start + k * step for k in range(count)]
     if all(v.is_integer() for v in nums):
         return [int(v) for v in values]

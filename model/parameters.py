@@ -39,7 +39,7 @@ class Parameters:
     arrival_sd: float = _p(2.0, "s", "standard deviation of the time between arrivals (sigma)",
                            "paper, Table 1", lo=0)
     steps_per_second: int = _p(20, "1/s", "simulation steps per simulated second (sps)",
-                               "paper, Table 1", lo=1)
+                               "paper, Table 1", lo=1, hi=10_000)
     r_ea: float = _p(0.3, "L", "radius of the engaging area (condition 1 of s1->s2)",
                      "paper, Table 1", lo=0, lo_open=True)
     v_max: float = _p(0.1, "L/s", "constant robot speed v_c of Eq. 4", "paper, Table 1",
@@ -133,6 +133,10 @@ class Parameters:
         if self.footprint_diameter >= min(1.0, self.k1):
             raise ParameterError(f"footprint_diameter = {self.footprint_diameter}: must be smaller "
                                  f"than the working area (1 x k1 = {self.k1})")
+        if self.duration * self.steps_per_second > MAX_STEPS:
+            raise ParameterError(f"duration = {self.duration}: with {self.steps_per_second} steps "
+                                 f"per second that is more than {MAX_STEPS:,} steps; at most "
+                                 f"{MAX_STEPS / self.steps_per_second:g} s")
         if self.duration * self.steps_per_second < 1:
             raise ParameterError(f"duration = {self.duration}: must last at least one step "
                                  f"(1 / steps_per_second = {1 / self.steps_per_second} s)")
@@ -233,6 +237,12 @@ def _describe_range(meta) -> str:
     return " and ".join(parts)
 
 
+#: magnitudes a float parameter may take (0 aside, where its range allows it)
+MIN_MAGNITUDE, MAX_MAGNITUDE = 1e-9, 1e9
+#: longest run, in steps (at the default 20 steps/s: about 1.6 simulated years)
+MAX_STEPS = 10**9
+
+
 def _check_value(f, value: Any) -> None:
     """Raise ParameterError unless ``value`` has the field's type and lies in its range."""
     name, meta, kind = f.name, f.metadata, _kind(f)
@@ -257,3 +267,8 @@ def _check_value(f, value: Any) -> None:
     if bad_lo or bad_hi:
         raise ParameterError(f"{name} = {value!r}: must be {_describe_range(meta)}"
                              + (f" {meta['unit']}" if meta["unit"] else ""))
+    if kind is float and value != 0 and not MIN_MAGNITUDE <= abs(value) <= MAX_MAGNITUDE:
+        # beyond these, squares and ratios of lengths, speeds and constants under- or overflow
+        raise ParameterError(f"{name} = {value!r}: must be between {MIN_MAGNITUDE:g} and "
+                             f"{MAX_MAGNITUDE:g}" + (f" {meta['unit']}" if meta["unit"] else "")
+                             + (" (or 0)" if lo == 0 and not meta["lo_open"] else ""))

@@ -131,6 +131,9 @@ def test_config_file_sweeps_any_parameter(tmp_path):
     (["--set", "n_robot=3"], "did you mean 'n_robots'"),
     (["--processes", "0"], "--processes 0: must be at least 1"),
     (["--series", "speed"], "series variable 'speed' is not a model variable"),
+    (["--robots", "4:100000000:1"], "99,999,997 values; at most 1,000,000"),
+    (["--replicates", "600000", "--rule", "both"],
+     "1,200,000 runs (configurations x replicates); at most 1,000,000"),
 ])
 def test_bad_sweep_input(tmp_path, args, message):
     res = fleet("sweep", "--out", str(tmp_path / "o"), "--duration", "5", *args)
