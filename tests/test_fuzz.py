@@ -19,7 +19,7 @@ fleets = st.fixed_dictionaries({
     "n_robots": st.integers(1, 60),
     "corridor_rule": st.booleans(),
     "arrival_mean": st.floats(0.2, 20.0),
-    "arrival_sd": st.floats(0.0, 10.0),
+    "arrival_sd": st.just(0.0) | st.floats(1e-9, 10.0),  # (0, or 1e-9 and more: docs/parameters.md)
     "belt_speed": st.floats(0.005, 0.3),
     "v_max": st.floats(0.01, 1.0),
     "r_ea": st.floats(0.02, 1.5),

@@ -13,7 +13,7 @@ from model.spawning import interarrival, place_fleet
 
 
 @given(n=st.integers(1, 40), rule=st.booleans(), seed=st.integers(0, 2**32 - 1),
-       belt=st.floats(0.02, 0.15), mean=st.floats(0.5, 8.0), sd=st.floats(0.0, 4.0),
+       belt=st.floats(0.02, 0.15), mean=st.floats(0.5, 8.0), sd=st.just(0.0) | st.floats(1e-9, 4.0),
        n_eng_max=st.integers(1, 3))
 def test_invariants_hold_on_random_runs(n, rule, seed, belt, mean, sd, n_eng_max):
     m = FleetModel(rng=seed, n_robots=n, corridor_rule=rule, belt_speed=belt, arrival_mean=mean,
