@@ -270,12 +270,17 @@ def render(args, table, total, split, cross, mem, repro, have_numba, elapsed) ->
           f"{total:.1f} µs per step in all (`phases()` in the script: a timer around each phase, "
           "which adds about 1 µs per phase).", "", "| phase | µs per step |", "|---|---:|"]
     L += [f"| {name} | {us:.1f} |" for name, us in split]
+    small = [f / npy for n, b, f, npy, _ in table if b == 1 and n in (16, 34) and f == f]
+    span = f"{min(small):.1f}" if small and f"{min(small):.1f}" == f"{max(small):.1f}" else \
+        (f"{min(small):.1f}-{max(small):.1f}" if small else "")
+    slower = (f"{span}× slower at 16 and 34 robots in the table above" if small
+              else "slower at small fleets")
     L += [
         "",
         "What made it fast (each measured with the profile at hand, cProfile and the phase timers):",
         "",
         "* one compiled call per phase instead of ~60 small numpy calls (numpy's per-call overhead of "
-        "1-2 µs on small arrays dominated: the numpy fallback is 3-5× slower at small fleets);",
+        f"1-2 µs on small arrays dominated: the numpy fallback is {slower});",
         "* robots with nothing to decide this step (s1 with no engageable item, s3 outside the unload "
         "area, s4 outside the working area) skip `Robot.step`, which would do nothing;",
         "* the robots' random order is exactly the permutation Mesa's `shuffle_do` draws from "
