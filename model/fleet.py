@@ -251,7 +251,7 @@ class FleetModel(Model):
         """All robots move at once under the forces of their states (Eq. 3, 6, 7, 8 -> Eq. 4)."""
         n = self.p.n_robots
         pos = self.space.agent_positions
-        P = pos[:n].copy()
+        P = self.perception.robot_xy  # the frame's copy: no robot has moved since it was taken
         new, outside = self.kernel.move(P, self.state_codes, self.area_codes, self.belt_codes,
                                         self.target_x)
         fleet = self.fleet

@@ -90,6 +90,17 @@ class NumpyKernel:
 
     def __init__(self, tables: Tables):
         self.t = tables
+        self._geometry = None  # (positions, dx, dy, dist) of the last all-pairs overlap count
+
+    def _pair_geometry(self, P):
+        """``forces.pair_geometry(P)``, reused when the robots have not moved since the overlap
+        count (the end of a step is where the next one starts)."""
+        g = self._geometry
+        if g is not None and np.array_equal(g[0], P):
+            return g[1:]
+        dx, dy, dist = forces.pair_geometry(P)
+        self._geometry = (P.copy(), dx, dy, dist)
+        return dx, dy, dist
 
     def awake_in_order(self, rnd, awake) -> list[int]:
         """The rows with ``awake`` set, in the random order Mesa's ``AgentSet.shuffle_do`` would
@@ -122,7 +133,7 @@ class NumpyKernel:
     def _pairs(self, P, radius):
         """Perceived pairs (i, l), i-major and l ascending, with x_i - x_l, y_i - y_l, d."""
         if not self.t.grid:
-            dx, dy, dist = forces.pair_geometry(P)
+            dx, dy, dist = self._pair_geometry(P)
             i, j = np.nonzero((dist <= radius[:, None]) & (dist > 0))
             return i, dx[i, j], dy[i, j], dist[i, j]
         half = cKDTree(P).query_pairs(float(radius.max()), output_type="ndarray")
@@ -157,7 +168,7 @@ class NumpyKernel:
     def overlaps(self, P) -> int:
         f = self.t.footprint
         if not self.t.grid:
-            _, _, dist = forces.pair_geometry(P)
+            _, _, dist = self._pair_geometry(P)
             return int((np.count_nonzero(dist < f) - len(P)) // 2)
         half = cKDTree(P).query_pairs(f, output_type="ndarray")
         dx = P[half[:, 0], 0] - P[half[:, 1], 0]
@@ -176,18 +187,8 @@ if numba is not None:
 
     @_jit
     def _nb_perceive(rxy, rbelt, ixy, ibelt, n_belts, r_ea, states, areas):
-        n, m = rxy.shape[0], ixy.shape[0]
-        # the items of each belt, in column order (counting sort)
-        bstart = np.zeros(n_belts + 1, dtype=np.int64)
-        for k in range(m):
-            bstart[ibelt[k] + 1] += 1
-        for b in range(n_belts):
-            bstart[b + 1] += bstart[b]
-        fill = bstart[:-1].copy()
-        bitems = np.empty(m, dtype=np.int64)
-        for k in range(m):
-            bitems[fill[ibelt[k]]] = k
-            fill[ibelt[k]] += 1
+        n = rxy.shape[0]
+        bstart, bitems = _nb_buckets(ibelt, n_belts)  # the items of each belt, in column order
         start = np.zeros(n + 1, dtype=np.int64)
         cols = np.empty(16, dtype=np.int64)
         dists = np.empty(16)
@@ -247,23 +248,30 @@ if numba is not None:
         return order[:count], at
 
     @_jit
+    def _nb_buckets(keys, n_buckets):
+        """Counting sort: the indices with key b are members[start[b]:start[b + 1]], ascending."""
+        start = np.zeros(n_buckets + 1, dtype=np.int64)
+        for k in range(keys.shape[0]):
+            start[keys[k] + 1] += 1
+        for b in range(n_buckets):
+            start[b + 1] += start[b]
+        fill = start[:-1].copy()
+        members = np.empty(keys.shape[0], dtype=np.int64)
+        for k in range(keys.shape[0]):
+            members[fill[keys[k]]] = k
+            fill[keys[k]] += 1
+        return start, members
+
+    @_jit
     def _nb_grid(P, cell, gx0, gy0, gnx, gny):
         """Cell of each robot and the robots of each cell (ascending), by counting sort."""
         n = P.shape[0]
         cid = np.empty(n, dtype=np.int64)
-        start = np.zeros(gnx * gny + 1, dtype=np.int64)
         for i in range(n):
             cx = min(max(int((P[i, 0] - gx0) / cell), 0), gnx - 1)
             cy = min(max(int((P[i, 1] - gy0) / cell), 0), gny - 1)
             cid[i] = cy * gnx + cx
-            start[cid[i] + 1] += 1
-        for c in range(gnx * gny):
-            start[c + 1] += start[c]
-        fill = start[:-1].copy()
-        members = np.empty(n, dtype=np.int64)
-        for i in range(n):
-            members[fill[cid[i]]] = i
-            fill[cid[i]] += 1
+        start, members = _nb_buckets(cid, gnx * gny)
         return cid, start, members
 
     @_jit

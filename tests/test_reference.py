@@ -9,6 +9,7 @@ import pytest
 
 from model import kernels
 from model.fleet import FleetModel
+from model.parameters import Parameters
 
 BACKENDS = ["numpy"] + (["numba"] if kernels.numba is not None else [])
 
@@ -83,9 +84,15 @@ def test_awake_robots_come_in_the_order_random_shuffle_gives(backend):
 
 
 def test_one_belt_in_the_scaled_world_is_the_paper_world():
+    from model.world import Floor, World
+
+    p = Parameters()
+    floor, world = Floor(p), World(p)
+    assert len(floor.cells) == 1 and floor.dimensions == world.dimensions
+    np.testing.assert_array_equal(floor.wall_table, world.wall_table)
+    np.testing.assert_array_equal(floor.U[0], world.U)
+    np.testing.assert_array_equal(floor.I[0], world.I)
     a = FleetModel(rng=3, n_robots=16, duration=60).run()
-    b = FleetModel(rng=3, n_robots=16, duration=60, belts=1).run()
-    assert a == b
     two = FleetModel(rng=3, n_robots=32, belts=2, duration=60)
     assert [r.belt for r in two.fleet] == [0] * 16 + [1] * 16
     assert two.r_perc == pytest.approx(a["r_perc"])  # the same density, the same Eq. 10 radius
