@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import solara
 from matplotlib.figure import Figure
-from mesa.visualization import Slider, SolaraViz, make_plot_component, solara_viz
+from mesa.visualization import Slider, SolaraViz, make_plot_component
 from mesa.visualization.utils import update_counter
 
 from agents.state import State
 from analysis.snapshot import STATE_COLOURS, draw_world
+from model import mesa_adapter
 from model.fleet import FleetModel
 from model.parameters import ParameterError, Parameters
 
@@ -115,7 +116,7 @@ def _layout(num_components):
     return [{"i": i, "moved": False, **cards[i % len(cards)]} for i in range(num_components)]
 
 
-solara_viz.make_initial_grid_layout = _layout
+mesa_adapter.set_initial_grid_layout(_layout)
 
 @solara.component
 def Page():

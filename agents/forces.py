@@ -1,24 +1,146 @@
-"""The robots' virtual forces: Eq. 1-8 and 10 of the paper, vectorised over robots.
+"""The robots' virtual forces (§2): Eq. 1, 2, 4, 5, 7, 8 and the radius of Eq. 10, one function each.
 
-Positions are (n, 2) arrays of (x, y). Each function is the plain statement of one equation, so a
-test can check it on hand-placed robots; the model calls them once per step for the whole fleet.
+Each function works on one robot (one pair of robots, one wall) in plain numbers and returns a force
+(fx, fy) or a velocity. Both paths of the simulator call these same functions (``@compilable``):
+the reference path from Python (``Robot.plan_move``), the fast path compiled into its whole-fleet
+loop (``model/kernels.py``). ``motion`` puts one robot's terms together in the one order both paths
+use, so that they give the same run bit for bit: the robots it perceives (Eq. 1, summed by the
+caller in ascending robot order), then the walls of its area (Eq. 2), then its state's own force
+(Eq. 5, 7 or 8), then Eq. 4.
+
+Lengths are in the model's units (multiples of L); see ``FleetModel`` for the constants per L.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
-import numpy as np
+from agents.compilable import compilable
+from agents.state import State
 
 #: Distance below which a wall is treated as touching: Eq. 2's 1/d would be infinite, so the
 #: robot is pushed straight off the wall along the wall's inward normal with force 1/WALL_CONTACT.
 WALL_CONTACT = 1e-9
 
 
-def f_repulsion(d, r):
-    """The scalar f(d, r) of Eq. 1: 1/d if d <= r, else 0 (and 0 at d = 0, where it is undefined)."""
-    d = np.asarray(d, dtype=float)
-    return np.divide(1.0, d, out=np.zeros_like(d), where=(d <= r) & (d > 0))
+class Motion(NamedTuple):
+    """The constants of the robots' motion in one model (its units)."""
+
+    k_a: float  #: spring constant of Eq. 5
+    c_ua: float  #: attraction to U, Eq. 7
+    c_ic: float  #: attraction to I, Eq. 8
+    v_c: float  #: constant speed of Eq. 4
+    dt: float  #: one step, in simulated seconds
+
+
+@compilable
+def distance(x0, y0, x1, y1):
+    """||(x1, y1) - (x0, y0)||: how far a robot at (x0, y0) sees an item or robot at (x1, y1)."""
+    dx = x1 - x0
+    dy = y1 - y0
+    return math.sqrt(dx * dx + dy * dy)
+
+
+@compilable
+def repulsion(dx, dy, r):
+    """Eq. 1: F_il = (P_i - P_l) / ||P_i - P_l|| f(d_il, r), with f(d, r) = 1/d if d <= r, else 0.
+
+    (dx, dy) = P_i - P_l. No force from a robot beyond r, nor at d = 0 (the direction is undefined:
+    a robot never pushes itself).
+    """
+    d = math.sqrt(dx * dx + dy * dy)
+    if 0.0 < d <= r:
+        weight = 1.0 / (d * d)  # f(d, r) / d
+        return weight * dx, weight * dy
+    return 0.0, 0.0
+
+
+@compilable
+def edge_repulsion(x, y, wall, r):
+    """Eq. 2 for one wall: the force that keeps a robot at (x, y) off an edge of its area.
+
+    ``wall`` is an axis-aligned segment ``(x_min, x_max, y_min, y_max, n_x, n_y)``, n its unit
+    normal into the area. Within r of the segment's nearest point, the force is f(d, r) = 1/d
+    along the direction from that point to the robot: for the bottom edge of the working area
+    (y = 0) exactly Eq. 2's [0, f(y_i, r)]. A robot touching the wall (d < WALL_CONTACT) is pushed
+    along n with 1 / WALL_CONTACT.
+    """
+    dx = x - min(max(x, wall[0]), wall[1])
+    dy = y - min(max(y, wall[2]), wall[3])
+    d = math.sqrt(dx * dx + dy * dy)
+    touching = d < WALL_CONTACT
+    if touching:
+        d = WALL_CONTACT
+    if d > r:
+        return 0.0, 0.0
+    magnitude = 1.0 / d  # f(d, r)
+    if touching:
+        return wall[4] * magnitude, wall[5] * magnitude
+    return dx / d * magnitude, dy / d * magnitude
+
+
+@compilable
+def spring(x, target_x, k_a):
+    """Eq. 5: F_a,im = [k_a (x_m - x_i), 0], the pull of an s2 robot at x towards the x of its item."""
+    return k_a * (target_x - x), 0.0
+
+
+@compilable
+def attraction(x, y, goal_x, goal_y, c):
+    """Eq. 7 (goal U, c = c_ua) and Eq. 8 (goal I, c = c_ic): c (G - P_i) / ||G - P_i||.
+
+    A robot exactly at its goal feels no pull."""
+    dx = goal_x - x
+    dy = goal_y - y
+    norm = math.sqrt(dx * dx + dy * dy)
+    if norm > 0.0:
+        return c * dx / norm, c * dy / norm
+    return 0.0, 0.0
+
+
+@compilable
+def velocity(rx, ry, v_c):
+    """Eq. 4: v_i = R_i / ||R_i|| v_c (constant speed along the resultant), 0 where R_i = [0, 0]."""
+    norm = math.sqrt(rx * rx + ry * ry)
+    if norm > 0.0:
+        return rx * v_c / norm, ry * v_c / norm
+    return 0.0, 0.0
+
+
+@compilable
+def own_force(state, x, y, target_x, goals, k):
+    """The term of R_i that a robot's state adds to the repulsions: none in s1 (Eq. 3), the spring
+    towards its item in s2 (Eq. 5 in Eq. 6), the pull to U in s3 (Eq. 7, §2.3), the pull to I in
+    s4 (Eq. 8, §2.4). ``goals`` = (U_x, U_y, I_x, I_y) of the robot's belt; ``k``: ``Motion``."""
+    if state == State.ENGAGE:
+        return spring(x, target_x, k.k_a)
+    if state == State.UNLOAD:
+        return attraction(x, y, goals[0], goals[1], k.c_ua)
+    if state == State.RETURN:
+        return attraction(x, y, goals[2], goals[3], k.c_ic)
+    return 0.0, 0.0
+
+
+@compilable
+def motion(state, x, y, push_x, push_y, walls, r_edge, target_x, goals, k):
+    """One robot's next position: R_i of Eq. 3 (s1) / Eq. 6 (s2) / §2.3-2.4 (s3, s4), Eq. 4, one step.
+
+    (push_x, push_y) is the sum of Eq. 1 over the robots it perceives; ``walls`` are the edges of
+    its area in its state (``World.walls_for``), each adding Eq. 2 within ``r_edge``; then the
+    state's ``own_force``. The robot moves at v_c along R_i for ``k.dt`` seconds.
+    """
+    ex = 0.0
+    ey = 0.0
+    for wall in walls:
+        fx, fy = edge_repulsion(x, y, wall, r_edge)
+        ex += fx
+        ey += fy
+    rx = push_x + ex
+    ry = push_y + ey
+    ox, oy = own_force(state, x, y, target_x, goals, k)
+    vx, vy = velocity(rx + ox, ry + oy, k.v_c)
+    return x + vx * k.dt, y + vy * k.dt
 
 
 def perception_radius(working_area: float, n_robots: int) -> float:
@@ -26,95 +148,10 @@ def perception_radius(working_area: float, n_robots: int) -> float:
     return math.sqrt(working_area / n_robots / math.pi)
 
 
-def pair_geometry(positions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Differences x_i - x_l and y_i - y_l, and distances d_il, between all robots ((n, n) each)."""
-    x, y = positions[:, 0], positions[:, 1]
-    dx = x[:, None] - x[None, :]
-    dy = y[:, None] - y[None, :]
-    return dx, dy, np.sqrt(dx * dx + dy * dy)
-
-
-def robot_repulsion(dx: np.ndarray, dy: np.ndarray, dist: np.ndarray, radius) -> np.ndarray:
-    """Eq. 1 summed over the perceived robots (first sum of Eq. 3 and Eq. 6).
-
-    F_il = (P_i - P_l) / ||P_i - P_l|| * f(d_il, r), for every robot l within radius r of robot i.
-    ``radius`` is a scalar or one radius per robot i (r_perc in s1, r_perc_ea otherwise).
-    Returns the (n, 2) sum over l of F_il, added in ascending l (``np.bincount`` adds in input
-    order), so that a robot summing its neighbours one by one gets the same bits.
-    """
-    r = np.asarray(radius, dtype=float)
-    if r.ndim == 1:
-        r = r[:, None]
-    i, j = np.nonzero((dist <= r) & (dist > 0))
-    return repulsion_of_pairs(i, dx[i, j], dy[i, j], dist[i, j], len(dist))
-
-
-def repulsion_of_pairs(i: np.ndarray, dx: np.ndarray, dy: np.ndarray, d: np.ndarray,
-                       n: int) -> np.ndarray:
-    """Eq. 1 for a list of perceived pairs (robot i[k] perceives a robot at x_i - x_l = dx[k],
-    y_i - y_l = dy[k], distance d[k]), summed per robot in the order given."""
-    weight = 1.0 / (d * d)  # f(d) / d
-    return _sum_per_robot(i, weight * dx, weight * dy, n)
-
-
-def edge_repulsion(positions: np.ndarray, walls: np.ndarray, rows: np.ndarray, radius) -> np.ndarray:
-    """Eq. 2 for axis-aligned wall segments (second sum of Eq. 3 and Eq. 6).
-
-    ``walls`` is a (w, 6) array of segments ``x_min, x_max, y_min, y_max, n_x, n_y`` (n = the unit
-    normal pointing into the area the wall bounds); ``rows`` (n, k) lists for each robot the walls
-    bounding its area, ascending, padded with -1; ``radius`` is one scalar or one radius per robot.
-    For a robot at distance d <= r from a wall the force is f(d, r) = 1/d along the direction from
-    the wall's nearest point to the robot: for the bottom edge of the working area (y = 0) that is
-    exactly [0, f(y_i, r)] of Eq. 2. A robot touching a wall (d < WALL_CONTACT) is pushed along
-    the wall's normal instead. Each robot's walls are added in the order of ``rows``.
-    """
-    rows = np.asarray(rows)
-    valid = rows >= 0
-    W = walls[np.where(valid, rows, 0)]  # (n, k, 6)
-    x, y = positions[:, 0:1], positions[:, 1:2]
-    dx = x - np.minimum(np.maximum(x, W[..., 0]), W[..., 1])  # to the nearest point of each wall
-    dy = y - np.minimum(np.maximum(y, W[..., 2]), W[..., 3])
-    d = np.sqrt(dx * dx + dy * dy)
-    r = np.asarray(radius, dtype=float)
-    if r.ndim == 1:
-        r = r[:, None]
-    touching = d < WALL_CONTACT
-    d = np.where(touching, WALL_CONTACT, d)
-    i, w = np.nonzero(valid & (d <= r))  # robot-major, walls in the order of rows
-    dd = d[i, w]
-    ux = np.where(touching[i, w], W[i, w, 4], dx[i, w] / dd)
-    uy = np.where(touching[i, w], W[i, w, 5], dy[i, w] / dd)
-    magnitude = 1.0 / dd
-    return _sum_per_robot(i, ux * magnitude, uy * magnitude, len(positions))
-
-
-def _sum_per_robot(i: np.ndarray, fx: np.ndarray, fy: np.ndarray, n: int) -> np.ndarray:
-    """(n, 2) sums of the contributions of rows ``i``, each robot's added in the given order."""
-    out = np.zeros((n, 2))
-    if i.size:
-        out[:, 0] = np.bincount(i, fx, n)
-        out[:, 1] = np.bincount(i, fy, n)
-    return out
-
-
-def spring_force(robot_x, item_x, k_a: float) -> np.ndarray:
-    """Eq. 5: F_a,im = [k_a (x_m - x_i), 0], the pull of a robot towards its engaged item."""
-    fx = k_a * (np.asarray(item_x, dtype=float) - np.asarray(robot_x, dtype=float))
-    return np.stack([fx, np.zeros_like(fx)], axis=-1)
-
-
-def goal_attraction(positions: np.ndarray, goal, c) -> np.ndarray:
-    """Eq. 7 (goal U, c = c_ua) and Eq. 8 (goal I, c = c_ic): c (G - P_i) / ||G - P_i||.
-
-    ``goal`` is one point (2,) or one goal per robot (n, 2), ``c`` one constant or one per robot
-    (n, 1); a robot exactly at its goal feels 0.
-    """
-    delta = np.asarray(goal, dtype=float) - positions
-    norm = np.sqrt(delta[..., 0] ** 2 + delta[..., 1] ** 2)[..., None]
-    return np.divide(c * delta, norm, out=np.zeros_like(delta), where=norm > 0)
-
-
-def velocity(resultant: np.ndarray, v_c: float) -> np.ndarray:
-    """Eq. 4: v_i = R_i / ||R_i|| v_c, and 0 where R_i = [0, 0]."""
-    norm = np.sqrt(resultant[..., 0] ** 2 + resultant[..., 1] ** 2)[..., None]
-    return np.divide(resultant * v_c, norm, out=np.zeros_like(resultant), where=norm > 0)
+def radii_by_state(r_perc: float, r_perc_ea: float, r_edge_nav: float) -> dict[State, tuple]:
+    """For each state, the radius within which a robot feels other robots (Eq. 1) and the edges of
+    its area (Eq. 2): r_perc for both in s1 (§2.1); the reduced r_perc_ea for both in s2 (Eq. 6);
+    in s3 (§2.3: "the same size as in state s2") and s4, r_perc_ea for robots and ``r_edge_nav``
+    for the edges of the navigation area."""
+    return {State.COVER: (r_perc, r_perc), State.ENGAGE: (r_perc_ea, r_perc_ea),
+            State.UNLOAD: (r_perc_ea, r_edge_nav), State.RETURN: (r_perc_ea, r_edge_nav)}

@@ -1,103 +1,63 @@
 """The upside-down robot and its four-state machine (§2.1-2.4, Fig. 2c).
 
-Each step has two phases. In ``step`` every robot, in random order, looks at what the vision system
-sees this step (``model.perception``) and makes the transitions of its FSM; the order decides which
-robot wins an item. Then the whole fleet moves at once from the forces of each robot's state (Eq. 3
-in s1, Eq. 6 in s2, Eq. 7 in s3, Eq. 8 in s4, all through Eq. 4): computed for all robots together
-by the model (``perception="vectorised"``), or by each robot in ``plan_move`` and ``advance``
-(``perception="reference"``), with the same result.
+A robot is a Mesa agent in the continuous space. Each step of the model has two phases:
+
+1. ``step``: the robots, in Mesa's random order, make the transitions of Fig. 2c from what the
+   vision system sees this step (``model.perception``); the order decides which robot wins an item.
+2. The whole fleet moves at once, each robot under the forces of its state (``agents/forces.py``).
+   On the reference path (``perception="reference"``) each robot does it itself: ``plan_move``
+   asks Mesa's space for its neighbours and sums its forces, ``advance`` moves it. The fast path
+   computes the same for the whole fleet in one compiled call (``model/kernels.py``), from the
+   same functions, with the same result.
+
+The file follows the paper: the machine, then one section per state (§2.1 to §2.4) with what a
+robot decides in it and what moves it, then the motion of the reference path.
 """
 
 from __future__ import annotations
 
-import math
-
 from agents.base import PlacedAgent
-from agents.forces import WALL_CONTACT
+from agents.forces import motion, repulsion
 from agents.item import Item, ItemStatus
-from agents.state import TRANSITIONS, State
-from model.world import Area
+from agents.state import TRANSITIONS, Area, State, has_decision
 
 
 class Robot(PlacedAgent):
-    """A robot of the fleet: footprint diameter 0.1 L, constant speed v_c (Eq. 4)."""
+    """A robot of the fleet: footprint diameter 0.1 L (§2), constant speed v_c (Eq. 4)."""
 
     kind = "robot"
 
-    def __init__(self, space, model, x: float, y: float, cell):
+    def __init__(self, space, model, x: float, y: float, cell, row: int):
         super().__init__(space, model)
-        self.row = len(space.active_agents) - 1  # row in space.agent_positions; robots come first
         self.position = (x, y)
+        self.row = row  # its row in space.agent_positions and in the model's arrays
         self.cell = cell  # the World (belt, working area, unload area, corridor) it serves
         self.belt = cell.index
         self.state = State.COVER
         self.area = Area.WA
         self.item: Item | None = None  # the engaged item in s2, the carried one in s3
+        self.target_x = 0.0  # in s2: the x its spring pulls towards (Eq. 5)
 
-    # -- the FSM --------------------------------------------------------------------------------------
+    # -- the state machine (Fig. 2c) -------------------------------------------------------------------
     def step(self) -> None:
-        """Make this step's transition, if any (at most one)."""
+        """Make this step's transition of Fig. 2c, if ``has_decision`` says there may be one."""
         state = self.state
+        items = self.model.perception.engageable(self.row) if state is State.COVER else ()
+        if not has_decision(state, self.area, len(items) > 0):
+            return
         if state is State.COVER:
-            item = self.choose_item()
+            item = self.choose_item(items)
             if item is not None:
                 self.engage(item)
         elif state is State.ENGAGE:
-            if self.can_grasp():
+            if self.can_grasp():  # an item in the grasping area is caught, even if just above
                 self.grasp()
             elif self.should_release():
                 self.release()
         elif state is State.UNLOAD:
-            if self.area is Area.UA:
-                self.unload()
-        elif self.area is Area.WA:  # s4 back in the working area
-            self._go(State.COVER)
-
-    def choose_item(self) -> Item | None:
-        """s1 -> s2 (§2.2): the nearest item meeting both conditions, or None.
-
-        Condition 1: the item is within r_ea. Condition 2: fewer than n_eng_max robots engage it.
-        Only items still below the robot are considered (one above it would be released at once).
-        """
-        n_max = self.model.p.n_eng_max
-        for item in self.model.perception.engageable(self.row):
-            if item.status is ItemStatus.ON_BELT and item.n_engaged < n_max:
-                return item
-        return None
-
-    def can_grasp(self) -> bool:
-        """s2 -> s3 (§2.2): the engaged item is inside the grasping area."""
-        item = self.item
-        return item.on_belt and (self.model.perception.distance(self.row, item)
-                                 <= self.model.grasp_radius)
-
-    def should_release(self) -> bool:
-        """s2 -> s1 (§2.2): another robot picked the item, or it passed above the robot (y_m > y_i)."""
-        item = self.item
-        if not item.on_belt:
-            return True
-        return self.model.perception.item_y(item) > self.model.perception.robot_y(self.row)
-
-    def engage(self, item: Item) -> None:
-        self.item = item
-        self._go(State.ENGAGE)
-        item.n_engaged += 1
-
-    def release(self) -> None:
-        self._go(State.COVER)
-        self.item.n_engaged -= 1
-        self.item = None
-
-    def grasp(self) -> None:
-        self._go(State.UNLOAD)
-        self.item.n_engaged -= 1
-        self.model.pick(self.item, self)
-
-    def unload(self) -> None:
-        """s3 -> s4 (§2.3): in the unload area the item is dropped and counted."""
-        self._go(State.RETURN)
-        self.model.collect(self.item)
-        self.item = None
+            self.unload()
+        else:
+            self.rejoin()
 
     def _go(self, new: State) -> None:
         old = self.state
@@ -107,54 +67,95 @@ class Robot(PlacedAgent):
         self.state = new
         self.model.on_transition(self, old, new)
 
-    # -- the reference path (perception="reference"): sense and sum the forces one robot at a time --
-    def plan_move(self) -> None:
-        """Resultant force of this robot's state (Eq. 3 / 6 / 7 / 8), velocity (Eq. 4), target point.
+    # -- §2.1 s1: the robots uniformly cover the working area --------------------------------------------
+    # An s1 robot moves away from the robots within r_perc (Eq. 1; r_perc from the fleet size, Eq. 10)
+    # and from the edges of the working area (Eq. 2): Eq. 3, with no force of its own. It leaves s1
+    # only to engage an item (§2.2).
 
-        Every robot plans from the same positions (no robot has moved yet), adding the terms in
-        the order the vectorised path adds them, so both paths give the same bits.
+    # -- §2.2 s2: the robot engages the item -----------------------------------------------------------
+    def choose_item(self, items: list) -> Item | None:
+        """s1 -> s2: the first of ``items`` (the perception frame's items that ``may_engage``,
+        condition 1, nearest first) still on the belt and engaged by fewer than n_eng_max robots
+        (condition 2), or None."""
+        n_max = self.model.p.n_eng_max
+        for item in items:
+            if item.status is ItemStatus.ON_BELT and item.n_engaged < n_max:
+                return item
+        return None
+
+    def engage(self, item: Item) -> None:
+        """s1 -> s2: count itself among the item's engaging robots and aim the spring of Eq. 5 at
+        the item's x (items move along y only, so the target stays where it is)."""
+        self.item = item
+        self.target_x = self.model.perception.item_x(item)
+        self._go(State.ENGAGE)
+        item.n_engaged += 1
+
+    def can_grasp(self) -> bool:
+        """s2 -> s3: the engaged item is still on the belt and inside the grasping area."""
+        item = self.item
+        return item.on_belt and (self.model.perception.distance(self.row, item)
+                                 <= self.model.grasp_radius)
+
+    def grasp(self) -> None:
+        """s2 -> s3: pick the item: it leaves the belt and moves with this robot (``model.pick``)."""
+        self._go(State.UNLOAD)
+        self.item.n_engaged -= 1
+        self.model.pick(self.item, self)
+
+    def should_release(self) -> bool:
+        """s2 -> s1: another robot picked the item, or it passed above the robot (y_m > y_i)
+        before the robot intercepted it; another robot may still pick it later."""
+        item = self.item
+        if not item.on_belt:
+            return True
+        return self.model.perception.item_y(item) > self.model.perception.robot_y(self.row)
+
+    def release(self) -> None:
+        """s2 -> s1: stop engaging the item."""
+        self._go(State.COVER)
+        self.item.n_engaged -= 1
+        self.item = None
+
+    # While in s2 the robot moves under Eq. 6: Eq. 1 within the reduced radius r_perc_ea < r_perc
+    # (so s1 robots give way to it) and Eq. 2, plus the spring of Eq. 5 (``forces.own_force``).
+
+    # -- §2.3 s3: the robot moves to the unload area -----------------------------------------------------
+    # Pulled to the unload area's barycentre U (Eq. 7), with the s2 perception radius and the edges of
+    # the navigation area; without the corridor rule of §4 it may pass through the inlet corridor.
+    def unload(self) -> None:
+        """s3 -> s4: in the unload area the item is dropped and counted (``model.collect``)."""
+        self._go(State.RETURN)
+        self.model.collect(self.item)
+        self.item = None
+
+    # -- §2.4 s4: the robot enters the working area moving along the inlet corridor ---------------------
+    # Pulled to the waypoint I at the corridor's end in the working area (Eq. 8); only s4 may always
+    # use the corridor (``World.portals``).
+    def rejoin(self) -> None:
+        """s4 -> s1: back in the working area."""
+        self._go(State.COVER)
+
+    # -- motion on the reference path: each robot senses and sums its own forces -------------------------
+    def plan_move(self) -> None:
+        """Where this robot goes this step (every robot plans from the same positions).
+
+        It asks Mesa's space for the agents within its perception radius of this state and adds
+        Eq. 1 for each robot among them, in ascending row order (the fast path's order); the
+        walls, its state's own force and Eq. 4 are ``forces.motion``.
         """
-        m, world = self.model, self.cell
-        x, y = (float(v) for v in self.position)
-        state = self.state
-        r = m.r_perc if state is State.COVER else m.r_perc_ea
-        rx = ry = 0.0
-        near, _ = self.get_neighbors_in_radius(r * (1 + 1e-9))  # a superset; exact test below
+        m = self.model
+        x, y, state = self.x, self.y, self.state
+        r, r_edge = m.radii[state]
+        near, _ = self.get_neighbors_in_radius(r * (1 + 1e-9))  # a superset; Eq. 1 tests d <= r
+        push_x = push_y = 0.0
         for other in sorted((a for a in near if isinstance(a, Robot)), key=lambda a: a.row):
-            ox, oy = (float(v) for v in other.position)
-            dx, dy = x - ox, y - oy
-            d = math.sqrt(dx * dx + dy * dy)
-            if 0 < d <= r:  # Eq. 1: (P_i - P_l) / d * (1 / d)
-                weight = 1.0 / (d * d)
-                rx += weight * dx
-                ry += weight * dy
-        ex = ey = 0.0
-        r_edge = float(m._edge_radius[int(state) - 1])
-        for x0, x1, y0, y1, nx, ny in world.walls_for(state, self.area).tolist():  # Eq. 2
-            dx = x - min(max(x, x0), x1)
-            dy = y - min(max(y, y0), y1)
-            d = math.sqrt(dx * dx + dy * dy)
-            touching = d < WALL_CONTACT
-            if touching:
-                d = WALL_CONTACT
-            if d <= r_edge:
-                ux, uy = (nx, ny) if touching else (dx / d, dy / d)
-                magnitude = 1.0 / d
-                ex += ux * magnitude
-                ey += uy * magnitude
-        rx, ry = rx + ex, ry + ey
-        if state is State.ENGAGE:  # Eq. 5
-            rx = rx + m.k_a * (m.perception.item_x(self.item) - x)
-            ry = ry + 0.0
-        elif state is not State.COVER:  # Eq. 7 towards U, Eq. 8 towards I
-            (gx, gy), c = (world.I, m.c_ic) if state is State.RETURN else (world.U, m.c_ua)
-            dx, dy = float(gx) - x, float(gy) - y
-            norm = math.sqrt(dx * dx + dy * dy)
-            if norm > 0:
-                rx, ry = rx + c * dx / norm, ry + c * dy / norm
-        norm = math.sqrt(rx * rx + ry * ry)  # Eq. 4
-        vx, vy = (rx * m.v_c / norm, ry * m.v_c / norm) if norm > 0 else (0.0, 0.0)
-        self._plan = (x, y, x + vx * m.dt, y + vy * m.dt)
+            fx, fy = repulsion(x - other.x, y - other.y, r)
+            push_x += fx
+            push_y += fy
+        walls = self.cell.walls_for(state, self.area)
+        self._plan = (x, y, *motion(state, x, y, push_x, push_y, walls, r_edge, self.target_x,
+                                    self.cell.goals, m.motion))
 
     def advance(self) -> None:
         """Move to the planned point, kept in the areas this state allows (``World.confine``)."""

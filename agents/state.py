@@ -1,6 +1,15 @@
-"""The four states of the robots' finite-state machine (Fig. 2c of the paper)."""
+"""The robots' state machine (Fig. 2c): its four states, the areas of Fig. 2a a robot can be in,
+its transitions, and the guards that both paths check.
+
+``Robot.step`` (``agents/robot.py``) runs the machine. Whether a robot has a decision to make this
+step (``has_decision``) and whether it may engage an item (``may_engage``) are stated here once, as
+``@compilable`` functions: the robot checks them, and the fast path's kernel (``model/kernels.py``)
+calls the same functions for the whole fleet to know which robots to wake.
+"""
 
 from enum import IntEnum
+
+from agents.compilable import compilable
 
 
 class State(IntEnum):
@@ -16,6 +25,18 @@ class State(IntEnum):
         return f"s{self.value}"
 
 
+class Area(IntEnum):
+    """Areas of Fig. 2a. A robot is always in WA, UA or IC; items start in ARRIVAL."""
+
+    WA = 0  #: working area (on the belt, under the navigation surface)
+    UA = 1  #: unload area
+    IC = 2  #: inlet corridor
+    ARRIVAL = 3  #: items arrival area (on the belt, not navigable)
+
+
+#: the areas a robot can be in (the navigation area NA of §2.3)
+ROBOT_AREAS = (Area.WA, Area.UA, Area.IC)
+
 #: The transitions of Fig. 2c; no other transition ever happens.
 TRANSITIONS = frozenset({
     (State.COVER, State.ENGAGE),
@@ -24,3 +45,30 @@ TRANSITIONS = frozenset({
     (State.UNLOAD, State.RETURN),
     (State.RETURN, State.COVER),
 })
+
+
+@compilable
+def may_engage(distance, item_y, robot_y, r_ea):
+    """s1 -> s2, condition 1 of §2.2: the item is inside the engaging area (within r_ea of the
+    robot's centre). Only an item still below the robot counts: one above it would make the
+    s2 -> s1 release of §2.2 fire at once (our reading, ``docs/model.md``). Condition 2 (fewer
+    than n_eng_max robots engage it) is the item's count, checked by ``Robot.choose_item``."""
+    return distance <= r_ea and item_y < robot_y
+
+
+@compilable
+def has_decision(state, area, sees_item):
+    """Whether a robot's step can make a transition of Fig. 2c this step:
+
+    * s1 -> s2 needs an item it may engage (``sees_item``: ``may_engage`` holds for one, §2.2);
+    * s2 always has one to check: grasp (s2 -> s3) or release (s2 -> s1), §2.2;
+    * s3 -> s4 fires once the robot is in the unload area (§2.3);
+    * s4 -> s1 fires once it is back in the working area (§2.4).
+    """
+    if state == State.COVER:
+        return sees_item
+    if state == State.ENGAGE:
+        return True
+    if state == State.UNLOAD:
+        return area == Area.UA
+    return area == Area.WA

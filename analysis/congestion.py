@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from agents.state import Area, State
 from analysis.snapshot import save_snapshot
 from model.fleet import FleetModel
-from model.world import Area
 
 
 def congestion_score(model: FleetModel) -> int:
@@ -22,7 +22,7 @@ def congestion_score(model: FleetModel) -> int:
     ic = world.rects[Area.IC]
     near = (areas == Area.WA) & (P[:, 0] >= ic.x0 - 0.2 * model.p.L) & (P[:, 1] >= ic.y0)
     return int(np.count_nonzero(areas != Area.WA) + np.count_nonzero(near)
-               + 2 * np.count_nonzero((areas == Area.IC) & (states == 3)))
+               + 2 * np.count_nonzero((areas == Area.IC) & (states == State.UNLOAD)))
 
 
 def pick_run(runs: pd.DataFrame) -> pd.Series:

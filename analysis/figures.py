@@ -8,7 +8,7 @@ import matplotlib.pyplot as plt
 import pandas as pd
 import seaborn as sns
 
-from batch.files import atomic_write
+from model.files import atomic_write
 
 FORMATS = ("png", "svg", "pdf")
 COLOURS = {False: "#f4a582", True: "#92c5de"}

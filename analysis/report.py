@@ -11,11 +11,11 @@ import pandas as pd
 from analysis.congestion import pick_run, render_congestion
 from analysis.figures import boxplot_figures
 from analysis.metrics import global_evaluation, summary_markdown
-from batch.config import ConfigError
-from batch.files import atomic_write, atomic_write_text
+from model.errors import InputError
+from model.files import atomic_write, atomic_write_text
 
 
-class ReportError(ConfigError):
+class ReportError(InputError):
     """A results folder that cannot be reported on (bad input: the CLI exits with status 2)."""
 
 
@@ -170,19 +170,29 @@ def write_report(folder: str | Path, command: str | None = None, fig4c: bool = T
             "summary": folder / "summary.md"}
 
 
-def _fig4c(folder: Path, runs: pd.DataFrame) -> dict | None:
-    meta = folder / "experiment.json"
-    if not meta.exists():
+def run_parameters(folder: Path, run_id: int) -> tuple[dict, int] | None:
+    """The parameters (those that differ from the defaults or were varied) and seed of one run of
+    a results folder, from its ``parts/run-NNNNNN.json`` (``key``: the run's parameters and seed,
+    as the sweep ran it); None if the folder has no such file."""
+    path = folder / "parts" / f"run-{run_id:06d}.json"
+    if not path.exists():
         return None
-    from batch.experiment import Experiment  # the run's full parameters come from the experiment
+    try:
+        key = json.loads(json.loads(path.read_text(encoding="utf-8"))["key"])
+        return dict(key["params"]), int(key["seed"])
+    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError, ValueError):
+        raise ReportError(f"{path}: is not a valid run result (corrupt)") from None
 
-    experiment = Experiment.from_dict(json.loads(meta.read_text(encoding="utf-8")))
+
+def _fig4c(folder: Path, runs: pd.DataFrame) -> dict | None:
     chosen = pick_run(runs)
-    spec = experiment.runs()[int(chosen["run_id"])]
-    if spec.seed != chosen["seed"] or spec.params.get("n_robots", chosen["n_robots"]) != \
-            chosen["n_robots"]:
-        raise ReportError(f"{meta}: does not match runs.parquet (run {spec.run_id}); the folder "
-                          "was changed by hand")
-    info = render_congestion(spec.params, spec.seed, folder / "fig4c.png")
-    info["run_id"] = spec.run_id
+    found = run_parameters(folder, int(chosen["run_id"]))
+    if found is None:
+        return None
+    params, seed = found
+    if seed != chosen["seed"] or params.get("n_robots", chosen["n_robots"]) != chosen["n_robots"]:
+        raise ReportError(f"{folder / 'parts'}: run {int(chosen['run_id'])} does not match "
+                          "runs.parquet; the folder was changed by hand")
+    info = render_congestion(params, seed, folder / "fig4c.png")
+    info["run_id"] = int(chosen["run_id"])
     return info

@@ -7,9 +7,8 @@ import matplotlib.pyplot as plt
 from matplotlib.collections import LineCollection
 from matplotlib.patches import Circle, Rectangle
 
-from agents.state import State
-from batch.files import atomic_write
-from model.world import Area
+from agents.state import Area, State
+from model.files import atomic_write
 
 STATE_COLOURS = {State.COVER: "#d62728", State.ENGAGE: "#ff7f0e", State.UNLOAD: "#2ca02c",
                  State.RETURN: "#9467bd"}
@@ -41,7 +40,7 @@ def draw_world(model, ax=None, perception: bool = False, legend: bool = True, ti
         ax.add_patch(Circle((x, y), radius, facecolor=STATE_COLOURS[robot.state], edgecolor="k",
                             lw=0.4, alpha=0.9, zorder=4))
         if perception:
-            r = model.r_perc if robot.state is State.COVER else model.r_perc_ea
+            r = model.radii[robot.state][0]  # the radius within which it feels other robots
             ax.add_patch(Circle((x, y), r, fill=False, ls=":", lw=0.5, color="#555555", zorder=2))
         if robot.state is State.ENGAGE and robot.item is not None and robot.item.on_belt:
             lines.append([(x, y), tuple(robot.item.position)])

@@ -6,10 +6,11 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
+from model.errors import InputError
 from model.parameters import ParameterError, Parameters, unknown_name_message
 
 
-class ConfigError(ValueError):
+class ConfigError(InputError):
     """A configuration file or option that cannot be used."""
 
 

@@ -28,6 +28,8 @@ from batch.config import ConfigError
 class Inline(Executor):
     """Runs each submitted call at once, in this process."""
 
+    description = "this process"
+
     def submit(self, fn, /, *args, **kwargs) -> Future:
         future: Future = Future()
         try:
@@ -96,6 +98,14 @@ def _sigint_ignored():
             signal.signal(signal.SIGINT, previous)
 
 
+class LocalProcesses(ProcessPoolExecutor):
+    """``workers`` spawned worker processes on this machine."""
+
+    def __init__(self, workers: int):
+        super().__init__(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+        self.description = f"{workers} local processes"
+
+
 def make_executor(scheduler: str | None, processes: int | None, runs: int) -> Executor:
     """The executor for ``runs`` runs: Dask if ``scheduler`` is given, else local processes."""
     if scheduler:
@@ -103,13 +113,4 @@ def make_executor(scheduler: str | None, processes: int | None, runs: int) -> Ex
     processes = processes or os.cpu_count() or 1
     if processes == 1 or runs <= 1:
         return Inline()
-    return ProcessPoolExecutor(max_workers=min(processes, runs),
-                               mp_context=multiprocessing.get_context("spawn"))
-
-
-def describe(executor: Executor) -> str:
-    if isinstance(executor, DaskExecutor):
-        return executor.description
-    if isinstance(executor, ProcessPoolExecutor):
-        return f"{executor._max_workers} local processes"
-    return "this process"
+    return LocalProcesses(min(processes, runs))

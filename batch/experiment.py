@@ -42,8 +42,8 @@ from typing import Any
 import numpy as np
 
 from batch.config import ConfigError
-from model.fleet import MODEL_REPORTERS
 from model.parameters import ParameterError, Parameters, unknown_name_message
+from model.recording import MODEL_REPORTERS
 
 TOP_KEYS = {"name", "replicates", "seed", "seeds", "duration", "series", "out", "fixed", "sweep",
             "lhs"}

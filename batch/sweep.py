@@ -34,9 +34,9 @@ from mesa.batchrunner import batch_run
 from tqdm.auto import tqdm
 
 from batch.config import ConfigError
-from batch.executors import describe, make_executor
+from batch.executors import make_executor
 from batch.experiment import Experiment, RunSpec
-from batch.files import atomic_write, atomic_write_text
+from model.files import atomic_write, atomic_write_text
 from model.fleet import FleetModel
 from model.parameters import Parameters
 
@@ -251,7 +251,7 @@ def run_experiment(experiment: Experiment, out: str | Path, processes: int | Non
     try:
         if todo:
             executor = make_executor(scheduler, processes, len(todo))
-            bar.set_postfix_str(describe(executor), refresh=True)
+            bar.set_postfix_str(executor.description, refresh=True)
             try:
                 pending = {executor.submit(run_safely, spec): spec for spec in todo}
                 while pending:

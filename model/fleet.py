@@ -18,15 +18,17 @@ import numpy as np
 from mesa import DataCollector, Model
 from mesa.experimental.continuous_space import ContinuousSpace
 
-from agents import forces
+from agents.forces import Motion, perception_radius, radii_by_state
 from agents.item import Item, ItemStatus
 from agents.robot import Robot
-from agents.state import State
-from model.kernels import NumpyKernel, Tables, make_kernel
+from agents.state import Area, State
+from model import mesa_adapter
+from model.kernels import Kernel
 from model.parameters import Parameters
 from model.perception import Perception, ReferencePerception
+from model.recording import AGENT_REPORTERS, MODEL_REPORTERS
 from model.spawning import interarrival, place_fleet
-from model.world import Area, Floor
+from model.world import Floor
 
 
 class FleetModel(Model):
@@ -42,13 +44,13 @@ class FleetModel(Model):
         p = base.replace(**overrides) if overrides else base
         super().__init__(rng=rng)
         self.p = p
-        self.seed = self._seed
+        self.seed = mesa_adapter.seed(self)
         self.floor = Floor(p)  # `belts` copies of Fig. 2a side by side (one: the paper's world)
         self.world = self.floor.cells[0]  # the (first) belt's geometry
         self.dt = 1.0 / p.steps_per_second
         self.n_steps = max(1, round(p.duration * p.steps_per_second))
         L = p.L
-        self.r_perc = forces.perception_radius(self.floor.working_area, p.n_robots)  # Eq. 10
+        self.r_perc = perception_radius(self.floor.working_area, p.n_robots)  # Eq. 10
         r_ea_reduced = p.r_perc_ea * L
         if p.r_perc_ea_mode == "capped":
             r_ea_reduced = min(r_ea_reduced, p.r_perc_ea_cap * self.r_perc)
@@ -56,14 +58,12 @@ class FleetModel(Model):
         self.r_ea = p.r_ea * L
         self.grasp_radius = p.grasp_radius * L
         self.footprint = p.footprint_diameter * L
-        self.v_c = p.v_max * L
         self.belt_speed = p.belt_speed * L
-        self.k_a = p.k_a / (L * L)  # per L: the model is scale-free in L
-        self.c_ua = p.c_ua / L
-        self.c_ic = p.c_ic / L
         self.r_edge_nav = p.r_edge_nav * L
-        # edge-repulsion radius for each state (s1: r_perc, Eq. 2; s2: r_perc_ea, Eq. 6; s3, s4)
-        self._edge_radius = np.array([self.r_perc, self.r_perc_ea, self.r_edge_nav, self.r_edge_nav])
+        #: (robots, edges) perception radius of each state (Eq. 1, Eq. 2, Eq. 6)
+        self.radii = radii_by_state(self.r_perc, self.r_perc_ea, self.r_edge_nav)
+        # constants per L (the model is scale-free in L): k_a, c_ua, c_ic, v_c, dt
+        self.motion = Motion(p.k_a / (L * L), p.c_ua / L, p.c_ic / L, p.v_max * L, self.dt)
 
         self.space = ContinuousSpace(self.floor.dimensions, torus=False, random=self.random,
                                      n_agents=p.n_robots + 64 * p.belts)
@@ -72,7 +72,10 @@ class FleetModel(Model):
             share = p.n_robots // p.belts + (cell.index < p.n_robots % p.belts)
             wa = cell.rects[Area.WA]
             start = place_fleet(self.rng, share, wa.x1 - wa.x0, wa.y1 - wa.y0, self.footprint)
-            self.fleet += [Robot(self.space, self, cell.x0 + x, y, cell) for x, y in start]
+            for x, y in start:
+                self.fleet.append(Robot(self.space, self, cell.x0 + x, y, cell, len(self.fleet)))
+        # the robots are the space's first agents: rows 0..n-1, before any item arrives
+        assert mesa_adapter.rows(self.space, self.fleet) == list(range(p.n_robots))
         self.robots = self.agents_by_type[Robot]
         self.belt: list[Item] = []  # items on the belt, highest (oldest) first
         self.carried: list[Item] = []
@@ -96,10 +99,7 @@ class FleetModel(Model):
         self.checker = None  # set to a model.invariants.InvariantChecker to check every step
         self.perception: Perception | None = None
         self._next_arrival = [self._gap() for _ in self.floor.cells]  # one arrival process per belt
-        if p.perception == "reference":
-            self.kernel = NumpyKernel(Tables(self, "numpy"))  # only to count overlapping footprints
-        else:
-            self.kernel = make_kernel(self)
+        self.kernel = Kernel(self)  # (the reference path uses it only to count overlaps)
         self._update_pairs()
         self.datacollector = DataCollector(model_reporters=MODEL_REPORTERS,
                                            agent_reporters=AGENT_REPORTERS if p.trace else None)
@@ -235,7 +235,7 @@ class FleetModel(Model):
         n = self.p.n_robots
         items = self.belt
         if items:
-            item_xy = pos[self._rows(items)]
+            item_xy = pos[mesa_adapter.rows(self.space, items)]
             if self.p.belts == 1:
                 item_belt = np.zeros(len(items), dtype=np.int64)
             else:
@@ -274,18 +274,13 @@ class FleetModel(Model):
     def _carry(self) -> None:
         """Carried items move with their robots."""
         if self.carried:
-            pos, index = self.space.agent_positions, self.space._agent_to_index
-            for item in self.carried:
-                pos[index[item]] = pos[item.carrier.row]
+            pos = self.space.agent_positions
+            for item, row in zip(self.carried, mesa_adapter.rows(self.space, self.carried)):
+                pos[row] = pos[item.carrier.row]
 
     def _update_pairs(self) -> None:
         self.overlap_pairs = self.kernel.overlaps(self.space.agent_positions[:self.p.n_robots])
         self.overlap_pairs_max = max(self.overlap_pairs_max, self.overlap_pairs)
-
-    def _rows(self, agents) -> list[int]:
-        """Rows of ``agents`` in ``space.agent_positions`` (the one place that reads Mesa's index)."""
-        index = self.space._agent_to_index
-        return [index[a] for a in agents]
 
     # -- hand-placed scenarios (tests, notebooks) ----------------------------------------------------
     def place_robots(self, xy) -> None:
@@ -317,7 +312,6 @@ class FleetModel(Model):
         """``robot`` grasps ``item``: it leaves the belt and moves with the robot."""
         item.status = ItemStatus.CARRIED
         item.carrier = robot
-        robot.item = item
         self.belt.remove(item)
         self.carried.append(item)
 
@@ -329,37 +323,12 @@ class FleetModel(Model):
         item.remove()
 
     def on_transition(self, robot: Robot, old: State, new: State) -> None:
+        """Keep the fleet's arrays (for the kernels) and counts in step with ``robot``'s state."""
         self.state_codes[robot.row] = new
-        if new is State.ENGAGE:  # items move along y only: the spring's target x is fixed
-            self.target_x[robot.row] = self.perception.item_x(robot.item)
+        if new is State.ENGAGE:
+            self.target_x[robot.row] = robot.target_x
         self.state_counts[old] -= 1
         self.state_counts[new] += 1
         if self.transition_log is not None:
             self.transition_log.append((self.steps, robot.unique_id, old, new))
 
-
-def _state_count(state: State):
-    def count(model: FleetModel) -> int:
-        return model.state_counts[state]
-
-    count.__name__ = f"robots_{state.label}"
-    return count
-
-
-MODEL_REPORTERS = {
-    "time_s": "sim_time",
-    "items_total": "items_total",
-    "items_collected": "items_collected",
-    "items_lost": "items_lost",
-    "items_in_flight": "items_in_flight",
-    "items_on_belt": "items_on_belt",
-    "items_carried": "items_carried",
-    "lost_ratio": "lost_ratio",
-    "overlap_pairs": "overlap_pairs",
-    "overlap_pairs_mean": "overlap_pairs_mean",
-    "overlap_pairs_max": "overlap_pairs_max",
-    "corridor_incursions": "corridor_incursions",
-    **{f"robots_{s.label}": _state_count(s) for s in State},
-}
-
-AGENT_REPORTERS = {"kind": "kind", "state": "state_name", "x": "x", "y": "y"}

@@ -16,8 +16,10 @@ from typing import Any
 
 import numpy as np
 
+from model.errors import InputError
 
-class ParameterError(ValueError):
+
+class ParameterError(InputError):
     """A parameter value (or name) that the model cannot accept."""
 
 
@@ -96,11 +98,11 @@ class Parameters:
                     "open (scaled world)", lo=1, hi=1000)
 
     # --- Implementation (never changes the run) ---------------------------------------------------
-    perception: str = _p("vectorised", "", "'vectorised': distances, forces and moves computed once "
-                         "per step for the whole fleet with numpy; 'reference': each robot asks Mesa's "
-                         "continuous space for its neighbours and sums its own forces (the same run, "
-                         "slower; the readable statement of the rules)", "implementation",
-                         choices=("vectorised", "reference"))
+    perception: str = _p("vectorised", "", "'vectorised': perception, forces and moves computed once "
+                         "per step for the whole fleet by the compiled kernels (model/kernels.py); "
+                         "'reference': each robot asks Mesa's continuous space for its neighbours "
+                         "and sums its own forces (the same run, slower; the plain Mesa way)",
+                         "implementation", choices=("vectorised", "reference"))
 
     # --- Recording (never changes the dynamics) --------------------------------------------------
     record_every: int = _p(20, "steps", "DataCollector interval (the last step is always recorded)",

@@ -7,17 +7,17 @@ frame of it: each robot's engageable items, computed for the whole fleet once pe
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
+
+from agents.forces import distance
+from agents.state import may_engage
 
 
 class Perception:
-    """One frame, as computed by ``model.kernels``: for each robot row its engageable items
-    (within r_ea, below the robot, on its belt; nearest first, ties in belt order) as columns
-    ``cols[start[row]:start[row + 1]]`` of ``items``, and ``awake`` (the rows whose FSM can make
-    a transition). Distances are measured when asked, from the frame's positions, with the same
-    arithmetic as the kernels."""
+    """One frame, as computed by ``model.kernels.perceive``: for each robot row the items on its
+    belt it ``may_engage`` (nearest first, ties in belt order) as columns
+    ``cols[start[row]:start[row + 1]]`` of ``items``, and ``awake`` (the rows that
+    ``has_decision``). Distances are measured when asked, from the frame's positions."""
 
     def __init__(self, robot_xy: np.ndarray, items: list, item_xy: np.ndarray, start, cols, awake):
         self.robot_xy = robot_xy
@@ -37,10 +37,8 @@ class Perception:
         return [items[k] for k in self._cols[a:b].tolist()]
 
     def distance(self, row: int, item) -> float:
-        k = self._col[item]
-        dx = float(self.item_xy[k, 0]) - float(self.robot_xy[row, 0])
-        dy = float(self.item_xy[k, 1]) - float(self.robot_xy[row, 1])
-        return math.sqrt(dx * dx + dy * dy)
+        (x0, y0), (x1, y1) = self.robot_xy[row].tolist(), self.item_xy[self._col[item]].tolist()
+        return distance(x0, y0, x1, y1)
 
     def item_y(self, item) -> float:
         return float(self.item_xy[self._col[item], 1])
@@ -64,24 +62,20 @@ class ReferencePerception:
 
     def engageable(self, row: int) -> list:
         robot = self.model.fleet[row]
-        rx, ry = (float(v) for v in robot.position)
+        rx, ry = robot.x, robot.y
         r_ea = self.model.r_ea
         near, _ = robot.get_neighbors_in_radius(r_ea * (1 + 1e-9))  # a superset; exact test below
         found = []
         for agent in near:
             if agent in self._order and agent.belt == robot.belt:
-                ix, iy = (float(v) for v in agent.position)
-                dx, dy = ix - rx, iy - ry
-                d = math.sqrt(dx * dx + dy * dy)
-                if d <= r_ea and iy < ry:
+                d = distance(rx, ry, agent.x, agent.y)
+                if may_engage(d, agent.y, ry, r_ea):
                     found.append((d, self._order[agent], agent))
         return [item for _, _, item in sorted(found, key=lambda t: (t[0], t[1]))]
 
     def distance(self, row: int, item) -> float:
-        rx, ry = (float(v) for v in self.model.fleet[row].position)
-        ix, iy = (float(v) for v in item.position)
-        dx, dy = ix - rx, iy - ry
-        return math.sqrt(dx * dx + dy * dy)
+        robot = self.model.fleet[row]
+        return distance(robot.x, robot.y, item.x, item.y)
 
     def item_y(self, item) -> float:
         return float(item.position[1])

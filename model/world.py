@@ -25,25 +25,15 @@ out (a move that would cross a wall slides along it instead).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from enum import IntEnum
 
 import numpy as np
 
-from agents.state import State
+from agents.compilable import compilable
+from agents.state import ROBOT_AREAS, Area, State
 from model.parameters import Parameters
 
-
-class Area(IntEnum):
-    """Areas of Fig. 2a. A robot is always in WA, UA or IC; items start in ARRIVAL."""
-
-    WA = 0  #: working area (on the belt, under the navigation surface)
-    UA = 1  #: unload area
-    IC = 2  #: inlet corridor
-    ARRIVAL = 3  #: items arrival area (on the belt, not navigable)
-
-
-ROBOT_AREAS = (Area.WA, Area.UA, Area.IC)
 SIDES = ("left", "right", "bottom", "top")
+_N_STATES, _N_AREAS = len(State), len(ROBOT_AREAS)
 
 
 @dataclass(frozen=True)
@@ -117,6 +107,8 @@ class World:
         self.U = np.array(self.rects[Area.UA].centre)
         #: waypoint at the working-area end of the inlet corridor (goal of Eq. 8)
         self.I = np.array([X1 - k4 / 2, (c0 + c1) / 2])
+        #: (U_x, U_y, I_x, I_y): the goals of Eq. 7 and Eq. 8 as ``forces.own_force`` takes them
+        self.goals = (*self.U.tolist(), *self.I.tolist())
         #: the space's bounds: belt plus the unload area and corridor beside it
         self.dimensions = [[x0, X1 + k3], [-k2, k1]]
 
@@ -130,7 +122,7 @@ class World:
             Portal(Area.IC, "top", X1, X1 + k4, Area.UA, corridor_users),
             Portal(Area.UA, "bottom", X1, X1 + k4, Area.IC, corridor_users),
         )
-        self._build_wall_table()
+        self._build_walls()
 
     # -- questions about places ----------------------------------------------------------------------
     @property
@@ -153,33 +145,33 @@ class World:
             return frozenset({Area.WA, Area.UA} | (set() if self.corridor_rule else {Area.IC}))
         return frozenset({Area.UA, Area.IC, Area.WA})  # s4: WA only on the way out (then s1)
 
-    def walls_for(self, state: State, area: Area) -> np.ndarray:
-        """Wall segments (k, 6: x_min, x_max, y_min, y_max, n_x, n_y) bounding ``area`` in ``state``."""
-        return self.wall_table[self.wall_member[_combo(state, area)]]
+    def walls_for(self, state: State, area: Area) -> list[list[float]]:
+        """The wall segments ``[x_min, x_max, y_min, y_max, n_x, n_y]`` bounding ``area`` for a
+        robot in ``state`` (Eq. 2): its sides minus the openings its state may pass, in the order
+        of ``wall_table`` (the order in which both paths add their forces)."""
+        return self._walls[state, area]
 
     # -- walls -----------------------------------------------------------------------------------
     def _open_intervals(self, area: Area, side: str, state: State) -> list[tuple[float, float]]:
         return [(p.lo, p.hi) for p in self.portals
                 if p.src is area and p.side == side and state in p.states]
 
-    def _build_wall_table(self) -> None:
-        """All wall segments once, and for each (state, area) which of them bound it."""
+    def _build_walls(self) -> None:
+        """All wall segments once (``wall_table``), and the walls bounding each (state, area)."""
         rows: dict[tuple, int] = {}
-        combos: list[list[int]] = [[] for _ in range(len(State) * len(ROBOT_AREAS))]
+        members: dict[tuple, set[int]] = {}
         for state in State:
             for area in ROBOT_AREAS:
                 rect = self.rects[area]
+                members[state, area] = set()
                 for side in SIDES:
                     axis, value, lo, hi = rect.side(side)
                     for a, b in _subtract(lo, hi, self._open_intervals(area, side, state)):
                         seg = (value, value, a, b) if axis == "x" else (a, b, value, value)
                         key = (*seg, *_INWARD[side])
-                        rows.setdefault(key, len(rows))
-                        combos[_combo(state, area)].append(rows[key])
+                        members[state, area].add(rows.setdefault(key, len(rows)))
         self.wall_table = np.array(list(rows), dtype=float).reshape(-1, 6)
-        self.wall_member = np.zeros((len(combos), len(rows)), dtype=bool)
-        for c, idx in enumerate(combos):
-            self.wall_member[c, idx] = True
+        self._walls = {combo: self.wall_table[sorted(idx)].tolist() for combo, idx in members.items()}
         self.rect_bounds = np.array([[r.x0, r.x1, r.y0, r.y1] for a, r in self.rects.items()
                                      if a in ROBOT_AREAS])
 
@@ -222,8 +214,10 @@ class Floor:
     stay in their own cell (walls all round), but Eq. 1 has no occlusion, so robots on either side
     of a shared wall still repel each other when within r_perc, as on one ceiling.
 
-    Besides the cells, it holds the tables the vectorised motion uses for the whole fleet at once,
-    indexed by each robot's belt, state and area.
+    Besides the cells, it holds what the compiled kernels need of them as arrays, for the whole
+    fleet: the walls of every (belt, state, area) one block after another (``walls_for`` of each
+    cell, in the order of ``combo_index``), the goals U and I of each belt, and the bounds of each
+    belt's areas.
     """
 
     def __init__(self, params: Parameters):
@@ -234,15 +228,11 @@ class Floor:
         self.corridor_rule = params.corridor_rule
         self.U = np.array([c.U for c in self.cells])  # (belts, 2)
         self.I = np.array([c.I for c in self.cells])
-        # all wall segments, cell after cell; for each (belt, state, area) the rows bounding it,
-        # ascending (padded with -1): the order in which a robot adds its edge forces
-        offsets = np.cumsum([0] + [len(c.wall_table) for c in self.cells])
-        self.wall_table = np.concatenate([c.wall_table for c in self.cells])
-        members = [np.flatnonzero(m) + offsets[b]
-                   for b, c in enumerate(self.cells) for m in c.wall_member]
-        self.combo_walls = np.full((len(members), max(len(m) for m in members)), -1, dtype=np.int64)
-        for k, m in enumerate(members):
-            self.combo_walls[k, :len(m)] = m
+        self.goals = np.array([c.goals for c in self.cells])  # (belts, 4): U then I
+        blocks = [c.walls_for(s, a) for c in self.cells for s in State for a in ROBOT_AREAS]
+        self.walls = np.array([w for block in blocks for w in block], dtype=float).reshape(-1, 6)
+        #: the walls of combination k are walls[wall_start[k]:wall_start[k + 1]]
+        self.wall_start = np.cumsum([0] + [len(block) for block in blocks], dtype=np.int64)
         self.rect_bounds = np.concatenate([c.rect_bounds for c in self.cells])  # (belts * 3, 4)
 
     @property
@@ -250,19 +240,11 @@ class Floor:
         """Total area of the working areas (Eq. 10 with the whole fleet)."""
         return sum(c.working_area for c in self.cells)
 
-    def inside(self, belts: np.ndarray, areas: np.ndarray, positions: np.ndarray) -> np.ndarray:
-        """Whether each robot's position lies in its area on its belt (inclusive of the edges)."""
-        b = self.rect_bounds[belts * len(ROBOT_AREAS) + areas]
-        x, y = positions[:, 0], positions[:, 1]
-        return (b[:, 0] <= x) & (x <= b[:, 1]) & (b[:, 2] <= y) & (y <= b[:, 3])
 
-    def combos(self, belts: np.ndarray, states: np.ndarray, areas: np.ndarray) -> np.ndarray:
-        """Row of ``combo_walls`` for each robot (belt, state values 1..4, area)."""
-        return (belts * len(State) + states - 1) * len(ROBOT_AREAS) + areas
-
-
-def _combo(state: State, area: Area) -> int:
-    return (int(state) - 1) * len(ROBOT_AREAS) + int(area)
+@compilable
+def combo_index(belt, state, area):
+    """Where the walls of a robot of ``belt`` in ``state`` and ``area`` are in ``Floor.wall_start``."""
+    return (belt * _N_STATES + state - 1) * _N_AREAS + area
 
 
 def _subtract(lo: float, hi: float, holes: list[tuple[float, float]]) -> list[tuple[float, float]]:

@@ -38,20 +38,6 @@ def test_same_seed_gives_identical_json_in_separate_processes():
     assert json.loads(a.stdout) != json.loads(c.stdout)
 
 
-def test_both_kernels_give_the_same_json_and_a_bad_kernel_name_is_one_line():
-    import os
-
-    args = ("run", "--robots", "20", "--seed", "3", "--duration", "120", "--json")
-    runs = {name: fleet(*args, env={**os.environ, "FLEET_KERNEL": name}) for name in ("numpy", "numba")}
-    assert runs["numpy"].returncode == 0, runs["numpy"].stderr
-    if runs["numba"].returncode == 0:  # (numba installed)
-        assert runs["numba"].stdout == runs["numpy"].stdout
-    bad = fleet(*args, env={**os.environ, "FLEET_KERNEL": "fastest"})
-    assert bad.returncode == 2 and bad.stdout == ""
-    assert bad.stderr.strip().splitlines() == [
-        "fleet: error: FLEET_KERNEL='fastest': allowed values are numba, numpy"]
-
-
 def test_scaled_world_from_the_command_line():
     out = fleet("run", "--robots", "48", "--set", "belts=3", "--seed", "2", "--duration", "60", "--json")
     assert out.returncode == 0, out.stderr

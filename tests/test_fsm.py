@@ -6,10 +6,9 @@ import numpy as np
 import pytest
 
 from agents.item import ItemStatus
-from agents.state import TRANSITIONS, State
+from agents.state import TRANSITIONS, Area, State
 from model.fleet import FleetModel
 from model.invariants import InvariantChecker
-from model.world import Area
 
 
 def scene(robots, items=(), **params):

@@ -13,7 +13,6 @@ from model.invariants import InvariantChecker
 from model.parameters import ParameterError, Parameters
 
 RUNS = {"ci": 40, "long": 1000}[os.environ.get("HYPOTHESIS_PROFILE", "ci")]
-BACKENDS = ["numpy"] + (["numba"] if kernels.numba is not None else [])
 
 fleets = st.fixed_dictionaries({
     "n_robots": st.integers(1, 60),
@@ -39,23 +38,18 @@ fleets = st.fixed_dictionaries({
 
 @settings(max_examples=RUNS)
 @given(params=fleets, seed=st.integers(0, 2**32 - 1), seconds=st.floats(5.0, 40.0),
-       backend=st.sampled_from(BACKENDS), grid=st.booleans())
-def test_every_invariant_holds_on_runs_from_the_full_valid_ranges(params, seed, seconds, backend,
-                                                                  grid):
+       grid=st.booleans())
+def test_every_invariant_holds_on_runs_from_the_full_valid_ranges(params, seed, seconds, grid):
     params = {**params, "n_robots": params["n_robots"] * params["belts"], "duration": seconds}
     try:
         Parameters(**params)
     except ParameterError:
         assume(False)  # (a combination the model refuses up front, with a clear error)
-    saved = kernels.GRID_FROM
-    kernels.GRID_FROM = dict.fromkeys(saved, 0 if grid else 10**9)
     try:
         model = FleetModel(rng=seed, **params)
-        model.kernel = kernels.make_kernel(model, backend)
     except ParameterError:  # random placement could not fit a dense fleet: a clear error too
         assume(False)
-    finally:
-        kernels.GRID_FROM = saved
+    model.kernel = kernels.Kernel(model, grid=grid)
     model.checker = InvariantChecker()  # raises InvariantViolation naming the step and the rule
     summary = model.run()
     assert summary["items_total"] == (summary["items_collected"] + summary["items_lost"]

@@ -26,17 +26,11 @@ def test_invariants_hold_on_random_runs(n, rule, seed, belt, mean, sd, n_eng_max
 
 
 @given(belts=st.integers(2, 4), per_belt=st.integers(1, 20), rule=st.booleans(),
-       seed=st.integers(0, 2**32 - 1), grid=st.booleans(),
-       backend=st.sampled_from(["numpy"] + (["numba"] if kernels.numba is not None else [])))
-def test_invariants_hold_in_the_scaled_world(belts, per_belt, rule, seed, grid, backend):
+       seed=st.integers(0, 2**32 - 1), grid=st.booleans())
+def test_invariants_hold_in_the_scaled_world(belts, per_belt, rule, seed, grid):
     m = FleetModel(rng=seed, n_robots=belts * per_belt, belts=belts, corridor_rule=rule,
                    arrival_mean=2.0, duration=40)
-    saved = kernels.GRID_FROM
-    kernels.GRID_FROM = dict.fromkeys(saved, 0 if grid else 10**9)
-    try:
-        m.kernel = kernels.make_kernel(m, backend)
-    finally:
-        kernels.GRID_FROM = saved
+    m.kernel = kernels.Kernel(m, grid=grid)
     m.checker = InvariantChecker()  # robots stay in their own belt's areas, items on their belts
     s = m.run()
     assert s["items_total"] == s["items_collected"] + s["items_lost"] + s["items_in_flight"]

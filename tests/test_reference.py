@@ -1,17 +1,16 @@
 """The fast (vectorised) path computes exactly what the reference path (each robot asking Mesa's
 space for its neighbours and summing its own forces) computes: the same run, step by step, with
-either kernel backend (numba, numpy), all-pairs or grid neighbour search, one belt or several."""
+all-pairs or grid neighbour search, one belt or several, under parameters other than the
+defaults; and the robots' order is Mesa's shuffle_do order."""
 
 import random
 
 import numpy as np
 import pytest
 
-from model import kernels
+from model import kernels, mesa_adapter
 from model.fleet import FleetModel
 from model.parameters import Parameters
-
-BACKENDS = ["numpy"] + (["numba"] if kernels.numba is not None else [])
 
 
 def snapshot(m):
@@ -21,9 +20,9 @@ def snapshot(m):
     return robots, items, m.space.agent_positions.copy()
 
 
-def fast_model(backend, seed, **kw):
+def fast_model(seed, grid=None, **kw):
     m = FleetModel(rng=seed, **kw)
-    m.kernel = kernels.make_kernel(m, backend)
+    m.kernel = kernels.Kernel(m, grid=grid)
     return m
 
 
@@ -41,45 +40,59 @@ def run_side_by_side(fast, ref, steps):
     assert worst == 0.0  # same operations in the same order: the same bits
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("n, rule, seed", [(4, True, 1), (16, True, 2), (16, False, 3),
                                            (34, False, 4), (34, True, 5)])
-def test_vectorised_and_reference_paths_give_the_same_run(backend, n, rule, seed):
+def test_vectorised_and_reference_paths_give_the_same_run(n, rule, seed):
     kw = dict(n_robots=n, corridor_rule=rule, duration=110, arrival_mean=2.0)
-    fast = fast_model(backend, seed, **kw)
-    assert fast.kernel.name == backend and not fast.kernel.t.grid
+    fast = fast_model(seed, **kw)
+    assert not fast.kernel.grid
     run_side_by_side(fast, FleetModel(rng=seed, perception="reference", **kw), 2200)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
+# asymmetric constants, so that a swap of two of them (c_ua for c_ic, the radii of two states,
+# an item's x for its y) in one path shows
+OFF_DEFAULTS = dict(c_ua=7.0, c_ic=13.0, k_a=60.0, r_perc_ea=0.14, r_edge_nav=0.07, v_max=0.13,
+                    grasp_radius=0.08, r_ea=0.35, n_eng_max=2, belt_speed=0.07)
+
+
+@pytest.mark.parametrize("rule, seed", [(False, 11), (True, 12)])
+def test_both_paths_give_the_same_run_away_from_the_defaults(rule, seed):
+    kw = dict(n_robots=24, corridor_rule=rule, duration=110, arrival_mean=1.5, **OFF_DEFAULTS)
+    run_side_by_side(fast_model(seed, **kw), FleetModel(rng=seed, perception="reference", **kw),
+                     2200)
+
+
 @pytest.mark.parametrize("rule", [True, False])
-def test_grid_neighbour_search_on_several_belts_gives_the_reference_run(backend, rule, monkeypatch):
-    # the grid / k-d tree even for a small fleet
-    monkeypatch.setattr(kernels, "GRID_FROM", {"numba": 0, "numpy": 0})
+def test_grid_neighbour_search_on_several_belts_gives_the_reference_run(rule):
     kw = dict(n_robots=50, belts=3, corridor_rule=rule, duration=110, arrival_mean=2.0)
-    fast = fast_model(backend, 7, **kw)
-    assert fast.kernel.t.grid
+    fast = fast_model(7, grid=True, **kw)  # the grid even for a small fleet
+    assert fast.kernel.grid
     ref = FleetModel(rng=7, perception="reference", **kw)
     run_side_by_side(fast, ref, 2000)
     # every belt did its own work
     assert {it.belt for it in fast.belt} | {r.belt for r in fast.fleet if r.item} == {0, 1, 2}
 
 
-def test_reference_path_is_selected_by_the_perception_parameter():
-    m = FleetModel(rng=1, n_robots=3, duration=1, perception="reference")
-    assert m.run()["steps"] == 20
+def test_the_perception_parameter_selects_the_reference_path(monkeypatch):
+    from agents.robot import Robot
+
+    planned = []
+    plan = Robot.plan_move
+    monkeypatch.setattr(Robot, "plan_move", lambda self: planned.append(self) or plan(self))
+    FleetModel(rng=1, n_robots=3, duration=1).run()
+    assert planned == []  # the fast path never asks a robot to plan
+    FleetModel(rng=1, n_robots=3, duration=1, perception="reference").run()
+    assert len(planned) == 3 * 20  # every robot, every step
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
-def test_awake_robots_come_in_the_order_random_shuffle_gives(backend):
+def test_awake_robots_come_in_the_order_random_shuffle_gives():
     rows = np.random.default_rng(0)
     for seed in range(5):
         ours, theirs = random.Random(seed), random.Random(seed)
-        k = kernels.make_kernel(FleetModel(rng=1, n_robots=2, duration=1), backend)
+        k = kernels.Kernel(FleetModel(rng=1, n_robots=2, duration=1))
         for n in [1, 2, 3, 16, 34, 100, 257, 1000] * 3:
             awake = rows.random(n) < 0.5
-            order = list(range(n))
-            theirs.shuffle(order)
+            order = mesa_adapter.shuffle_do_order(theirs, n)
             assert k.awake_in_order(ours, awake) == [i for i in order if awake[i]], (seed, n)
 
 
@@ -89,7 +102,8 @@ def test_one_belt_in_the_scaled_world_is_the_paper_world():
     p = Parameters()
     floor, world = Floor(p), World(p)
     assert len(floor.cells) == 1 and floor.dimensions == world.dimensions
-    np.testing.assert_array_equal(floor.wall_table, world.wall_table)
+    np.testing.assert_array_equal(floor.cells[0].wall_table, world.wall_table)
+    np.testing.assert_array_equal(floor.goals[0], world.goals)
     np.testing.assert_array_equal(floor.U[0], world.U)
     np.testing.assert_array_equal(floor.I[0], world.I)
     a = FleetModel(rng=3, n_robots=16, duration=60).run()

@@ -215,7 +215,7 @@ def test_ctrl_c_stops_cleanly_says_how_far_and_the_sweep_resumes(tmp_path):
 
 
 def test_results_files_get_the_usual_permissions(tmp_path):
-    from batch.files import atomic_write_text
+    from model.files import atomic_write_text
 
     old = os.umask(0o022)
     try:

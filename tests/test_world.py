@@ -3,9 +3,10 @@
 import numpy as np
 import pytest
 
-from agents.state import State
+from agents.state import Area, State
+from model.fleet import FleetModel
 from model.parameters import Parameters
-from model.world import Area, Floor, World
+from model.world import Floor, World, combo_index
 
 
 @pytest.fixture
@@ -114,16 +115,18 @@ def test_a_robot_may_slide_along_a_wall_and_through_the_end_of_a_portal(world):
     assert area is Area.IC and x == pytest.approx(1.145) and y == pytest.approx(1.996)
 
 
-def test_vectorised_inside_matches_rect_contains_on_every_belt():
-    floor = Floor(Parameters(belts=3))
+def test_the_kernel_reports_exactly_the_rows_whose_move_leaves_their_area():
+    """``move``'s bounds check agrees with ``Rect.contains`` of each robot's area, on every belt."""
+    m = FleetModel(rng=0, n_robots=60, belts=3, duration=1)
     rng = np.random.default_rng(0)
-    P = rng.uniform([-0.2, -0.6], [4.7, 2.7], size=(1500, 2))
-    areas = rng.integers(0, 3, 1500)
-    belts = rng.integers(0, 3, 1500)
-    inside = floor.inside(belts, areas, P)
-    for (x, y), a, b, ok in zip(P, areas, belts, inside):
-        assert ok == floor.cells[b].rects[Area(a)].contains(x, y)
-    assert 0 < inside.sum() < len(P)
+    for _ in range(20):
+        P = rng.uniform([-0.2, -0.6], [4.7, 2.7], size=(60, 2))
+        areas = rng.integers(0, 3, 60)
+        states = rng.integers(1, 5, 60)
+        new, outside = m.kernel.move(P, states, areas, m.belt_codes, m.target_x)
+        expected = [i for i in range(60)
+                    if not m.floor.cells[m.belt_codes[i]].rects[Area(areas[i])].contains(*new[i])]
+        assert outside.tolist() == expected
 
 
 def test_floor_puts_belts_side_by_side_each_a_shifted_copy_of_fig_2a():
@@ -136,8 +139,9 @@ def test_floor_puts_belts_side_by_side_each_a_shifted_copy_of_fig_2a():
         np.testing.assert_allclose(cell.I, one.cells[0].I + [1.5 * b, 0])
         shifted = one.cells[0].wall_table + [1.5 * b, 1.5 * b, 0, 0, 0, 0]
         np.testing.assert_allclose(cell.wall_table, shifted)
-        # a robot of this belt in s3 gets this belt's walls, in table order
-        combo = three.combos(np.array([b]), np.array([3]), np.array([0]))[0]
-        rows = three.combo_walls[combo]
-        np.testing.assert_allclose(three.wall_table[rows[rows >= 0]],
-                                   cell.walls_for(State.UNLOAD, Area.WA))
+        # the kernel's block of walls for a robot of this belt in s3 is this belt's, in order
+        for state in State:
+            for area in (Area.WA, Area.UA, Area.IC):
+                k = combo_index(b, state, area)
+                block = three.walls[three.wall_start[k]:three.wall_start[k + 1]]
+                assert block.tolist() == cell.walls_for(state, area)

@@ -1,12 +1,12 @@
-"""The ``fleet`` command line.
+"""What each ``fleet`` command does (the options are in ``cli.main``).
 
-``fleet run`` runs one simulation and prints a summary (``--json`` for one JSON object).
-Bad input prints one line on stderr and exits with status 2, without a traceback.
+``fleet run`` runs one simulation and prints a summary (``--json`` for one JSON object); ``sweep``
+runs an experiment into a resumable results folder; ``report`` and ``reproduce`` turn one into the
+paper's tables and figures; ``app`` serves the browser app; ``params`` lists the parameters.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import secrets
@@ -14,103 +14,12 @@ import sys
 import time
 from pathlib import Path
 
-from batch.config import ConfigError, parse_assignments, read_parameter_file
-from model import kernels
-from model.parameters import ParameterError, Parameters
-
-EXIT_USAGE = 2
+from batch.config import parse_assignments, read_parameter_file
+from model.parameters import Parameters
 
 
 class UsageError(Exception):
     """Bad input from the user: reported in one line, exit status 2."""
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):  # one line instead of argparse's usage block
-        raise UsageError(f"{self.prog}: {message} (see '{self.prog} --help')")
-
-
-def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="fleet", description="Simulator of a fleet of upside-down robots "
-                     "picking items off a conveyor belt (Formigli et al.).")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-
-    run = sub.add_parser("run", help="run one simulation and print a summary",
-                         description="Run one simulation and print a summary.")
-    run.add_argument("--robots", type=int, metavar="N", help="number of robots (n_robots)")
-    run.add_argument("--seed", type=int, metavar="S",
-                     help="random seed, an integer >= 0 (default: a fresh one, printed)")
-    run.add_argument("--duration", type=float, metavar="SECONDS", help="simulated run length")
-    run.add_argument("--corridor-rule", action=argparse.BooleanOptionalAction, default=None,
-                     help="forbid s3 robots the inlet corridor (default: on, as in §4)")
-    run.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                     help="set any parameter (repeatable); see docs/parameters.md")
-    run.add_argument("--config", metavar="FILE.toml", help="parameter file (TOML)")
-    run.add_argument("--json", action="store_true", help="print one JSON object")
-    run.add_argument("--trace", metavar="FILE", help="write the per-step agent table "
-                     "(.parquet or .csv)")
-    run.set_defaults(func=cmd_run)
-
-    sweep = sub.add_parser("sweep", help="run a grid of configurations x replicates",
-                           description="Run a grid of parameter combinations x replicates into a "
-                           "resumable results folder (one row per run in runs.parquet/runs.csv).")
-    sweep.add_argument("--config", metavar="FILE.toml", help="experiment file (see "
-                       "experiments/paper_fig4.toml)")
-    sweep.add_argument("--robots", metavar="SPEC", help="fleet sizes: 4:34:2 (stop included) "
-                       "or 4,8,16")
-    sweep.add_argument("--replicates", type=int, metavar="N", help="replicates per configuration")
-    sweep.add_argument("--rule", choices=("on", "off", "both"), help="corridor rule")
-    sweep.add_argument("--duration", type=float, metavar="SECONDS", help="simulated run length")
-    sweep.add_argument("--seed", type=int, metavar="S", help="seed of replicate 0; replicate r "
-                       "uses S + r (default 1)")
-    sweep.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                       help="fix any other parameter (repeatable)")
-    sweep.add_argument("--series", nargs="?", const=",".join(DEFAULT_SERIES), metavar="VARS",
-                       help="also keep a time series of these model variables (comma list; "
-                       "default: the item counts, lost_ratio, robots per state)")
-    sweep.add_argument("--processes", type=int, metavar="N", help="parallel processes "
-                       "(default: all cores)")
-    sweep.add_argument("--scheduler", metavar="ADDRESS", help="run on Dask: 'local' (a "
-                       "LocalCluster of --processes workers on this machine) or a running "
-                       "scheduler's tcp://HOST:PORT (docs/distributed.md); default: local processes")
-    sweep.add_argument("--out", metavar="DIR", help="results folder (default: the experiment "
-                       "file's `out`, else results/NAME)")
-    sweep.add_argument("--name", help="experiment name")
-    sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
-    sweep.set_defaults(func=cmd_sweep)
-
-    report = sub.add_parser("report", help="figures and tables from a results folder",
-                            description="Write summary.csv/.md, Fig. 4a/4b (boxplots) and Fig. 4c "
-                            "(a congestion snapshot) into a results folder.")
-    report.add_argument("folder", metavar="DIR")
-    report.add_argument("--no-fig4c", action="store_true", help="skip the Fig. 4c replay")
-    report.set_defaults(func=cmd_report)
-
-    reproduce = sub.add_parser("reproduce", help="reproduce the paper's Fig. 4 (the main job)",
-                               description="Run the paper's sweep (4..34 robots, 7 replicates, "
-                               "rule off and on, 600 s) and write results, figures and tables.")
-    reproduce.add_argument("--out", metavar="DIR", help="results folder (default "
-                           "results/paper_fig4, or results/paper_fig4_quick with --quick)")
-    reproduce.add_argument("--quick", action="store_true", help="a reduced sweep (4 sizes, 2 "
-                           "replicates, 180 s) for a first look and the tests")
-    reproduce.add_argument("--processes", type=int, metavar="N", help="parallel processes "
-                           "(default: all cores)")
-    reproduce.add_argument("--scheduler", metavar="ADDRESS", help="run on Dask: 'local' or "
-                           "tcp://HOST:PORT (docs/distributed.md)")
-    reproduce.add_argument("--no-progress", action="store_true", help="no progress bar")
-    reproduce.set_defaults(func=cmd_reproduce)
-
-    app = sub.add_parser("app", help="the live browser app (Solara)",
-                         description="Serve the live browser app: watch, step and tune a fleet.")
-    app.add_argument("--host", default="127.0.0.1", help="interface to listen on (default "
-                     "127.0.0.1: this machine only)")
-    app.add_argument("--port", type=int, default=8765, help="port (default 8765)")
-    app.set_defaults(func=cmd_app)
-
-    params = sub.add_parser("params", help="list every parameter with its default and unit",
-                            description="List every parameter with its default, unit and meaning.")
-    params.set_defaults(func=cmd_params)
-    return parser
 
 
 def resolve_parameters(config: str | None, assignments: list[str], **flags) -> Parameters:
@@ -122,7 +31,9 @@ def resolve_parameters(config: str | None, assignments: list[str], **flags) -> P
 
 
 def cmd_run(args) -> int:
+    """Run one simulation and print a summary."""
     from model.fleet import FleetModel  # imported here so that errors in options come fast
+    from model.recording import trace_frame
 
     if args.seed is not None and args.seed < 0:
         raise UsageError(f"--seed {args.seed}: must be an integer >= 0")
@@ -138,7 +49,7 @@ def cmd_run(args) -> int:
     wall = time.perf_counter() - started
     if trace is not None:
         try:
-            _write_trace(model, trace)
+            _write_trace(trace_frame(model), trace)
         except OSError as err:
             raise UsageError(f"--trace {trace}: could not write it ({err.strerror or err})") from None
     if args.json:
@@ -213,6 +124,9 @@ def _run_sweep(exp, out: str, processes: int | None, progress: bool, scheduler: 
 
 
 def cmd_sweep(args) -> int:
+    """Run a grid of configurations x replicates into a resumable results folder.
+
+    One row per run in runs.parquet and runs.csv; the same command resumes an interrupted sweep."""
     processes = _processes(args.processes)
     exp = build_experiment(args)
     out = args.out or exp.out or f"results/{exp.name}"
@@ -232,6 +146,9 @@ def _files_only() -> None:
 
 
 def cmd_report(args) -> int:
+    """Write the tables and figures of a results folder.
+
+    summary.csv/.md, Fig. 4a/4b (boxplots) and Fig. 4c (a congestion snapshot)."""
     _files_only()
     from analysis.report import write_report
 
@@ -241,6 +158,10 @@ def cmd_report(args) -> int:
 
 
 def cmd_reproduce(args) -> int:
+    """Reproduce the paper's Fig. 4 (the main job).
+
+    Run the paper's sweep (4..34 robots, 7 replicates, rule off and on, 600 s) and write results,
+    figures and tables."""
     from importlib.resources import files
 
     _files_only()
@@ -287,6 +208,7 @@ def app_command(host: str, port: int) -> tuple[list[str], dict[str, str]]:
 
 
 def cmd_app(args) -> int:
+    """Serve the live browser app (Solara): watch, step and tune a fleet."""
     import socket
     import subprocess
 
@@ -307,6 +229,7 @@ def cmd_app(args) -> int:
 
 
 def cmd_params(args) -> int:
+    """List every parameter with its default, unit and meaning."""
     from dataclasses import fields
 
     for f in fields(Parameters):
@@ -337,19 +260,9 @@ def _check_output(name: str) -> Path:
     return path
 
 
-def trace_frame(model):
-    """The per-step agent table: step, time_s, agent_id, kind, state, x, y."""
-    df = model.datacollector.get_agent_vars_dataframe().reset_index()
-    df = df.rename(columns={"Step": "step", "AgentID": "agent_id"})
-    df["step"] = df["step"].astype("int64")
-    df.insert(1, "time_s", df["step"] / model.p.steps_per_second)
-    return df[["step", "time_s", "agent_id", "kind", "state", "x", "y"]]
+def _write_trace(df, path: Path) -> None:
+    from model.files import atomic_write
 
-
-def _write_trace(model, path: Path) -> None:
-    from batch.files import atomic_write
-
-    df = trace_frame(model)
     if path.suffix.lower() == ".csv":
         atomic_write(path, lambda tmp: df.to_csv(tmp, index=False))
     else:
@@ -376,23 +289,3 @@ def _human_summary(s: dict, wall: float, trace: Path | None) -> str:
         lines.append(f"  trace written to {trace}")
     return "\n".join(lines)
 
-
-def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    try:
-        args = parser.parse_args(argv)
-        kernels.default_backend()  # a bad FLEET_KERNEL fails here, not inside every run
-        return args.func(args)
-    except (UsageError, ParameterError, ConfigError, kernels.KernelError) as err:
-        print(f"fleet: error: {err}" if not str(err).startswith("fleet") else f"{err}",
-              file=sys.stderr)
-        return EXIT_USAGE
-    except KeyboardInterrupt:
-        print("fleet: interrupted", file=sys.stderr)
-        return 130
-    except BrokenPipeError:
-        return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,0 +1,118 @@
+"""The ``fleet`` command's options and its entry point (the console script ``fleet``)."""
+
+from __future__ import annotations
+
+import argparse
+import inspect
+import sys
+
+from cli import commands
+from cli.commands import DEFAULT_SERIES, UsageError
+from model.errors import InputError, MesaVersionError
+
+EXIT_USAGE = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line instead of argparse's usage block
+        raise UsageError(f"{self.prog}: {message} (see '{self.prog} --help')")
+
+
+def _command(sub, name: str, func):
+    """The sub-command ``name`` done by ``func``: its docstring is the command's description and
+    its first line the one-line help of ``fleet --help``."""
+    doc = inspect.cleandoc(func.__doc__)
+    parser = sub.add_parser(name, help=doc.splitlines()[0].rstrip("."), description=doc)
+    parser.set_defaults(func=func)
+    return parser
+
+
+def _add_parameter_options(p, what: str) -> None:
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help=f"{what} any parameter (repeatable); see docs/parameters.md")
+    p.add_argument("--duration", type=float, metavar="SECONDS", help="simulated run length")
+
+
+def _add_runner_options(p) -> None:
+    """Where and how the runs of a sweep run (``fleet sweep`` and ``fleet reproduce``)."""
+    p.add_argument("--processes", type=int, metavar="N", help="parallel processes "
+                   "(default: all cores)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="run on Dask: 'local' (a LocalCluster "
+                   "of --processes workers on this machine) or a running scheduler's "
+                   "tcp://HOST:PORT (docs/distributed.md); default: local processes")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="fleet", description="Simulator of a fleet of upside-down robots "
+                     "picking items off a conveyor belt (Formigli et al.).")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    run = _command(sub, "run", commands.cmd_run)
+    run.add_argument("--robots", type=int, metavar="N", help="number of robots (n_robots)")
+    run.add_argument("--seed", type=int, metavar="S",
+                     help="random seed, an integer >= 0 (default: a fresh one, printed)")
+    run.add_argument("--corridor-rule", action=argparse.BooleanOptionalAction, default=None,
+                     help="forbid s3 robots the inlet corridor (default: on, as in §4)")
+    _add_parameter_options(run, "set")
+    run.add_argument("--config", metavar="FILE.toml", help="parameter file (TOML)")
+    run.add_argument("--json", action="store_true", help="print one JSON object")
+    run.add_argument("--trace", metavar="FILE", help="write the per-step agent table "
+                     "(.parquet or .csv)")
+
+    sweep = _command(sub, "sweep", commands.cmd_sweep)
+    sweep.add_argument("--config", metavar="FILE.toml", help="experiment file (see "
+                       "experiments/paper_fig4.toml)")
+    sweep.add_argument("--robots", metavar="SPEC", help="fleet sizes: 4:34:2 (stop included) "
+                       "or 4,8,16")
+    sweep.add_argument("--replicates", type=int, metavar="N", help="replicates per configuration")
+    sweep.add_argument("--rule", choices=("on", "off", "both"), help="corridor rule")
+    sweep.add_argument("--seed", type=int, metavar="S", help="seed of replicate 0; replicate r "
+                       "uses S + r (default 1)")
+    _add_parameter_options(sweep, "fix")
+    sweep.add_argument("--series", nargs="?", const=",".join(DEFAULT_SERIES), metavar="VARS",
+                       help="also keep a time series of these model variables (comma list; "
+                       "default: the item counts, lost_ratio, robots per state)")
+    _add_runner_options(sweep)
+    sweep.add_argument("--out", metavar="DIR", help="results folder (default: the experiment "
+                       "file's `out`, else results/NAME)")
+    sweep.add_argument("--name", help="experiment name")
+
+    report = _command(sub, "report", commands.cmd_report)
+    report.add_argument("folder", metavar="DIR")
+    report.add_argument("--no-fig4c", action="store_true", help="skip the Fig. 4c replay")
+
+    reproduce = _command(sub, "reproduce", commands.cmd_reproduce)
+    reproduce.add_argument("--out", metavar="DIR", help="results folder (default "
+                           "results/paper_fig4, or results/paper_fig4_quick with --quick)")
+    reproduce.add_argument("--quick", action="store_true", help="a reduced sweep (4 sizes, 2 "
+                           "replicates, 180 s) for a first look and the tests")
+    _add_runner_options(reproduce)
+
+    app = _command(sub, "app", commands.cmd_app)
+    app.add_argument("--host", default="127.0.0.1", help="interface to listen on (default "
+                     "127.0.0.1: this machine only)")
+    app.add_argument("--port", type=int, default=8765, help="port (default 8765)")
+
+    _command(sub, "params", commands.cmd_params)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        return args.func(args)
+    except (UsageError, InputError, MesaVersionError) as err:
+        print(f"fleet: error: {err}" if not str(err).startswith("fleet") else f"{err}",
+              file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("fleet: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
