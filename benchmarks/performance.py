@@ -6,8 +6,8 @@ One command (by hand; CI runs ``--quick`` as a smoke test of the script)::
                                      [--quick]
 
 * steps per second for 4, 16, 34, 100 robots in the paper's world and 100, 300, 1000 robots in the
-  scaled world (``belts`` = robots / 16, the paper's 16-robot density), on the fast path (numba
-  kernels), its numpy fallback and the reference path, and the ratios, all in this one run;
+  scaled world (``belts`` = robots / 16, the paper's 16-robot density), on the fast path (the
+  compiled kernels) and the reference path, and their ratio, all in this one run;
 * where a step's time goes at 34 robots;
 * all-pairs against grid neighbour search by fleet size (where the switch pays off);
 * the wall time of the full ``fleet reproduce`` and the peak memory of runs.
@@ -38,23 +38,18 @@ from model.fleet import FleetModel  # noqa: E402
 
 WARMUP = 100  # steps before timing (items have arrived, robots are at work)
 
-# (robots, belts, timed steps: fast, numpy, reference)
-FULL = [(4, 1, 4000, 2000, 1000), (16, 1, 4000, 2000, 800), (34, 1, 4000, 2000, 400),
-        (100, 1, 2000, 1000, 150), (100, 6, 2000, 1000, 150), (300, 19, 1000, 400, 40),
-        (1000, 62, 500, 100, 10)]
-QUICK = [(4, 1, 200, 100, 50), (16, 1, 200, 100, 50), (100, 6, 100, 50, 10)]
+# (robots, belts, timed steps: fast, reference)
+FULL = [(4, 1, 4000, 1000), (16, 1, 4000, 800), (34, 1, 4000, 400), (100, 1, 2000, 150),
+        (100, 6, 2000, 150), (300, 19, 1000, 40), (1000, 62, 500, 10)]
+QUICK = [(4, 1, 200, 50), (16, 1, 200, 50), (100, 6, 100, 10)]
 CROSSOVER = [50, 100, 200, 300, 500, 1000]
 
 
-def _model(n, belts, steps, seed, perception="vectorised", backend=None, grid=None):
+def _model(n, belts, steps, seed, perception="vectorised", grid=None):
     m = FleetModel(rng=seed, n_robots=n, belts=belts, duration=(WARMUP + steps) / 20,
                    perception=perception)
-    if perception == "vectorised":
-        saved = kernels.GRID_FROM
-        if grid is not None:
-            kernels.GRID_FROM = dict.fromkeys(saved, 0 if grid else 10**9)
-        m.kernel = kernels.make_kernel(m, backend)
-        kernels.GRID_FROM = saved
+    if grid is not None:
+        m.kernel = kernels.Kernel(m, grid=grid)
     return m
 
 
@@ -69,19 +64,16 @@ def rate(n, belts, steps, seed, **kw) -> float:
     return (m.steps - WARMUP) / (time.perf_counter() - start)
 
 
-def step_table(sizes, repeats, have_numba):
+def step_table(sizes, repeats):
     rows = []
-    for n, belts, s_fast, s_np, s_ref in sizes:
-        fast, fallback, ref = [], [], []
+    for n, belts, s_fast, s_ref in sizes:
+        fast, ref = [], []
         for seed in range(repeats):
-            if have_numba:
-                fast.append(rate(n, belts, s_fast, seed, backend="numba"))
-            fallback.append(rate(n, belts, s_np, seed, backend="numpy"))
+            fast.append(rate(n, belts, s_fast, seed))
             ref.append(rate(n, belts, s_ref, seed, perception="reference"))
-        f = statistics.median(fast) if fast else float("nan")
-        rows.append((n, belts, f, statistics.median(fallback), statistics.median(ref)))
-        print(f"  {n} robots, {belts} belt(s): fast {rows[-1][2]:,.0f}, numpy {rows[-1][3]:,.0f}, "
-              f"reference {rows[-1][4]:,.0f} steps/s", flush=True)
+        rows.append((n, belts, statistics.median(fast), statistics.median(ref)))
+        print(f"  {n} robots, {belts} belt(s): fast {rows[-1][2]:,.0f}, "
+              f"reference {rows[-1][3]:,.0f} steps/s", flush=True)
     return rows
 
 
@@ -119,16 +111,15 @@ def phases(n=34, steps=6000, seed=1):
     return total / m.steps * 1e6, sorted(per.items(), key=lambda kv: -kv[1])
 
 
-def crossover(sizes, repeats, have_numba):
+def crossover(sizes, repeats):
     rows = []
     for n in sizes:
         belts = max(1, round(n / 16))
         steps = max(100, 40000 // n)
         out = [n, belts]
-        for backend in (["numba"] if have_numba else []) + ["numpy"]:
-            for grid in (False, True):
-                out.append(statistics.median(
-                    rate(n, belts, steps, seed, backend=backend, grid=grid) for seed in range(repeats)))
+        for grid in (False, True):
+            out.append(statistics.median(
+                rate(n, belts, steps, seed, grid=grid) for seed in range(repeats)))
         rows.append(out)
         print(f"  crossover {n}: {', '.join(f'{v:,.0f}' for v in out[2:])}", flush=True)
     return rows
@@ -166,7 +157,7 @@ def reproduce():
     """Wall time of ``fleet reproduce`` in a fresh process, and the peak resident memory of its
     whole process tree (sampled every 0.2 s)."""
     fleet = Path(sys.executable).with_name("fleet")
-    cmd = [str(fleet)] if fleet.exists() else [sys.executable, "-m", "batch.cli"]
+    cmd = [str(fleet)] if fleet.exists() else [sys.executable, "-m", "cli"]
     peak = 0.0
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
@@ -192,16 +183,15 @@ def main() -> None:
     ap.add_argument("--no-reproduce", action="store_true", help="skip timing `fleet reproduce`")
     ap.add_argument("--quick", action="store_true", help="a few short runs (a smoke test)")
     args = ap.parse_args()
-    have_numba = kernels.numba is not None
     repeats = 1 if args.quick else args.repeats
     started = time.perf_counter()
 
     print("steps per second ...", flush=True)
-    table = step_table(QUICK if args.quick else FULL, repeats, have_numba)
+    table = step_table(QUICK if args.quick else FULL, repeats)
     print("phases ...", flush=True)
     total, split = phases(steps=400 if args.quick else 6000)
     print("crossover ...", flush=True)
-    cross = crossover([50, 300] if args.quick else CROSSOVER, 1 if args.quick else 3, have_numba)
+    cross = crossover([50, 300] if args.quick else CROSSOVER, 1 if args.quick else 3)
     print("memory ...", flush=True)
     mem_import = peak_rss_mb("import model.fleet")
     mem16 = peak_rss_mb("from model.fleet import FleetModel\n"
@@ -214,14 +204,14 @@ def main() -> None:
         print("fleet reproduce ...", flush=True)
         repro = reproduce()
 
-    text = render(args, table, total, split, cross, (mem_import, mem16, mem1000), repro, have_numba,
+    text = render(args, table, total, split, cross, (mem_import, mem16, mem1000), repro,
                   time.perf_counter() - started)
     Path(args.out).write_text(text, encoding="utf-8")
     print(text)
     print(f"written to {args.out}")
 
 
-def render(args, table, total, split, cross, mem, repro, have_numba, elapsed) -> str:
+def render(args, table, total, split, cross, mem, repro, elapsed) -> str:
     import mesa
     import numpy
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
@@ -230,7 +220,7 @@ def render(args, table, total, split, cross, mem, repro, have_numba, elapsed) ->
                 if line.startswith("model name")), platform.processor()) if Path("/proc/cpuinfo").exists() \
         else platform.processor()
     versions = (f"Python {platform.python_version()}, numpy {numpy.__version__}, mesa {mesa.__version__}, "
-                f"numba {kernels.numba.__version__ if have_numba else 'not installed'}")
+                f"numba {kernels.numba.__version__ if kernels.numba else 'not installed'}")
     flags = " --quick" if args.quick else f" --repeats {args.repeats}"
     flags += " --no-reproduce" if args.no_reproduce and not args.quick else ""
     L = [
@@ -241,25 +231,25 @@ def render(args, table, total, split, cross, mem, repro, have_numba, elapsed) ->
         f"{1 if args.quick else args.repeats} seeds per row, paths alternating within each seed, "
         f"timed after a {WARMUP}-step warm-up. The machine is noisy: compare figures of one run.",
         "",
-        "## Steps per second: fast path, numpy fallback, reference path",
+        "## Steps per second: fast path and reference path",
         "",
-        "The **fast path** is `perception=\"vectorised\"` with the compiled kernels of `model/kernels.py` "
-        "(numba, the default when installed); the **numpy** column is the same path with "
-        "`FLEET_KERNEL=numpy`; the **reference** path (`perception=\"reference\"`) is the plain Mesa "
-        "way, each robot asking the continuous space for its neighbours (`get_neighbors_in_radius`) "
-        "and summing its own forces in Python. All three give the same run bit for bit "
-        "(`tests/test_reference.py`). Paper world: one belt (Fig. 2a, at most 288 robots); scaled "
-        "world: `belts` copies of it side by side with 16 robots per belt.",
+        "The **fast path** is `perception=\"vectorised\"`: the compiled kernels of `model/kernels.py` "
+        "(numba) ask each question once per step for the whole fleet; the **reference** path "
+        "(`perception=\"reference\"`) is the plain Mesa way, each robot asking the continuous space "
+        "for its neighbours (`get_neighbors_in_radius`) and summing its own forces in Python. Both "
+        "call the same functions of `agents/` for every equation and guard and give the same run bit "
+        "for bit (`tests/test_reference.py`). Paper world: one belt (Fig. 2a, at most 288 robots); "
+        "scaled world: `belts` copies of it side by side with 16 robots per belt.",
         "",
-        "| robots | world | fast steps/s | µs/step | µs per robot-step | numpy steps/s | reference steps/s "
-        "| fast / reference | numpy / reference |",
-        "|---:|---|---:|---:|---:|---:|---:|---:|---:|",
+        "| robots | world | fast steps/s | µs/step | µs per robot-step | reference steps/s "
+        "| fast / reference |",
+        "|---:|---|---:|---:|---:|---:|---:|",
     ]
-    for n, belts, f, npy, ref in table:
+    for n, belts, f, ref in table:
         world = "paper (1 belt)" if belts == 1 else f"scaled ({belts} belts)"
         L.append(f"| {n} | {world} | {_fmt(f)} | {_fmt(1e6 / f, 1)} | {_fmt(1e6 / f / n, 2)} | "
-                 f"{_fmt(npy)} | {_fmt(ref)} | {_fmt(f / ref, 1)}× | {_fmt(npy / ref, 1)}× |")
-    by = {(n, b): f for n, b, f, _, _ in table}
+                 f"{_fmt(ref)} | {_fmt(f / ref, 1)}× |")
+    by = {(n, b): f for n, b, f, _ in table}
     if (100, 6) in by and (1000, 62) in by:
         growth = (1e6 / by[(1000, 62)] / 1000) / (1e6 / by[(100, 6)] / 100)
         L += ["", f"Per-robot cost in the scaled world grows by {growth:.2f}× from 100 to 1000 robots "
@@ -270,17 +260,15 @@ def render(args, table, total, split, cross, mem, repro, have_numba, elapsed) ->
           f"{total:.1f} µs per step in all (`phases()` in the script: a timer around each phase, "
           "which adds about 1 µs per phase).", "", "| phase | µs per step |", "|---|---:|"]
     L += [f"| {name} | {us:.1f} |" for name, us in split]
-    small = [f / npy for n, b, f, npy, _ in table if b == 1 and n in (16, 34) and f == f]
-    span = f"{min(small):.1f}" if small and f"{min(small):.1f}" == f"{max(small):.1f}" else \
-        (f"{min(small):.1f}-{max(small):.1f}" if small else "")
-    slower = (f"{span}× slower at 16 and 34 robots in the table above" if small
-              else "slower at small fleets")
     L += [
         "",
         "What made it fast (each measured with the profile at hand, cProfile and the phase timers):",
         "",
         "* one compiled call per phase instead of ~60 small numpy calls (numpy's per-call overhead of "
-        f"1-2 µs on small arrays dominated: the numpy fallback is {slower});",
+        "1-2 µs on small arrays dominated: the numpy version of this path, kept until commit "
+        "a5a4606, ran 5.9× slower at 16 robots and 5.8× at 34 in that commit's `--repeats 5`);",
+        "* the rules are compiled into the kernels from `agents/` (numba's `register_jitable`), not "
+        "called: a kernel is one loop over the fleet with no call per robot or pair;",
         "* robots with nothing to decide this step (s1 with no engageable item, s3 outside the unload "
         "area, s4 outside the working area) skip `Robot.step`, which would do nothing;",
         "* the robots' random order is exactly the permutation Mesa's `shuffle_do` draws from "
@@ -297,22 +285,16 @@ def render(args, table, total, split, cross, mem, repro, have_numba, elapsed) ->
         "",
         "## Neighbour search: all pairs against a grid",
         "",
-        "Scaled world, 16 robots per belt; steps/s (medians of 3). The numba kernels use a uniform "
-        "cell grid (cells as wide as the largest interaction radius), the numpy fallback scipy's "
-        "`cKDTree`; neighbours are visited in ascending robot order either way, so the results are "
-        "the same bits.",
+        "Scaled world, 16 robots per belt; steps/s (medians of 3). The grid is uniform, its cells as "
+        "wide as the largest interaction radius; neighbours are visited in ascending robot order "
+        "either way, so the results are the same bits.",
         "",
+        "| robots | belts | all pairs | grid |",
+        "|---:|---:|---:|---:|",
     ]
-    if have_numba:
-        L += ["| robots | belts | numba all pairs | numba grid | numpy all pairs | numpy k-d tree |",
-              "|---:|---:|---:|---:|---:|---:|"]
-        L += [f"| {r[0]} | {r[1]} | " + " | ".join(_fmt(v) for v in r[2:]) + " |" for r in cross]
-    else:
-        L += ["| robots | belts | numpy all pairs | numpy k-d tree |", "|---:|---:|---:|---:|"]
-        L += [f"| {r[0]} | {r[1]} | " + " | ".join(_fmt(v) for v in r[2:]) + " |" for r in cross]
-    L += ["", f"The model switches to the grid from `model.kernels.GRID_FROM` robots: "
-          f"{kernels.GRID_FROM['numba']} with numba, {kernels.GRID_FROM['numpy']} with numpy, near "
-          "where the grid starts to win in this table.", ""]
+    L += [f"| {r[0]} | {r[1]} | " + " | ".join(_fmt(v) for v in r[2:]) + " |" for r in cross]
+    L += ["", f"The model switches to the grid from `model.kernels.GRID_FROM` = {kernels.GRID_FROM} "
+          "robots, near where the grid starts to win in this table.", ""]
     L += ["## Peak memory", "",
           "Peak resident set (VmHWM) of a fresh Python process:", "",
           "| what | peak MB |", "|---|---:|",
