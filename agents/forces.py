@@ -4,9 +4,9 @@ Each function works on one robot (one pair of robots, one wall) in plain numbers
 (fx, fy) or a velocity. Both paths of the simulator call these same functions (``@compilable``):
 the reference path from Python (``Robot.plan_move``), the fast path compiled into its whole-fleet
 loop (``model/kernels.py``). ``motion`` puts one robot's terms together in the one order both paths
-use, so that they give the same run bit for bit: the robots it perceives (Eq. 1, summed by the
-caller in ascending robot order), then the walls of its area (Eq. 2), then its state's own force
-(Eq. 5, 7 or 8), then Eq. 4.
+use, so that they give the same run bit for bit: the robots it perceives (Eq. 1, added one by one
+by the caller in ascending robot order), then the walls of its area (Eq. 2), then its state's own
+force (Eq. 5, 7 or 8), then Eq. 4.
 
 Lengths are in the model's units (multiples of L); see ``FleetModel`` for the constants per L.
 """
@@ -43,17 +43,18 @@ def distance(x0, y0, x1, y1):
 
 
 @compilable
-def repulsion(dx, dy, r):
-    """Eq. 1: F_il = (P_i - P_l) / ||P_i - P_l|| f(d_il, r), with f(d, r) = 1/d if d <= r, else 0.
+def add_repulsion(push_x, push_y, dx, dy, r):
+    """Eq. 1, added to the first sum of Eq. 3 / Eq. 6: returns push + F_il, with
+    F_il = (P_i - P_l) / ||P_i - P_l|| f(d_il, r) and f(d, r) = 1/d if d <= r, else 0.
 
-    (dx, dy) = P_i - P_l. No force from a robot beyond r, nor at d = 0 (the direction is undefined:
-    a robot never pushes itself).
+    (dx, dy) = P_i - P_l. A robot beyond r adds nothing, nor one at d = 0 (the direction is
+    undefined: a robot never pushes itself).
     """
     d = math.sqrt(dx * dx + dy * dy)
     if 0.0 < d <= r:
         weight = 1.0 / (d * d)  # f(d, r) / d
-        return weight * dx, weight * dy
-    return 0.0, 0.0
+        return push_x + weight * dx, push_y + weight * dy
+    return push_x, push_y
 
 
 @compilable

@@ -17,7 +17,7 @@ robot decides in it and what moves it, then the motion of the reference path.
 from __future__ import annotations
 
 from agents.base import PlacedAgent
-from agents.forces import motion, repulsion
+from agents.forces import add_repulsion, motion
 from agents.item import Item, ItemStatus
 from agents.state import TRANSITIONS, Area, State, has_decision
 
@@ -150,9 +150,7 @@ class Robot(PlacedAgent):
         near, _ = self.get_neighbors_in_radius(r * (1 + 1e-9))  # a superset; Eq. 1 tests d <= r
         push_x = push_y = 0.0
         for other in sorted((a for a in near if isinstance(a, Robot)), key=lambda a: a.row):
-            fx, fy = repulsion(x - other.x, y - other.y, r)
-            push_x += fx
-            push_y += fy
+            push_x, push_y = add_repulsion(push_x, push_y, x - other.x, y - other.y, r)
         walls = self.cell.walls_for(state, self.area)
         self._plan = (x, y, *motion(state, x, y, push_x, push_y, walls, r_edge, self.target_x,
                                     self.cell.goals, m.motion))

@@ -269,6 +269,11 @@ def render(args, table, total, split, cross, mem, repro, elapsed) -> str:
         "a5a4606, ran 5.9× slower at 16 robots and 5.8× at 34 in that commit's `--repeats 5`);",
         "* the rules are compiled into the kernels from `agents/` (numba's `register_jitable`), not "
         "called: a kernel is one loop over the fleet with no call per robot or pair;",
+        "* `move` and the robot order write into arrays the kernel object keeps instead of returning "
+        "new ones: numba hands each returned array to Python through a Python call (2,300-3,100 "
+        "instructions each, counted with valgrind's callgrind; Eq. 1 adds a perceived robot to the "
+        "running sum instead of returning a zero force for the others, another ~4,000 per step at "
+        "34 robots);",
         "* robots with nothing to decide this step (s1 with no engageable item, s3 outside the unload "
         "area, s4 outside the working area) skip `Robot.step`, which would do nothing;",
         "* the robots' random order is exactly the permutation Mesa's `shuffle_do` draws from "

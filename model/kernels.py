@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 import agents
-from agents.forces import Motion, distance, motion, repulsion
+from agents.forces import Motion, add_repulsion, distance, motion
 from agents.state import ROBOT_AREAS, State, has_decision, may_engage
 from model import world
 from model.world import combo_index
@@ -201,11 +201,13 @@ def perceive(rxy, rbelt, ixy, ibelt, n_belts, r_ea, states, areas):
 
 
 @compiled
-def shuffled_awake(words, at, awake):
+def shuffled_awake(words, at, awake, order):
     """CPython's ``random.shuffle`` of [0, n) from its stream of 32-bit words ``words[at:]``, then
-    the awake rows in that order. Returns (rows, next word), or (rows, -1) if the words ran out."""
+    the awake rows in that order, into ``order[:count]``. Returns (count, next word), or (0, -1)
+    if the words ran out."""
     n = awake.shape[0]
-    order = np.arange(n)
+    for i in range(n):
+        order[i] = i
     for i in range(n - 1, 0, -1):  # Random.shuffle: j = _randbelow(i + 1), swap
         m = i + 1
         k = 0
@@ -213,7 +215,7 @@ def shuffled_awake(words, at, awake):
             k += 1
         while True:  # _randbelow_with_getrandbits: getrandbits(k) until below m
             if at >= words.shape[0]:
-                return order[:0], -1
+                return 0, -1
             r = np.int64(words[at] >> np.uint32(32 - k))
             at += 1
             if r < m:
@@ -224,18 +226,19 @@ def shuffled_awake(words, at, awake):
         if awake[order[q]]:
             order[count] = order[q]
             count += 1
-    return order[:count], at
+    return count, at
 
 
 @compiled
-def move(P, states, areas, belts, target_x, walls, wall_start, bounds, goals, radii, consts, ints):
-    """(new, outside): each robot's next position (``forces.motion`` after Eq. 1 summed over the
-    robots it perceives, in ascending order), and the rows whose new position leaves their area."""
+def move(P, states, areas, belts, target_x, walls, wall_start, bounds, goals, radii, consts, ints,
+         new, outside):
+    """Each robot's next position (``forces.motion`` after Eq. 1 summed over the robots it
+    perceives, in ascending order) into ``new``, and the rows whose new position leaves their area
+    into ``outside``; returns how many rows left. (Output arrays given, not returned: numba boxes
+    each returned array through a Python call.)"""
     k = Motion(consts[0], consts[1], consts[2], consts[3], consts[4])
     grid, cid, start, members, buf = neighbour_search(P, consts, ints)
     n = P.shape[0]
-    new = np.empty((n, 2))
-    outside = np.empty(n, dtype=np.int64)
     n_out = 0
     m = n
     for i in range(n):
@@ -247,19 +250,18 @@ def move(P, states, areas, belts, target_x, walls, wall_start, bounds, goals, ra
         push_y = 0.0
         for q in range(m):
             j = buf[q]
-            fx, fy = repulsion(x - P[j, 0], y - P[j, 1], r)
-            push_x += fx
-            push_y += fy
+            push_x, push_y = add_repulsion(push_x, push_y, x - P[j, 0], y - P[j, 1], r)
         c = combo_index(b, s, a)
+        g = (goals[b, 0], goals[b, 1], goals[b, 2], goals[b, 3])  # (a tuple: no array view)
         nx, ny = motion(s, x, y, push_x, push_y, walls[wall_start[c]:wall_start[c + 1]],
-                        radii[s, 1], target_x[i], goals[b], k)
+                        radii[s, 1], target_x[i], g, k)
         new[i, 0] = nx
         new[i, 1] = ny
-        box = bounds[b, a]
-        if not (box[0] <= nx <= box[1] and box[2] <= ny <= box[3]):
+        x0, x1, y0, y1 = bounds[b, a, 0], bounds[b, a, 1], bounds[b, a, 2], bounds[b, a, 3]
+        if not (x0 <= nx <= x1 and y0 <= ny <= y1):
             outside[n_out] = i
             n_out += 1
-    return new, outside[:n_out]
+    return n_out
 
 
 @compiled
@@ -301,6 +303,8 @@ class Kernel:
         self.ints = np.array([self.grid, gnx, gny], dtype=np.int64)
         self._words = np.zeros(0, dtype=np.uint32)  # model.random's next 32-bit words
         self._at = 0
+        self._order = self._outside = np.empty(0, dtype=np.int64)  # outputs, reused step by step
+        self._new = np.empty((0, 2))
 
     def perceive(self, robot_xy, robot_belt, item_xy, item_belt, r_ea, states, areas):
         return perceive(robot_xy, robot_belt, item_xy, item_belt, self.n_belts, r_ea, states,
@@ -310,13 +314,15 @@ class Kernel:
         """The rows with ``awake`` set, in the order ``mesa_adapter.shuffle_do_order(rnd, n)``
         gives (the same permutations, bit for bit), drawing ``rnd``'s 32-bit words in blocks:
         ``rnd`` must serve nothing else (``model.random`` serves only the robots' order)."""
+        if len(self._order) != len(awake):
+            self._order = np.empty(len(awake), dtype=np.int64)
         while True:
             if len(self._words) - self._at < 4 * len(awake) + 64:
                 self._refill(rnd, 8 * len(awake) + 1024)
-            rows, at = shuffled_awake(self._words, self._at, awake)
+            count, at = shuffled_awake(self._words, self._at, awake, self._order)
             if at >= 0:
                 self._at = at
-                return rows.tolist()
+                return self._order[:count].tolist()
             self._refill(rnd, 2 * len(self._words))  # (a long run of rejections: retry with more)
 
     def _refill(self, rnd, count: int) -> None:
@@ -326,8 +332,13 @@ class Kernel:
         self._at = 0
 
     def move(self, P, states, areas, belts, target_x):
-        return move(P, states, areas, belts, target_x, self.walls, self.wall_start, self.bounds,
-                    self.goals, self.radii, self.consts, self.ints)
+        """(new, outside): the fleet's next positions and the rows leaving their area, valid until
+        the next call (the arrays are reused)."""
+        if len(self._new) != len(P):
+            self._new, self._outside = np.empty((len(P), 2)), np.empty(len(P), dtype=np.int64)
+        n_out = move(P, states, areas, belts, target_x, self.walls, self.wall_start, self.bounds,
+                     self.goals, self.radii, self.consts, self.ints, self._new, self._outside)
+        return self._new, self._outside[:n_out]
 
     def overlaps(self, P) -> int:
         return int(overlaps(P, self.footprint, self.consts, self.ints))

@@ -19,17 +19,26 @@ def approx(pair, abs=1e-9):
 # -- Eq. 1 ----------------------------------------------------------------------------------------
 def test_eq1_repulsion_between_two_robots():
     # robot i at (0.5, 1.0), robot l at (0.6, 1.0): (P_i - P_l) / 0.1 * (1 / 0.1) = (-10, 0)
-    assert forces.repulsion(0.5 - 0.6, 0.0, 0.2) == approx((-10.0, 0.0))
+    assert forces.add_repulsion(0.0, 0.0, 0.5 - 0.6, 0.0, 0.2) == approx((-10.0, 0.0))
     # and l is pushed the other way
-    assert forces.repulsion(0.6 - 0.5, 0.0, 0.2) == approx((10.0, 0.0))
+    assert forces.add_repulsion(0.0, 0.0, 0.6 - 0.5, 0.0, 0.2) == approx((10.0, 0.0))
 
 
 def test_eq1_f_is_one_over_d_inside_the_radius_and_zero_outside():
     # along the diagonal (0.3, 0.4): d = 0.5, unit (0.6, 0.8), f = 2
-    assert forces.repulsion(0.3, 0.4, 0.5) == approx((1.2, 1.6))  # d = r counts (d <= r)
-    assert forces.repulsion(0.3, 0.4, 0.4999) == (0.0, 0.0)  # beyond r
-    assert forces.repulsion(0.0, 0.0, 0.5) == (0.0, 0.0)  # d = 0: undefined, no force
-    assert math.hypot(*forces.repulsion(0.0, -0.05, 0.2)) == pytest.approx(20.0)  # |F| = 1/d
+    assert forces.add_repulsion(0.0, 0.0, 0.3, 0.4, 0.5) == approx((1.2, 1.6))  # d = r counts
+    assert forces.add_repulsion(0.0, 0.0, 0.3, 0.4, 0.4999) == (0.0, 0.0)  # beyond r
+    assert forces.add_repulsion(0.0, 0.0, 0.0, 0.0, 0.5) == (0.0, 0.0)  # d = 0: undefined
+    assert math.hypot(*forces.add_repulsion(0.0, 0.0, 0.0, -0.05, 0.2)) == pytest.approx(20.0)
+
+
+def test_eq1_adds_each_perceived_robot_to_the_sum_of_eq3():
+    # robot 0 at (0, 0) sees robot 1 at (0.3, 0.4), d = 0.5: (-0.6, -0.8) * 2, and robot 2 at
+    # (0, 0.2): (0, -1) * 5; robot 3 at (0.9, 0.9) is beyond r = 0.5 and adds nothing
+    push = (0.0, 0.0)
+    for x, y in [(0.3, 0.4), (0.0, 0.2), (0.9, 0.9)]:
+        push = forces.add_repulsion(*push, 0.0 - x, 0.0 - y, 0.5)
+    assert push == approx((-1.2, -1.6 - 5.0))
 
 
 # -- Eq. 2 ----------------------------------------------------------------------------------------
