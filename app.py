@@ -3,13 +3,20 @@
 Mesa's SolaraViz with our own components: the world drawn each render by ``analysis.snapshot``
 (areas, robots at their footprint coloured by state, items, engagement lines, optional perception
 circles), text read-outs, and plots of the lost ratio and of the robots per state over time.
+
+Play steps the model in a thread of its own while the page draws it; a drawing that read the
+model halfway through a step (a DataCollector row half added: "Length of values (582) does not
+match length of index (581)") raised inside the render and froze the page. So the app's model
+steps under its own lock, and every component reads the model under the same lock.
 """
 
 from __future__ import annotations
 
+import threading
+
 import solara
 from matplotlib.figure import Figure
-from mesa.visualization import Slider, SolaraViz, make_plot_component
+from mesa.visualization import Slider, SolaraViz
 from mesa.visualization.utils import update_counter
 
 from agents.state import State
@@ -51,6 +58,11 @@ class AppModel(FleetModel):
             params = {k: v for k, v in params.items() if k in ("duration", "record_every")}
         super().__init__(rng=value, **params)
         self.input_error = error
+        self.lock = threading.RLock()  # held by each step and by each read of the page
+
+    def step(self) -> None:
+        with self.lock:
+            super().step()
 
 
 @solara.component
@@ -60,7 +72,8 @@ def WorldView(model):
                     value=show_perception)
     fig = Figure(figsize=(5.4, 7.0), dpi=90)
     ax = fig.subplots()
-    draw_world(model, ax, perception=show_perception.value)
+    with model.lock:
+        draw_world(model, ax, perception=show_perception.value)
     fig.tight_layout()
     solara.FigureMatplotlib(fig, format="png")
 
@@ -68,16 +81,17 @@ def WorldView(model):
 @solara.component
 def Readout(model):
     update_counter.get()
-    counts = ", ".join(f"{s.label} {model.state_counts[s]}" for s in State)
-    lines = [
-        f"Simulated time: {model.sim_time:.2f} s (step {model.steps})",
-        f"Robots: {model.p.n_robots} ({counts})",
-        f"Corridor rule: {'on' if model.p.corridor_rule else 'off'}",
-        f"Items: total {model.items_total}, collected {model.items_collected}, "
-        f"lost {model.items_lost}, in flight {model.items_in_flight}",
-        f"Lost ratio: {model.lost_ratio:.3f}",
-        f"Overlapping robot pairs: {model.overlap_pairs}",
-    ]
+    with model.lock:
+        counts = ", ".join(f"{s.label} {model.state_counts[s]}" for s in State)
+        lines = [
+            f"Simulated time: {model.sim_time:.2f} s (step {model.steps})",
+            f"Robots: {model.p.n_robots} ({counts})",
+            f"Corridor rule: {'on' if model.p.corridor_rule else 'off'}",
+            f"Items: total {model.items_total}, collected {model.items_collected}, "
+            f"lost {model.items_lost}, in flight {model.items_in_flight}",
+            f"Lost ratio: {model.lost_ratio:.3f}",
+            f"Overlapping robot pairs: {model.overlap_pairs}",
+        ]
     with solara.Column(gap="2px", classes=["fleet-readout"]):
         if getattr(model, "input_error", None):
             solara.Text(f"Input error: {model.input_error}",
@@ -86,13 +100,31 @@ def Readout(model):
             solara.Text(line)
 
 
-def _label(ax):
-    ax.set_xlabel("step")
+@solara.component
+def SeriesPlot(model, measure: dict[str, str]):
+    """Model variables (name -> colour) against simulated time, from a copy of the collected
+    data taken under the model's lock (Mesa's own plot component reads it unguarded)."""
+    update_counter.get()
+    with model.lock:
+        df = model.datacollector.get_model_vars_dataframe()
+    fig = Figure()
+    ax = fig.subplots()
+    for name, colour in measure.items():
+        ax.plot(df["time_s"], df[name], label=name, color=colour)
+    ax.legend(loc="best")
+    ax.set_xlabel("simulated time (s)")
+    solara.FigureMatplotlib(fig, format="png", bbox_inches="tight")
 
 
-LostPlot = make_plot_component({"lost_ratio": "tab:red"}, post_process=_label)
-StatePlot = make_plot_component({f"robots_{s.label}": STATE_COLOURS[s] for s in State},
-                                post_process=_label)
+@solara.component
+def LostPlot(model):
+    SeriesPlot(model, {"lost_ratio": "tab:red"})
+
+
+@solara.component
+def StatePlot(model):
+    SeriesPlot(model, {f"robots_{s.label}": STATE_COLOURS[s] for s in State})
+
 
 model_params = {
     "n_robots": Slider("Number of robots", 16, 1, 60, 1),

@@ -27,13 +27,26 @@ def browser_type_launch_args(browser_type_launch_args):
                      "--disable-component-update", "--disable-sync", "--no-first-run"]}
 
 
+SERVER_LOG: dict[str, Path] = {}
+
+
+def server_tracebacks() -> list[str]:
+    """The exceptions the app's server printed so far (a component that raised, a step that
+    failed): each shows as a Traceback in its log."""
+    text = SERVER_LOG["path"].read_text(errors="replace")
+    return [line for line in text.splitlines() if "raised exception" in line or
+            line.startswith(("Traceback", "ERROR"))]
+
+
 @pytest.fixture(scope="module")
-def app_url():
+def app_url(tmp_path_factory):
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    proc = subprocess.Popen([FLEET, "app", "--port", str(port)], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, start_new_session=True)
+    SERVER_LOG["path"] = tmp_path_factory.mktemp("app") / "server.log"
+    log = SERVER_LOG["path"].open("w")
+    proc = subprocess.Popen([FLEET, "app", "--port", str(port)], stdout=log, stderr=log,
+                            start_new_session=True)
     url = f"http://127.0.0.1:{port}/"
     deadline = time.time() + 90
     while True:
@@ -123,13 +136,23 @@ def test_step_advances_time(app):
 
 def test_play_advances_and_pause_stops(app):
     app.get_by_role("button", name="▶").click()
-    assert wait_for(lambda: sim_time(app) >= 2.0, timeout=30)
+    assert wait_for(lambda: sim_time(app) >= 2.0, timeout=30), server_tracebacks()
     app.get_by_role("button", name="❚❚").click()
     app.wait_for_timeout(1500)
     stopped = sim_time(app)
     app.wait_for_timeout(2000)
     assert sim_time(app) == stopped > 2.0
     assert app.errors == [], app.errors
+
+
+def test_playing_and_drawing_together_raise_nothing_on_the_server(app):
+    """Play steps the model in a thread while the page draws it; a drawing must never read a
+    step half done (it used to: "Length of values (582) does not match length of index (581)"
+    from the plots, and the page froze)."""
+    app.get_by_role("button", name="▶").click()
+    assert wait_for(lambda: sim_time(app) >= 15.0, timeout=60)
+    app.get_by_role("button", name="❚❚").click()
+    assert server_tracebacks() == []
 
 
 def test_robot_slider_and_reset_change_the_fleet(app):
