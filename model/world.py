@@ -225,9 +225,6 @@ class Floor:
         self.cells = [World(params, x0=b * pitch, index=b) for b in range(params.belts)]
         first = self.cells[0]
         self.dimensions = [[0.0, params.belts * pitch], list(first.dimensions[1])]
-        self.corridor_rule = params.corridor_rule
-        self.U = np.array([c.U for c in self.cells])  # (belts, 2)
-        self.I = np.array([c.I for c in self.cells])
         self.goals = np.array([c.goals for c in self.cells])  # (belts, 4): U then I
         blocks = [c.walls_for(s, a) for c in self.cells for s in State for a in ROBOT_AREAS]
         self.walls = np.array([w for block in blocks for w in block], dtype=float).reshape(-1, 6)

@@ -104,8 +104,6 @@ def test_one_belt_in_the_scaled_world_is_the_paper_world():
     assert len(floor.cells) == 1 and floor.dimensions == world.dimensions
     np.testing.assert_array_equal(floor.cells[0].wall_table, world.wall_table)
     np.testing.assert_array_equal(floor.goals[0], world.goals)
-    np.testing.assert_array_equal(floor.U[0], world.U)
-    np.testing.assert_array_equal(floor.I[0], world.I)
     a = FleetModel(rng=3, n_robots=16, duration=60).run()
     two = FleetModel(rng=3, n_robots=32, belts=2, duration=60)
     assert [r.belt for r in two.fleet] == [0] * 16 + [1] * 16
