@@ -4,16 +4,26 @@ Mesa's SolaraViz with our own components: the world drawn each render by ``analy
 (areas, robots at their footprint coloured by state, items, engagement lines, optional perception
 circles), text read-outs, and plots of the lost ratio and of the robots per state over time.
 
-Play steps the model in a thread of its own while the page draws it; a drawing that read the
-model halfway through a step (a DataCollector row half added: "Length of values (582) does not
-match length of index (581)") raised inside the render and froze the page. So the app's model
-steps under its own lock, and every component reads the model under the same lock.
+Play steps the model in a thread of its own while the page draws it. Two ways that froze a page,
+and what prevents them (``Turns``):
+
+* a drawing that read the model halfway through a step (a DataCollector row half added: "Length of
+  values (582) does not match length of index (581)") raised inside the render: steps and drawings
+  take turns, every component reads the model in its own turn;
+* Play ran ahead of the page: when the Play click's own render was still going on the session's
+  websocket thread, reacton left each new frame to that thread, which kept rendering frame after
+  frame and never got back to sending them (the page stayed at 0 s while the model ran on unseen;
+  py-spy showed it). Play now steps on only when the page has drawn the last frame and no render
+  pass is going on (``Turns.wait_for_page``), so every render pass ends and sends its frame.
 """
 
 from __future__ import annotations
 
 import threading
+import time
+from contextlib import contextmanager
 
+import reacton.core
 import solara
 from matplotlib.figure import Figure
 from mesa.visualization import Slider, SolaraViz
@@ -25,10 +35,17 @@ from model import mesa_adapter
 from model.fleet import FleetModel
 from model.parameters import ParameterError, Parameters
 
-#: steps per render (and per Step click): 20 steps = 1 simulated s per frame, so that Play runs
-#: faster than real time although each frame (matplotlib) takes a few hundred ms
-RENDER_INTERVAL = 20
+#: steps per render (and per Step click): 21 steps = 1.05 simulated s per frame, so that Play
+#: runs faster than real time although each frame (matplotlib) takes a few hundred ms. Odd, as
+#: SolaraViz's "Render Interval" slider takes odd values only (from 1 by 2): it showed 20 as 21.
+RENDER_INTERVAL = 21
+#: a row of the plots' data every 20 steps (1 simulated s)
+RECORD_EVERY = 20
 PLAY_INTERVAL_MS = 20
+#: longest wait of Play for the page to draw a frame before it steps on anyway
+FRAME_TIMEOUT_S = 2.0
+#: how often Play looks whether a render pass has ended
+RENDER_POLL_S = 0.005
 
 show_perception = solara.reactive(False)
 
@@ -39,6 +56,64 @@ def parse_seed(text) -> tuple[int, str | None]:
     if t.isascii() and t.isdigit():
         return int(t), None
     return 1, f"seed {str(text)!r} is not allowed: type a whole number >= 0 (running seed 1)"
+
+
+class Turns:
+    """Steps and drawings of one model, one at a time; a drawing that waits goes before the next
+    step (a plain lock let the stepping thread, which takes it again within microseconds, starve
+    the drawing); and a new frame waits until the page has drawn the last one."""
+
+    def __init__(self):
+        self._cond = threading.Condition()
+        self._busy = False
+        self._drawings_waiting = 0
+        self._drawn = -1  # the last frame the page has drawn
+        self._render_lock = None  # the page's render lock (reacton's), held during a render pass
+
+    def frame_drawn(self, frame: int, render_lock) -> None:
+        """The page drew ``frame`` in a render pass that holds ``render_lock``."""
+        with self._cond:
+            self._drawn = max(self._drawn, frame)
+            self._render_lock = render_lock
+            self._cond.notify_all()
+
+    def wait_for_page(self, frame: int, timeout: float) -> None:
+        """Until the page has drawn ``frame`` and its render pass has ended, or ``timeout`` s (a
+        page that stopped drawing does not stop the model for good). Only looks at the render
+        lock, never takes it: a render that found it taken would be left to us."""
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            self._cond.wait_for(lambda: self._drawn >= frame, timeout)
+            lock = self._render_lock
+        while lock is not None and lock.locked() and time.monotonic() < deadline:
+            time.sleep(RENDER_POLL_S)
+
+    @contextmanager
+    def step(self):
+        with self._cond:
+            self._cond.wait_for(lambda: not self._busy and self._drawings_waiting == 0)
+            self._busy = True
+        try:
+            yield
+        finally:
+            self._release()
+
+    @contextmanager
+    def drawing(self):
+        with self._cond:
+            self._drawings_waiting += 1
+            self._cond.wait_for(lambda: not self._busy)
+            self._drawings_waiting -= 1
+            self._busy = True
+        try:
+            yield
+        finally:
+            self._release()
+
+    def _release(self) -> None:
+        with self._cond:
+            self._busy = False
+            self._cond.notify_all()
 
 
 class AppModel(FleetModel):
@@ -58,22 +133,26 @@ class AppModel(FleetModel):
             params = {k: v for k, v in params.items() if k in ("duration", "record_every")}
         super().__init__(rng=value, **params)
         self.input_error = error
-        self.lock = threading.RLock()  # held by each step and by each read of the page
+        self.turns = Turns()
 
     def step(self) -> None:
-        with self.lock:
+        # a frame is asked for by counting up update_counter (SolaraViz does it after each
+        # "Render Interval" of steps, which the page can change): the page draws it first
+        self.turns.wait_for_page(update_counter.value, FRAME_TIMEOUT_S)
+        with self.turns.step():
             super().step()
 
 
 @solara.component
 def WorldView(model):
-    update_counter.get()
+    frame = update_counter.get()
     solara.Checkbox(label="Show perception circles (r_perc in s1, r_perc_ea otherwise)",
                     value=show_perception)
     fig = Figure(figsize=(5.4, 7.0), dpi=90)
     ax = fig.subplots()
-    with model.lock:
+    with model.turns.drawing():
         draw_world(model, ax, perception=show_perception.value)
+        model.turns.frame_drawn(frame, reacton.core.get_render_context().thread_lock)
     fig.tight_layout()
     solara.FigureMatplotlib(fig, format="png")
 
@@ -81,7 +160,7 @@ def WorldView(model):
 @solara.component
 def Readout(model):
     update_counter.get()
-    with model.lock:
+    with model.turns.drawing():
         counts = ", ".join(f"{s.label} {model.state_counts[s]}" for s in State)
         lines = [
             f"Simulated time: {model.sim_time:.2f} s (step {model.steps})",
@@ -103,9 +182,9 @@ def Readout(model):
 @solara.component
 def SeriesPlot(model, measure: dict[str, str]):
     """Model variables (name -> colour) against simulated time, from a copy of the collected
-    data taken under the model's lock (Mesa's own plot component reads it unguarded)."""
+    data taken in a drawing's turn (Mesa's own plot component reads it unguarded)."""
     update_counter.get()
-    with model.lock:
+    with model.turns.drawing():
         df = model.datacollector.get_model_vars_dataframe()
     fig = Figure()
     ax = fig.subplots()
@@ -137,7 +216,7 @@ model_params = {
     "r_ea": Slider("Engaging radius r_ea (L)", 0.3, 0.1, 0.6, 0.05),
     "seed": {"type": "InputText", "value": "1", "label": "Seed"},
     "duration": 3600.0,
-    "record_every": RENDER_INTERVAL,
+    "record_every": RECORD_EVERY,
 }
 
 def _layout(num_components):
@@ -154,7 +233,7 @@ mesa_adapter.set_initial_grid_layout(_layout)
 def Page():
     """One model per browser session (a model made at import would be shared by every visitor)."""
     model = solara.use_memo(lambda: AppModel(seed="1", duration=3600.0,
-                                             record_every=RENDER_INTERVAL), [])
+                                             record_every=RECORD_EVERY), [])
     return SolaraViz(model, components=[WorldView, Readout, LostPlot, StatePlot],
                      model_params=model_params, name="Upside-down robot fleet",
                      play_interval=PLAY_INTERVAL_MS, render_interval=RENDER_INTERVAL)

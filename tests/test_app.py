@@ -14,6 +14,9 @@ import pytest
 
 FLEET = str(Path(sys.executable).parent / "fleet")
 CHROMIUM = os.environ.get("FLEET_CHROMIUM", "/usr/bin/chromium")
+#: steps per Step click that app.py asks SolaraViz for
+RENDER_INTERVAL = int(re.search(r"^RENDER_INTERVAL = (\d+)$",
+                                (Path(__file__).parents[1] / "app.py").read_text(), re.M)[1])
 LOCAL = ("http://127.0.0.1", "ws://127.0.0.1", "data:", "blob:", "about:")
 
 
@@ -128,6 +131,8 @@ def test_step_advances_time(app):
     assert wait_for(lambda: sim_time(app) > 0)
     app.wait_for_timeout(500)
     first = sim_time(app)
+    # the steps app.py asks for (SolaraViz's slider once turned 20 into 21 unseen)
+    assert readout(app, "Simulated time").endswith(f"(step {RENDER_INTERVAL})")
     step.click()
     assert wait_for(lambda: sim_time(app) > first)
     app.wait_for_timeout(500)
@@ -143,6 +148,24 @@ def test_play_advances_and_pause_stops(app):
     app.wait_for_timeout(2000)
     assert sim_time(app) == stopped > 2.0
     assert app.errors == [], app.errors
+
+
+def test_play_advances_on_every_new_page(app, context, app_url):
+    """Play on one page after another, each closed after use: the page must show the fleet
+    moving every time (it used to stay at 0 s while the model ran on unseen, on about one page
+    in two: the Play click's render pass never ended, see app.py)."""
+    app.close()
+    for k in range(4):
+        page = context.new_page()
+        page.set_viewport_size({"width": 1400, "height": 1000})
+        page.goto(app_url)
+        page.get_by_role("button", name="Step").wait_for(timeout=60_000)
+        page.get_by_text("Simulated time:").first.wait_for(timeout=60_000)
+        page.get_by_role("button", name="▶").click()
+        assert wait_for(lambda p=page: sim_time(p) >= 2.0, timeout=20), (k, sim_time(page))
+        page.get_by_role("button", name="❚❚").click()
+        page.close()
+    assert server_tracebacks() == []
 
 
 def test_playing_and_drawing_together_raise_nothing_on_the_server(app):
