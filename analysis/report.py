@@ -37,8 +37,13 @@ def load_runs(folder: str | Path) -> pd.DataFrame:
     if not folder.is_dir():
         raise ReportError(f"{folder}: no such results folder")
     if not path.exists():
-        raise ReportError(f"{folder}: no runs.parquet (the sweep has not completed; run the same "
-                          "fleet sweep command again to finish it)")
+        if not (folder / "experiment.json").exists():
+            raise ReportError(f"{folder}: is not a results folder (no runs.parquet, no "
+                              "experiment.json); give the --out folder of a fleet sweep or "
+                              "fleet reproduce")
+        done = len(list((folder / "parts").glob("run-*.json")))
+        raise ReportError(f"{folder}: no runs.parquet: the sweep has not completed ({done} runs "
+                          "finished in parts/); run the same fleet sweep command again to finish it")
     try:
         runs = pd.read_parquet(path)
     except Exception as err:  # pyarrow raises several types for a damaged file
@@ -55,8 +60,27 @@ def _ge(table: pd.DataFrame, n: int, rule: bool) -> float | None:
     return float(row["g_e"].iloc[0]) if len(row) else None
 
 
+#: how far two ratios may differ by rounding alone and still count as equal: 0.30 - 0.25 is
+#: 0.04999999999999999 in floating point, and a fall of 5 points must count as 5 points. Lost ratios
+#: are ratios of item counts (a few hundred per run), so real differences are far above this.
+EDGE = 1e-9
+
+
+def _at_least(a: float, b: float) -> bool:
+    return a >= b - EDGE
+
+
+def _at_most(a: float, b: float) -> bool:
+    return a <= b + EDGE
+
+
+def _above(a: float, b: float) -> bool:
+    return a > b + EDGE
+
+
 def check_findings(table: pd.DataFrame, runs: pd.DataFrame) -> list[Finding]:
-    """The four findings of the paper's §4, decided from the sweep's numbers."""
+    """The four findings of the paper's §4, decided from the sweep's numbers (each threshold
+    compared up to ``EDGE``)."""
     out = []
     sizes = sorted(table["n_robots"].unique())
     pct = lambda v: f"{100 * v:.2f}%"  # noqa: E731
@@ -67,7 +91,8 @@ def check_findings(table: pd.DataFrame, runs: pd.DataFrame) -> list[Finding]:
     for rule in (False, True):
         ges = [_ge(table, n, rule) for n in small]
         if len(small) >= 2 and 16 in small and all(g is not None for g in ges):
-            falls = ges[0] - ges[-1] >= 0.05 and all(b <= a + 0.005 for a, b in zip(ges, ges[1:]))
+            falls = _at_least(ges[0] - ges[-1], 0.05) and all(
+                _at_most(b - a, 0.005) for a, b in zip(ges, ges[1:]))
             ok.append(falls)
             ev.append(f"rule {'on' if rule else 'off'}: " + ", ".join(
                 f"{n}: {pct(g)}" for n, g in zip(small, ges)))
@@ -80,19 +105,21 @@ def check_findings(table: pd.DataFrame, runs: pd.DataFrame) -> list[Finding]:
     for rule in (False, True):
         g = _ge(table, 16, rule)
         if g is not None:
-            ok.append(g <= 0.01)
+            ok.append(_at_most(g, 0.01))
             ev.append(f"g_e(16, rule {'on' if rule else 'off'}) = {pct(g)}")
     out.append(Finding(2, "about 16 robots intercept (nearly) all items: g_e at 16 ≤ 1%",
                        all(ok) if ok else None, "; ".join(ev) or "needs 16 robots"))
 
     # 3. with the rule: reliable from 14 to 30, degrading beyond 30
-    mid = [n for n in sizes if 14 <= n <= 30]
-    big = [n for n in sizes if n > 30]
-    if mid and big and 30 in sizes and _ge(table, 30, True) is not None:
+    on_sizes = [n for n in sizes if _ge(table, n, True) is not None]  # not every size has both rules
+    mid = [n for n in on_sizes if 14 <= n <= 30]
+    big = [n for n in on_sizes if n > 30]
+    if mid and big and 30 in on_sizes:
         worst_mid = max(_ge(table, n, True) for n in mid)
         beyond = {n: _ge(table, n, True) for n in big}
-        holds = worst_mid <= 0.01 and all(g > _ge(table, 30, True) for g in beyond.values()) \
-            and max(beyond.values()) > 0.01
+        holds = _at_most(worst_mid, 0.01) and all(
+            _above(g, _ge(table, 30, True)) for g in beyond.values()) and _above(
+            max(beyond.values()), 0.01)
         ev = (f"with the rule, worst g_e for 14..30 robots = {pct(worst_mid)}; beyond 30: "
               + ", ".join(f"{n}: {pct(g)}" for n, g in beyond.items()))
         out.append(Finding(3, "with the rule the fleet is reliable (g_e ≤ 1%) from 14 to 30 "
@@ -102,16 +129,16 @@ def check_findings(table: pd.DataFrame, runs: pd.DataFrame) -> list[Finding]:
                            None, "needs sizes 14..30 and above 30 with the rule"))
 
     # 4. without the rule: high run-to-run variability at 30-32, from s3 robots in the corridor
-    big_off = runs[(~runs["corridor_rule"]) & runs["n_robots"].isin([30, 32])]
+    big_off = runs[(~runs["corridor_rule"]) & runs["n_robots"].between(30, 32)]
     mid_off = runs[(~runs["corridor_rule"]) & runs["n_robots"].between(14, 24)]
-    big_on = runs[runs["corridor_rule"] & runs["n_robots"].isin([30, 32])]
+    big_on = runs[runs["corridor_rule"] & runs["n_robots"].between(30, 32)]
     if len(big_off) >= 2 and len(mid_off) >= 2:
         spread = lambda d: float(d["lost_ratio"].max() - d["lost_ratio"].min())  # noqa: E731
         s_big, s_mid = spread(big_off), spread(mid_off)
         s_on = spread(big_on) if len(big_on) >= 2 else 0.0
         corr = big_off[["corridor_incursions", "lost_ratio"]].corr().iloc[0, 1] \
             if "corridor_incursions" in big_off and big_off["lost_ratio"].std() > 0 else float("nan")
-        holds = s_big >= 0.05 and s_big > 2 * max(s_mid, s_on)
+        holds = _at_least(s_big, 0.05) and _above(s_big, 2 * max(s_mid, s_on))
         ev = (f"without the rule, range of lost ratios at 30-32 robots = {pct(s_big)} "
               f"(worst run {pct(big_off['lost_ratio'].max())}) against {pct(s_mid)} at 14-24 "
               f"robots and {pct(s_on)} at 30-32 with the rule; mean s3 corridor entries per run "

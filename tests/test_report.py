@@ -28,7 +28,11 @@ def test_reproduce_writes_results_figures_and_tables(quick):
                  "fig4c.png", *(f"fig4{x}.{ext}" for x in ("a", "b", "ab")
                                 for ext in ("png", "svg", "pdf"))]:
         path = out / name
-        assert path.exists() and path.stat().st_size > 1000 or name.endswith((".csv", ".md")), name
+        assert path.exists(), name
+        if not name.endswith((".csv", ".md")):  # tables can be short; figures cannot
+            assert path.stat().st_size > 1000, name
+        else:
+            assert path.read_text().strip(), name
         assert str(out / "summary.md") in stdout or name != "summary.md"
     runs = pd.read_parquet(out / "runs.parquet")
     assert len(runs) == 4 * 2 * 2
@@ -55,8 +59,17 @@ def test_report_command_rewrites_from_the_folder(quick, tmp_path):
     assert res.returncode == 0, res.stderr
     assert (out / "fig4a.png").exists()
     res = subprocess.run([FLEET, "report", str(tmp_path)], capture_output=True, text=True)
-    assert res.returncode == 2 and "no runs.parquet" in res.stderr
-    assert "Traceback" not in res.stderr
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert "is not a results folder (no runs.parquet, no experiment.json)" in res.stderr
+    # a sweep that was stopped: its folder says how far it got
+    stopped = tmp_path / "stopped"
+    (stopped / "parts").mkdir(parents=True)
+    (stopped / "experiment.json").write_text("{}")
+    for k in (1, 2):
+        (stopped / "parts" / f"run-{k:06d}.json").write_text("{}")
+    res = subprocess.run([FLEET, "report", str(stopped)], capture_output=True, text=True)
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert "the sweep has not completed (2 runs finished in parts/)" in res.stderr
 
 
 def test_the_notebook_runs_top_to_bottom(quick, monkeypatch):
