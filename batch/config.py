@@ -59,7 +59,10 @@ def parse_assignments(items: list[str]) -> dict[str, Any]:
         if name not in Parameters.names():
             raise ConfigError(f"--set {item!r}: {unknown_name_message(name)}")
         try:
-            out[name] = Parameters.parse_value(name, text)
+            value = Parameters.parse_value(name, text)
         except ParameterError as err:
             raise ConfigError(f"--set {item!r}: {err}") from None
+        if name in out and out[name] != value:
+            raise ConfigError(f"--set {name} given twice ({out[name]} and {value}): give it once")
+        out[name] = value
     return out

@@ -102,8 +102,8 @@ class ResultsFolder:
         self.parts = self.path / "parts"
         self.experiment = experiment
 
-    def prepare(self) -> None:
-        """Create the folder, or check that an existing one holds this same experiment."""
+    def check(self) -> None:
+        """That the folder is new, empty or holds this same experiment (creates nothing)."""
         if self.path.exists() and not self.path.is_dir():
             raise ConfigError(f"--out {self.path}: is a file, not a folder")
         meta = self.path / "experiment.json"
@@ -122,6 +122,11 @@ class ResultsFolder:
             elif any(p.name != ".lock" and not p.name.endswith(".tmp") for p in self.path.iterdir()):
                 raise ConfigError(f"--out {self.path}: exists and is not a results folder (no "
                                   "experiment.json); give a new or empty folder")
+
+    def prepare(self) -> None:
+        """Create the folder, or check that an existing one holds this same experiment."""
+        self.check()
+        meta = self.path / "experiment.json"
         try:  # experiment.json first: a kill right after mkdir leaves an empty folder
             self.path.mkdir(parents=True, exist_ok=True)
             if not meta.exists():
@@ -241,16 +246,24 @@ def run_experiment(experiment: Experiment, out: str | Path, processes: int | Non
     ``ResultsFolder(out, experiment).failures(...)``.
     """
     folder = ResultsFolder(out, experiment)
-    folder.prepare()
+    folder.check()
     specs = experiment.runs()
-    done = folder.finished(specs)
+    todo = [s for s in specs if s.run_id not in folder.finished(specs)]
+    # the executor before anything is created: a scheduler that does not answer leaves no folder
+    executor = make_executor(scheduler, processes, len(todo)) if todo else None
+    try:
+        folder.prepare()
+        done = folder.finished(specs)  # again, now that the folder is ours (locked)
+    except BaseException:
+        if executor is not None:
+            executor.shutdown(wait=False, cancel_futures=True)
+        raise
     todo = [s for s in specs if s.run_id not in done]
     bar = tqdm(total=len(specs), initial=len(done), unit="run", desc=experiment.name,
                disable=not progress, file=sys.stderr, dynamic_ncols=True)
     finished = len(done)
     try:
         if todo:
-            executor = make_executor(scheduler, processes, len(todo))
             bar.set_postfix_str(executor.description, refresh=True)
             try:
                 pending = {executor.submit(run_safely, spec): spec for spec in todo}
@@ -264,6 +277,8 @@ def run_experiment(experiment: Experiment, out: str | Path, processes: int | Non
             except BaseException:
                 executor.shutdown(wait=False, cancel_futures=True)
                 raise
+            executor.shutdown()
+        elif executor is not None:  # another sweep finished them while we started
             executor.shutdown()
     except KeyboardInterrupt:
         bar.close()

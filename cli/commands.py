@@ -22,11 +22,31 @@ class UsageError(Exception):
     """Bad input from the user: reported in one line, exit status 2."""
 
 
+#: the parameters that have an option of their own besides --set
+OWN_OPTIONS = {"n_robots": "--robots", "duration": "--duration", "corridor_rule": "--corridor-rule"}
+
+
+def given_once(assigned: dict, options: dict[str, str] = OWN_OPTIONS, **flags) -> None:
+    """A parameter given by its own option and by ``--set`` too is refused: which one was meant
+    cannot be guessed (``--robots 16 --set n_robots=20`` used to run 20 robots, silently)."""
+    for name, value in flags.items():
+        if value is not None and name in assigned:
+            option = options[name]
+            if isinstance(value, bool):  # --corridor-rule / --no-corridor-rule
+                option = option if value else "--no-" + option[2:]
+            else:
+                option = f"{option} {value}"
+            raise UsageError(f"{option} and --set {name}={assigned[name]} both set {name}: "
+                             "give it once")
+
+
 def resolve_parameters(config: str | None, assignments: list[str], **flags) -> Parameters:
-    """Defaults, then the config file, then the dedicated flags, then ``--set`` (last wins)."""
+    """Defaults, then the config file, then the dedicated flags or ``--set`` (not both)."""
     values = read_parameter_file(config) if config else {}
+    assigned = parse_assignments(assignments)
+    given_once(assigned, **flags)
     values.update({k: v for k, v in flags.items() if v is not None})
-    values.update(parse_assignments(assignments))
+    values.update(assigned)
     return Parameters.from_dict(values)
 
 
@@ -68,6 +88,9 @@ def build_experiment(args):
     from batch.experiment import Experiment, parse_robots
 
     exp = Experiment.from_toml(args.config) if args.config else Experiment()
+    assigned = parse_assignments(args.set)
+    given_once(assigned, {**OWN_OPTIONS, "corridor_rule": "--rule"}, n_robots=args.robots,
+               duration=args.duration, corridor_rule=args.rule)
     if args.name:
         exp.name = args.name
     if args.robots is not None:
@@ -76,7 +99,7 @@ def build_experiment(args):
     if args.rule is not None:
         exp.fixed.pop("corridor_rule", None)
         exp.sweep["corridor_rule"] = {"on": [True], "off": [False], "both": [False, True]}[args.rule]
-    for name, value in parse_assignments(args.set).items():
+    for name, value in assigned.items():
         exp.sweep.pop(name, None)
         exp.fixed[name] = value
     if args.replicates is not None:

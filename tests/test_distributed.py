@@ -9,13 +9,12 @@ import sys
 import time
 from pathlib import Path
 
+import distributed  # the test extra installs it (upside-down-fleet[dask]): missing is a failure
 import pandas as pd
 import pytest
 
 from batch.config import ConfigError
 from batch.experiment import Experiment
-
-distributed = pytest.importorskip("distributed")
 
 FLEET = str(Path(sys.executable).parent / "fleet")
 
@@ -188,13 +187,15 @@ def test_bad_experiment_files_are_one_line_before_anything_runs(tmp_path, text, 
     ("udp://1.2.3.4", "expected 'local' or the scheduler's address"),
     ("tcp://127.0.0.1:9", "cannot reach a Dask scheduler there"),
 ])
-def test_bad_scheduler_is_one_line(tmp_path, address, message):
+def test_bad_scheduler_is_one_line_before_anything_is_created(tmp_path, address, message):
+    """Checked before the results folder is made or a progress bar starts (progress is on)."""
     exp = write(tmp_path, 'duration = 1\n[fixed]\nn_robots = 4\n')
-    res = fleet("sweep", "--config", str(exp), "--out", str(tmp_path / "o"), "--no-progress",
+    res = fleet("sweep", "--config", str(exp), "--out", str(tmp_path / "o"),
                 "--scheduler", address, timeout=120)
     assert res.returncode == 2
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], res.stderr
+    assert not (tmp_path / "o").exists()
 
 
 def test_experiment_file_out_is_the_default_folder(tmp_path):
