@@ -6,6 +6,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from agents.item import ItemStatus
+from agents.state import State
 from model import kernels
 from model.fleet import FleetModel
 from model.invariants import InvariantChecker
@@ -181,3 +182,35 @@ def test_arrivals_on_the_step_boundaries_stay_on_the_belt():
     m.checker = InvariantChecker()
     s = m.run()
     assert s["items_total"] == 60 * 20
+
+
+def _step_until(m, done, limit=20_000):
+    for _ in range(limit):
+        if done():
+            return
+        m.step()
+    raise AssertionError("the scenario did not get there")
+
+
+def test_lost_ratio_at_the_end_of_a_run_counts_carried_items_and_leaves_out_the_belt():
+    """Eq. 9's n_lost / n_tot at the end of a hand-built run: one item collected, one carried,
+    one lost, one still on the belt -> 1 lost of 3 decided = 1/3 (the belt's item is not decided;
+    a carried item is picked, so it counts)."""
+    m = FleetModel(rng=0, n_robots=2, arrival_mean=1e6, arrival_sd=0.0, duration=1e4)
+    m.place_robots([(0.5, 1.0), (0.5, 2.0)])
+    lower = m.fleet[0]
+    m.add_item(0.5, 0.9)  # just below the lower robot: engaged and grasped at once
+    _step_until(m, lambda: lower.state is State.UNLOAD)
+    _step_until(m, lambda: m.items_collected == 1)  # unloaded: collected
+    cover = next(r for r in m.fleet if r.state is State.COVER)
+    m.add_item(cover.position[0], cover.position[1] - 0.05)
+    _step_until(m, lambda: m.items_carried == 1)  # grasped: carried at the end
+    far_x = 0.02 if m.fleet[1].position[0] > 0.5 else 0.98
+    m.add_item(far_x, 2.499)  # at the top of the working area: lost in a step or two
+    _step_until(m, lambda: m.items_lost == 1, limit=5)
+    m.add_item(0.5, -0.45)  # just arrived on the belt: not decided yet
+    assert (m.items_total, m.items_collected, m.items_carried, m.items_lost, m.items_on_belt) \
+        == (4, 1, 1, 1, 1)
+    assert m.lost_ratio == pytest.approx(1 / 3)
+    s = m.summary()
+    assert s["lost_ratio"] == pytest.approx(1 / 3) and s["items_in_flight"] == 2
