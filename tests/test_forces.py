@@ -154,3 +154,13 @@ def test_perception_radii_by_state():
     radii = forces.radii_by_state(0.22, 0.18, 0.1)
     assert radii == {State.COVER: (0.22, 0.22), State.ENGAGE: (0.18, 0.18),
                      State.UNLOAD: (0.18, 0.1), State.RETURN: (0.18, 0.1)}
+
+
+def test_eq1_and_eq2_reach_exactly_to_r():
+    """f(d, r) = 1/d for d <= r (Eq. 1, 2): a robot or a wall exactly r away still pushes, with 1/r
+    (numbers exact in binary: r = 0.25)."""
+    assert forces.add_repulsion(0.0, 0.0, 0.25, 0.0, 0.25) == (4.0, 0.0)
+    assert forces.add_repulsion(0.0, 0.0, 0.25 + 2**-40, 0.0, 0.25) == (0.0, 0.0)
+    left = (0.0, 0.0, 0.0, 2.5, 1.0, 0.0)  # the working area's left edge, normal +x
+    assert forces.edge_repulsion(0.25, 1.0, left, 0.25) == (4.0, 0.0)
+    assert forces.edge_repulsion(0.25 + 2**-40, 1.0, left, 0.25) == (0.0, 0.0)

@@ -87,3 +87,19 @@ def test_replace_validates():
     assert p.n_robots == 20
     with pytest.raises(ParameterError):
         p.replace(n_robots=-1)
+
+
+@pytest.mark.parametrize("text, value", [("true", True), ("On", True), (" yes ", True), ("1", True),
+                                         ("false", False), ("OFF", False), ("no", False),
+                                         ("0", False)])
+def test_a_switch_is_read_from_the_usual_words(text, value):
+    assert Parameters.parse_value("corridor_rule", text) is value
+
+
+def test_only_a_parameter_that_may_be_0_says_so_when_too_small():
+    # arrival_sd may be 0 (a fixed gap) or at least 1e-9; belt_speed must be > 0
+    with pytest.raises(ParameterError, match=re.escape("must be between 1e-09 and 1e+09 s (or 0)")):
+        Parameters(arrival_sd=1e-12)
+    with pytest.raises(ParameterError) as err:
+        Parameters(belt_speed=1e-12)
+    assert "must be between 1e-09 and 1e+09" in str(err.value) and "(or 0)" not in str(err.value)
