@@ -1,0 +1,330 @@
+"""Mutation testing by hand: how many planted bugs do the fast tests catch, per module?
+
+    python benchmarks/mutation.py                          # model/, agents/, metrics, report: all mutants
+    python benchmarks/mutation.py --sample 40 --seed 1     # 40 mutants per module group, seeded
+    python benchmarks/mutation.py --modules agents/forces.py agents/state.py --sample 0
+    python benchmarks/mutation.py --list                   # only count the mutants
+
+Needs mutmut 3.x (the ``dev`` extra pins mutmut==3.8.1: the script uses its internals). mutmut makes the
+mutants: its own operators (``mutmut.mutation.file_mutation``: numbers, comparisons, ``and``/``or``,
+arithmetic, strings, ``break``/``continue``, call arguments, ...), applied to the code inside
+functions and methods, as ``mutmut run`` does. What this script does differently from ``mutmut run``:
+
+* it writes each mutant into the source file of a copy of the tree and runs pytest on it there
+  (like mutmut 2.x did), instead of mutmut 3's trampolines. The trampolines dispatch on an
+  environment variable at every call, which numba cannot compile; and the rules of ``agents/`` are
+  compiled into the kernels of ``model/kernels.py`` (``@compilable``), so with trampolines either
+  numba is off (``NUMBA_DISABLE_JIT=1``: the model tests take ~150 s instead of ~30 s, per mutant)
+  or the rules and kernels cannot be mutated at all;
+* it also mutates decorated functions: mutmut 3 skips every decorated function, which here are
+  exactly the ``@compilable`` rules and the ``@inline``/``@compiled`` kernels. The decorator itself is
+  never mutated.
+
+Each mutant in ``agents/``, ``model/kernels.py`` or ``model/world.py`` changes the hash that keys the
+kernels' disk cache, so the kernels compile anew for it (~7 s). A mutant is *killed* when pytest
+fails (``-x``: at the first failing test), *timeout* when the run takes longer than
+``--timeout-factor`` times the clean run (+30 s; an infinite loop planted by a mutant), *survived*
+when every test passes. The tests run per module group are in ``TESTS`` (fast unit-level files only,
+fastest first; not the browser, Dask, CLI or sweep tests).
+
+How long: about 10-20 s per killed mutant and 25-45 s per surviving one on 2 busy cores, so the
+full set (3,626 mutants when this was written) takes about 15 hours; ``--sample 14`` per group
+(56 mutants) took 13.6 minutes here. That is why it is not in CI: run it by hand after changing
+rules or tests, and read the survivors (docs/testing.md). One mutant runs at a time (``--jobs`` to run more in parallel).
+
+Exit status 0 whatever the score (it is a measurement, not a gate); 2 if the clean tests fail.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import random
+import shutil
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+#: module groups and the test files run against their mutants, fastest first
+GROUPS = {
+    "agents": ["agents"],
+    "model": ["model"],
+    "analysis/metrics.py": ["analysis/metrics.py"],
+    "analysis/report.py": ["analysis/report.py"],
+}
+_MODEL_TESTS = ["tests/test_forces.py", "tests/test_parameters.py", "tests/test_world.py",
+                "tests/test_fsm.py", "tests/test_compiled_equations.py", "tests/test_model.py",
+                "tests/test_reference.py", "tests/test_tables.py"]
+# (tests/test_report.py, 50 s, renders every figure: too slow to run per mutant)
+_ANALYSIS_TESTS = ["tests/test_tables.py", "tests/test_findings.py", "tests/test_report_order.py"]
+TESTS = {"agents": _MODEL_TESTS, "model": _MODEL_TESTS,
+         "analysis/metrics.py": _ANALYSIS_TESTS, "analysis/report.py": _ANALYSIS_TESTS}
+
+IGNORE = shutil.ignore_patterns(".git", ".venv", "venv", "mutants", "__pycache__", ".pytest_cache",
+                                ".hypothesis", "*.egg-info", "node_modules", "runs", "results")
+
+
+@dataclass
+class Mutant:
+    group: str
+    path: str          # relative to the tree
+    line: int          # line of the mutated node in the original file
+    function: str      # Class.method or function
+    index: int         # n-th mutant of that file
+    before: str        # the changed lines, original
+    after: str         # the changed lines, mutated
+    code: str = field(repr=False, default="")
+    status: str = ""   # killed / survived / timeout / error
+    seconds: float = 0.0
+    failed_test: str = ""
+
+    @property
+    def name(self) -> str:
+        return f"{self.path}:{self.line} {self.function} #{self.index}"
+
+
+def _source_files(spec: str) -> list[Path]:
+    p = ROOT / spec
+    files = sorted(p.rglob("*.py")) if p.is_dir() else [p]
+    return [f for f in files if f.name != "__init__.py" or f.stat().st_size > 100]
+
+
+def make_mutants(group: str, rel: str) -> list[Mutant]:
+    """Every mutant mutmut 3 would make in ``rel``, decorated functions included, each as the whole
+    mutated source text."""
+    import libcst as cst
+    from libcst.metadata import MetadataWrapper, PositionProvider
+    from mutmut.mutation import file_mutation as fm
+
+    class Visitor(fm.MutationVisitor):
+        def _skip_node_and_children(self, node):
+            if isinstance(node, cst.FunctionDef) and node.decorators:
+                # judge it as if undecorated: mutmut skips decorated functions because of its
+                # trampolines, which are not used here. Decorator nodes stay unmutated.
+                return super()._skip_node_and_children(node.with_changes(decorators=()))
+            return super()._skip_node_and_children(node)
+
+    code = (ROOT / rel).read_text()
+    wrapper = MetadataWrapper(cst.parse_module(code))
+    ignored = fm.get_ignored_lines(rel, code, wrapper, set())
+    visitor = Visitor(fm.mutation_operators, ignored, None)
+    module = wrapper.visit(visitor)
+    positions = wrapper.resolve(PositionProvider)
+    out = []
+    for m in visitor.mutations:
+        func = m.contained_by_top_level_function
+        if not isinstance(func, cst.FunctionDef):
+            continue  # module- and class-level code runs at import; mutmut 3 does not mutate it
+        pos = positions.get(m.original_node)
+        name = func.name.value
+        for cls in module.body:  # methods: Class.method
+            if isinstance(cls, cst.ClassDef) and isinstance(cls.body, cst.IndentedBlock) \
+                    and any(s is func for s in cls.body.body):
+                name = f"{cls.name.value}.{name}"
+        mutant = Mutant(group, rel, pos.start.line if pos else 0, name, len(out), "", "")
+        mutant._make = (module, m.original_node, m.mutated_node, code)
+        out.append(mutant)
+    return out
+
+
+def materialize(m: Mutant) -> None:
+    """The mutated source text of ``m`` and the lines it changes (done for the mutants run only)."""
+    module, node, mutated, code = m._make
+    m.code = module.deep_replace(node, mutated).code
+    old, new = code.splitlines(), m.code.splitlines()
+    i = 0
+    while i < min(len(old), len(new)) and old[i] == new[i]:
+        i += 1
+    j = 0
+    while j < min(len(old), len(new)) - i and old[-1 - j] == new[-1 - j]:
+        j += 1
+    m.before = " / ".join(x.strip() for x in old[i:len(old) - j])[:200]
+    m.after = " / ".join(x.strip() for x in new[i:len(new) - j])[:200]
+
+
+def _pytest(tree: Path, tests: list[str], timeout: float | None) -> tuple[str, float, str]:
+    env = dict(os.environ, PYTHONPATH=str(tree), PYTHONDONTWRITEBYTECODE="1")
+    env.pop("NUMBA_DISABLE_JIT", None)
+    env.pop("NUMBA_CACHE_DIR", None)  # the kernels cache beside model/kernels.py of the copy
+    cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "--no-header",
+           "-o", "addopts=", *tests]
+    t = time.perf_counter()
+    try:
+        r = subprocess.run(cmd, cwd=tree, env=env, capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return "timeout", time.perf_counter() - t, ""
+    secs = time.perf_counter() - t
+    if r.returncode == 0:
+        return "survived", secs, ""
+    failed = next((ln.split(" ", 1)[1].split(" - ")[0] for ln in r.stdout.splitlines()
+                   if ln.startswith(("FAILED ", "ERROR "))), r.stdout.strip().splitlines()[-1:] or [""])
+    return ("killed" if r.returncode == 1 else f"killed (exit {r.returncode})"), secs, str(failed)
+
+
+def _wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    if n == 0:
+        return 0.0, 1.0
+    p = k / n
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return max(0.0, c - h), min(1.0, c + h)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--modules", nargs="+", default=list(GROUPS),
+                    help="groups (agents, model, analysis/metrics.py, analysis/report.py) or files in them")
+    ap.add_argument("--sample", type=int, default=0, help="mutants per group, seeded random sample (0: all)")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--jobs", type=int, default=1, help="mutants run at once (each in its own copy)")
+    ap.add_argument("--timeout-factor", type=float, default=3.0)
+    ap.add_argument("--list", action="store_true", help="count the mutants per file and stop")
+    ap.add_argument("--json", type=Path, help="write every mutant's result here")
+    args = ap.parse_args(argv)
+
+    try:
+        import mutmut
+    except ImportError:
+        sys.exit("needs mutmut 3.x: pip install mutmut==3.8.1")
+    print(f"mutmut {getattr(mutmut, '__version__', '?')}; tree {ROOT}")
+
+    # the files of each requested group
+    chosen: dict[str, list[str]] = {}
+    for spec in args.modules:
+        spec = spec.rstrip("/")
+        group = next((g for g, dirs in GROUPS.items()
+                      if any(spec == d or spec.startswith(d + "/") for d in dirs)), None)
+        if group is None:
+            sys.exit(f"unknown module {spec!r}; choose within {list(GROUPS)}")
+        for f in _source_files(spec):
+            rel = str(f.relative_to(ROOT))
+            chosen.setdefault(group, [])
+            if rel not in chosen[group]:
+                chosen[group].append(rel)
+
+    # mutmut's configuration ([tool.mutmut] in pyproject.toml, if any: do_not_mutate,
+    # do_not_mutate_patterns) is honoured; without one, these source paths
+    from mutmut import configuration as mcfg
+    here = os.getcwd()
+    os.chdir(ROOT)
+    try:
+        mcfg._guess_source_paths = lambda: ["model", "agents", "analysis"]
+        cfg = mcfg.config()
+    finally:
+        os.chdir(here)
+
+    mutants: dict[str, list[Mutant]] = {}
+    for group, files in chosen.items():
+        mutants[group] = []
+        for rel in files:
+            if not cfg.should_mutate(rel):
+                print(f"  {rel}: not mutated (do_not_mutate)")
+                continue
+            ms = make_mutants(group, rel)
+            print(f"  {rel}: {len(ms)} mutants")
+            mutants[group] += ms
+    if args.list:
+        print(f"total {sum(map(len, mutants.values()))}")
+        return 0
+
+    rng = random.Random(args.seed)
+    todo: list[Mutant] = []
+    for ms in mutants.values():
+        n = min(args.sample, len(ms)) if args.sample else len(ms)
+        pick = sorted(rng.sample(range(len(ms)), n)) if args.sample else range(n)
+        todo += [ms[i] for i in pick]
+    for m in todo:
+        materialize(m)
+    todo = [m for m in todo if m.code != m._make[3]]
+
+    work = Path(tempfile.mkdtemp(prefix="fleet-mutation-"))
+    trees = []
+    for j in range(max(1, args.jobs)):
+        tree = work / f"tree{j}"
+        shutil.copytree(ROOT, tree, ignore=IGNORE)
+        trees.append(tree)
+    check = subprocess.run([sys.executable, "-c", "import agents, model; print(agents.__file__)"],
+                           cwd=trees[0], env=dict(os.environ, PYTHONPATH=str(trees[0])),
+                           capture_output=True, text=True).stdout.strip()
+    if not check.startswith(str(trees[0])):
+        sys.exit(f"the copy's packages are not the ones imported ({check}); is the project installed "
+                 "non-editable? Run from a source checkout.")
+
+    # clean runs: the tests must pass, and their time sets the timeout
+    started = time.perf_counter()
+    baseline: dict[str, float] = {}
+    clean: dict[str, float] = {}
+    for group in mutants:
+        key = " ".join(TESTS[group])
+        if key not in clean:
+            status, secs, failed = _pytest(trees[0], TESTS[group], None)
+            if status != "survived":
+                print(f"clean tests fail for {group} ({failed}); fix them first")
+                return 2
+            print(f"clean run of the tests for {group}: {secs:.0f} s")
+            clean[key] = secs
+        baseline[group] = clean[key]
+
+    free = list(trees)
+    lock = threading.Lock()
+    done = [0]
+
+    def run(m: Mutant) -> Mutant:
+        with lock:
+            tree = free.pop()
+        target = tree / m.path
+        original = target.read_text()
+        try:
+            target.write_text(m.code)
+            m.status, m.seconds, m.failed_test = _pytest(
+                tree, TESTS[m.group], args.timeout_factor * baseline[m.group] + 30)
+        finally:
+            target.write_text(original)
+            with lock:
+                free.append(tree)
+                done[0] += 1
+                print(f"[{done[0]}/{len(todo)}] {m.status:9s} {m.seconds:5.1f}s  {m.name}: "
+                      f"{m.before!r} -> {m.after!r}", flush=True)
+        return m
+
+    with ThreadPoolExecutor(max(1, args.jobs)) as pool:
+        results = list(pool.map(run, todo))
+    elapsed = time.perf_counter() - started
+    shutil.rmtree(work, ignore_errors=True)
+
+    print(f"\nmutation score (mutmut {getattr(mutmut, '__version__', '?')} operators, seed {args.seed}, "
+          f"sample {args.sample or 'all'} per group), {elapsed / 60:.1f} min:")
+    print(f"{'module':24s} {'mutants':>8s} {'run':>5s} {'killed':>7s} {'survived':>9s} {'timeout':>8s}"
+          f" {'killed share':>13s}  95% interval")
+    for group, ms in mutants.items():
+        rs = [m for m in results if m.group == group]
+        k = sum(m.status.startswith("killed") for m in rs)
+        s = sum(m.status == "survived" for m in rs)
+        t = sum(m.status == "timeout" for m in rs)
+        caught = k + t  # a mutant that hangs the tests is caught too (mutmut counts it apart)
+        lo, hi = _wilson(caught, len(rs))
+        share = f"{caught}/{len(rs)} = {caught / len(rs):.0%}" if rs else "-"
+        print(f"{group:24s} {len(ms):8d} {len(rs):5d} {k:7d} {s:9d} {t:8d} {share:>13s}  "
+              f"{lo:.0%}-{hi:.0%}")
+    print("\nsurvivors:")
+    for m in results:
+        if m.status == "survived":
+            print(f"  {m.name}: {m.before!r} -> {m.after!r}")
+    if args.json:
+        args.json.write_text(json.dumps([{k: v for k, v in asdict(m).items() if k != "code"}
+                                         for m in results], indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
