@@ -30,7 +30,8 @@ fastest first; not the browser, Dask, CLI or sweep tests).
 How long: about 10-20 s per killed mutant and 25-45 s per surviving one on 2 busy cores, so the
 full set (3,626 mutants when this was written) takes about 15 hours; ``--sample 14`` per group
 (56 mutants) took 13.6 minutes here. That is why it is not in CI: run it by hand after changing
-rules or tests, and read the survivors (docs/testing.md). One mutant runs at a time (``--jobs`` to run more in parallel).
+rules or tests, and read the survivors (docs/testing.md). One mutant runs at a time (``--jobs``
+to run more in parallel).
 
 Exit status 0 whatever the score (it is a measurement, not a gate); 2 if the clean tests fail.
 """
