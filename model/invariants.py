@@ -2,9 +2,14 @@
 
 Off by default (it costs a Python scan of all agents). Tests switch it on with
 ``model.checker = InvariantChecker()``; a violation raises ``InvariantViolation`` naming the step.
+
+It also records what the run reached (``states_seen``, ``transitions_seen``), only by looking at
+the robots after each step, so a run with the checker on is the same run as without.
 """
 
 from __future__ import annotations
+
+from collections import Counter
 
 import numpy as np
 
@@ -23,6 +28,11 @@ class InvariantChecker:
         self._robot_state: dict[int, State] = {}
         self._picked: set[int] = set()
         self._finished: set[int] = set()
+        #: the states robots were seen in after a step (s1 from the start: every robot starts in it)
+        self.states_seen: set[State] = {State.COVER}
+        #: how often each (old, new) state change was seen from one step to the next. A robot makes
+        #: at most one transition a step (``Robot.step``), so none is missed.
+        self.transitions_seen: Counter[tuple[State, State]] = Counter()
 
     def __call__(self, model) -> None:
         problems = self.problems(model)
@@ -56,8 +66,11 @@ class InvariantChecker:
                 out.append(f"robot {robot.unique_id} in {robot.state.label} is in "
                            f"{robot.area.name}, not allowed")
             before = self._robot_state.get(robot.unique_id, State.COVER)
-            if before is not robot.state and (before, robot.state) not in TRANSITIONS:
-                out.append(f"robot {robot.unique_id} went {before.label} -> {robot.state.label}")
+            if before is not robot.state:
+                self.transitions_seen[before, robot.state] += 1
+                if (before, robot.state) not in TRANSITIONS:
+                    out.append(f"robot {robot.unique_id} went {before.label} -> {robot.state.label}")
+            self.states_seen.add(robot.state)
             self._robot_state[robot.unique_id] = robot.state
             if robot.state is State.ENGAGE:
                 engaged[robot.item] = engaged.get(robot.item, 0) + 1

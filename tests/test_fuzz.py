@@ -1,58 +1,260 @@
-"""Fuzzing: runs with parameters drawn from their full valid ranges, the invariant checker on after
-every step (model/invariants.py). 40 runs per CI run; HYPOTHESIS_PROFILE=long runs 1,000."""
+"""Fuzzing: random runs with the invariant checker on after every step (model/invariants.py), long
+and loaded enough to reach the whole state machine: items are engaged, released, grasped, carried,
+unloaded and lost (docs/reliability.md has the figures).
 
+Two kinds of run:
+
+* ``machine_runs``: every parameter over a wide range, drawn together so that the run reaches the
+  whole machine: it lasts for an item's trip along the whole belt and two round trips of a robot;
+  items arrive faster than the fleet can serve them (load 1.5-10), so some are lost; a robot's
+  step is at most half the corridor's width, its grasping area wider than its step and well
+  inside its engaging area, 2-5 robots may engage one item (a robot releases one that another
+  picked), and the pulls to U and I are strong enough to get robots through the openings;
+* ``wide_runs``: every parameter independently over the ranges this test drew from before
+  issue 12; only the duration (long enough, at most MAX_STEPS steps) and the floor of the arrival
+  mean (at most MAX_ITEMS items on the belts) depend on the others. Many of them never lose an
+  item, or jam.
+
+Every draw is a valid parameter set: nothing is skipped but a fleet too dense for random placement.
+The invariant tests run RUNS machine runs and RUNS // 2 wide ones, new ones each time;
+``test_fuzz_runs_reach_the_whole_state_machine`` runs fixed-seed batches of BATCH machine runs and
+BATCH // 4 wide ones and asserts that at least 90% of the machine runs reach every state and
+transition, an unload and a loss. RUNS and BATCH are 20 and 100 in CI, 1,000 and 1,000 with
+HYPOTHESIS_PROFILE=long; FUZZ_BATCH=N sets BATCH alone.
+"""
+
+from __future__ import annotations
+
+import math
 import os
+from collections import Counter
+from dataclasses import dataclass
 
 import numpy as np
-from hypothesis import assume, given, settings
+from hypothesis import Phase, assume, event, given, seed, settings
 from hypothesis import strategies as st
 
+from agents.state import TRANSITIONS, State
 from model import kernels
 from model.fleet import FleetModel
 from model.invariants import InvariantChecker
 from model.parameters import ParameterError, Parameters
 
-RUNS = {"ci": 40, "long": 1000}[os.environ.get("HYPOTHESIS_PROFILE", "ci")]
+PROFILE = os.environ.get("HYPOTHESIS_PROFILE", "ci")
+RUNS = {"ci": 20, "long": 1000}[PROFILE]
+BATCH = int(os.environ.get("FUZZ_BATCH", {"ci": 100, "long": 1000}[PROFILE]))
+BATCH_SEED = 12
+SHARE = 0.9  # of the batch of machine runs that must reach the whole machine
 
-fleets = st.fixed_dictionaries({
-    "n_robots": st.integers(1, 60),
-    "corridor_rule": st.booleans(),
-    "arrival_mean": st.floats(0.2, 20.0),
-    "arrival_sd": st.just(0.0) | st.floats(1e-9, 10.0),  # (0, or 1e-9 and more: docs/parameters.md)
-    "belt_speed": st.floats(0.005, 0.3),
-    "v_max": st.floats(0.01, 1.0),
-    "r_ea": st.floats(0.02, 1.5),
-    "grasp_radius": st.floats(0.01, 0.5),
-    "r_perc_ea": st.floats(0.01, 0.8),
-    "r_perc_ea_mode": st.sampled_from(["fixed", "capped"]),
-    "n_eng_max": st.integers(1, 5),
-    "k_a": st.floats(0.5, 1000.0),
-    "c_ua": st.floats(0.1, 100.0),
-    "c_ic": st.floats(0.1, 100.0),
-    "r_edge_nav": st.floats(0.01, 0.5),
-    "footprint_diameter": st.floats(0.02, 0.15),
-    "steps_per_second": st.sampled_from([2, 5, 10, 20, 40]),
-    "belts": st.integers(1, 3),
-})
+SPS = (2, 5, 10, 20, 40)
+MAX_STEPS = 5000  # per run (its duration * steps_per_second)
+MAX_ITEMS = 300  # items the belts would hold at once if no robot picked any
+_DEFAULT = Parameters()  # (the geometry is not fuzzed)
+K1, K2, K4 = _DEFAULT.k1, _DEFAULT.k2, _DEFAULT.k4  # working area's length, arrival area's, corridor's width
+TRIP = K1 + K2  # an item's trip from its arrival to where it is lost (L)
+STEP = K4 / 2  # longest step of a robot in "machine" runs: half the corridor's width
+#: what random placement says when it cannot fit a dense fleet (model/spawning.py)
+PLACEMENT = "could not place that many robots without overlap"
+DENSE = 0.4  # share of the working area the footprints cover, from which placement may fail
 
 
-@settings(max_examples=RUNS)
-@given(params=fleets, seed=st.integers(0, 2**32 - 1), seconds=st.floats(5.0, 40.0),
-       grid=st.booleans())
-def test_every_invariant_holds_on_runs_from_the_full_valid_ranges(params, seed, seconds, grid):
-    params = {**params, "n_robots": params["n_robots"] * params["belts"], "duration": seconds}
+@dataclass(frozen=True)
+class Run:
+    mode: str
+    params: dict
+    seed: int
+    grid: bool
+
+
+@dataclass(frozen=True)
+class Reached:
+    """What one run reached: states and transitions seen by the checker, items unloaded, lost."""
+
+    states: frozenset
+    transitions: Counter
+    collected: int
+    lost: int
+
+    @property
+    def unload(self) -> bool:
+        return self.collected > 0
+
+    @property
+    def loss(self) -> bool:
+        return self.lost > 0
+
+    @property
+    def whole_machine(self) -> bool:
+        return (self.states == frozenset(State) and set(self.transitions) == TRANSITIONS
+                and self.unload and self.loss)
+
+
+def _steps_per_second(draw, duration: float, v_max: float, longest: float = STEP) -> int:
+    """One of SPS that keeps the run within MAX_STEPS steps and a robot's step within ``longest``
+    (the smallest that keeps the step if none does both; the largest of SPS if none keeps it)."""
+    short = [s for s in SPS if v_max / s <= longest] or [SPS[-1]]
+    return draw(st.sampled_from([s for s in short if s * duration <= MAX_STEPS] or short[:1]))
+
+
+def _log_uniform(draw, lo: float, hi: float) -> float:
+    return min(hi, max(lo, math.exp(draw(st.floats(math.log(lo), math.log(hi))))))
+
+
+def _machine(draw, per_belt: int, n: int) -> dict:
+    belt = _log_uniform(draw, 0.02, 0.3)
+    # arrival rate / what the fleet can serve; the belts then hold about n * load * ratio items
+    load = draw(st.floats(1.5, max(1.5, min(10.0, MAX_ITEMS / n))))
+    # v_max / belt_speed: slow enough that a lone robot misses an item now and then
+    ratio = draw(st.floats(1.0, max(1.0, min(10.0, 1.0 + 2 * per_belt, MAX_ITEMS / (n * load)))))
+    v_max = min(1.0, max(0.02, belt * ratio))
+    round_trip = 3.0 / v_max  # grasp, carry to the unload area, back through the corridor (~3 L)
+    mean = min(20.0, max(0.05, round_trip / (per_belt * load)))
+    duration = draw(st.floats(1.3, 2.0)) * max(K2 / belt + 2 * round_trip,
+                                               round_trip / load + TRIP / belt + mean)
+    sps = _steps_per_second(draw, duration, v_max)
+    step = max(0.01, v_max / sps)
+    # engaging areas that span the belt's width at least once; a grasping area wider than a
+    # robot's step (else it may never grasp) and well inside the engaging area (it may miss)
+    r_ea = draw(st.floats(max(3 * step, min(1.5, 0.5 / per_belt)), 1.5))
+    edge = draw(st.floats(0.01, 0.5))
+    return dict(belt_speed=belt, v_max=v_max, arrival_mean=mean,
+                arrival_sd=draw(st.just(0.0) | st.floats(1e-9, mean)), duration=duration,
+                steps_per_second=sps, r_ea=r_ea, grasp_radius=draw(st.floats(step, min(0.5, r_ea / 3))),
+                n_eng_max=draw(st.integers(2, 5)), r_edge_nav=edge,
+                k_a=_log_uniform(draw, 10.0, 1000.0),  # a spring the edges do not hold back
+                # pulls to U and I that the edges and the other robots cannot hold back for long:
+                # where the corridor's walls repel its middle, a weak pull to I holds an s4 robot
+                # in the unload area at the corridor's mouth for good (c_ic = 5, r_edge_nav = 0.2)
+                c_ua=_log_uniform(draw, 5.0, 100.0),
+                c_ic=_log_uniform(draw, 5.0 if edge <= K4 / 2 else 20.0, 100.0))
+
+
+def _wide(draw, belts: int) -> dict:
+    belt, v_max = draw(st.floats(0.005, 0.3)), draw(st.floats(0.01, 1.0))
+    mean = draw(st.floats(max(0.2, belts * TRIP / (belt * MAX_ITEMS)), 20.0))
+    duration = 1.5 * max(K2 / belt + 6.0 / v_max, TRIP / belt + 2 * mean)
+    # any step Parameters allows: shorter than the corridor's width
+    sps = _steps_per_second(draw, duration, v_max, longest=0.999 * K4)
+    return dict(belt_speed=belt, v_max=v_max, arrival_mean=mean,
+                arrival_sd=draw(st.just(0.0) | st.floats(1e-9, 10.0)),  # (0, or 1e-9 and more)
+                duration=min(duration, MAX_STEPS / sps), steps_per_second=sps,
+                r_ea=draw(st.floats(0.02, 1.5)), grasp_radius=draw(st.floats(0.01, 0.5)),
+                n_eng_max=draw(st.integers(1, 5)), c_ua=draw(st.floats(0.1, 100.0)),
+                c_ic=draw(st.floats(0.1, 100.0)), r_edge_nav=draw(st.floats(0.01, 0.5)),
+                k_a=draw(st.floats(0.5, 1000.0)))
+
+
+def _common(draw) -> tuple[dict, int]:
+    belts, per_belt = draw(st.integers(1, 3)), draw(st.integers(1, 60))
+    return dict(
+        n_robots=per_belt * belts, belts=belts, corridor_rule=draw(st.booleans()),
+        r_perc_ea=draw(st.floats(0.01, 0.8)), r_perc_ea_mode=draw(st.sampled_from(["fixed", "capped"])),
+        footprint_diameter=draw(st.floats(0.02, 0.15))), per_belt
+
+
+@st.composite
+def machine_runs(draw) -> Run:
+    params, per_belt = _common(draw)
+    params |= _machine(draw, per_belt, params["n_robots"])
+    return Run("machine", params, draw(st.integers(0, 2**32 - 1)), draw(st.booleans()))
+
+
+@st.composite
+def wide_runs(draw) -> Run:
+    params, _ = _common(draw)
+    params |= _wide(draw, params["belts"])
+    return Run("wide", params, draw(st.integers(0, 2**32 - 1)), draw(st.booleans()))
+
+
+def build(run: Run) -> FleetModel:
+    """The run's model. Every draw is a valid parameter set, so a ParameterError is a failure;
+    only the densest fleets may fail random placement, and then with its own clear message."""
+    p = Parameters(**run.params)
     try:
-        Parameters(**params)
-    except ParameterError:
-        assume(False)  # (a combination the model refuses up front, with a clear error)
-    try:
-        model = FleetModel(rng=seed, **params)
-    except ParameterError:  # random placement could not fit a dense fleet: a clear error too
+        model = FleetModel(p, rng=run.seed)
+    except ParameterError as error:
+        covered = p.n_robots // p.belts * math.pi * (p.footprint_diameter / 2) ** 2 / p.k1
+        if PLACEMENT not in str(error) or covered < DENSE:
+            raise
+        event("random placement could not fit the fleet")
         assume(False)
-    model.kernel = kernels.Kernel(model, grid=grid)
-    model.checker = InvariantChecker()  # raises InvariantViolation naming the step and the rule
+    model.kernel = kernels.Kernel(model, grid=run.grid)
+    return model
+
+
+def simulate(run: Run) -> Reached:
+    """The run with the invariant checker on after every step; what it reached."""
+    model = build(run)
+    model.checker = checker = InvariantChecker()  # raises InvariantViolation naming step and rule
+    model.transition_log = []  # the model's own log of transitions, to check what the checker saw
     summary = model.run()
     assert summary["items_total"] == (summary["items_collected"] + summary["items_lost"]
                                       + summary["items_in_flight"])
     assert 0.0 <= summary["lost_ratio"] <= 1.0
     assert np.isfinite(model.space.agent_positions).all()
+    assert checker.transitions_seen == Counter((old, new) for _, _, old, new in model.transition_log)
+    return Reached(frozenset(checker.states_seen), checker.transitions_seen,
+                   summary["items_collected"], summary["items_lost"])
+
+
+@settings(max_examples=RUNS)
+@given(run=machine_runs())
+def test_every_invariant_holds_on_machine_runs(run):
+    reached = simulate(run)
+    event("whole machine" if reached.whole_machine else "not all of it")
+
+
+@settings(max_examples=RUNS // 2)
+@given(run=wide_runs())
+def test_every_invariant_holds_on_wide_runs(run):
+    reached = simulate(run)
+    event("whole machine" if reached.whole_machine else "not all of it")
+
+
+def batch(runs, n: int) -> list[Reached]:
+    """n runs drawn from the strategy ``runs`` from a fixed seed: the same runs every time (for
+    one Hypothesis version)."""
+    out: list[Reached] = []
+
+    @seed(BATCH_SEED)
+    @settings(max_examples=n, database=None, phases=[Phase.generate], deadline=None)
+    @given(run=runs)
+    def one(run):
+        out.append(simulate(run))
+
+    one()
+    return out
+
+
+def shares(runs: list[Reached]) -> dict[str, float]:
+    """The share of ``runs`` that reached each state, transition, an unload, a loss, all of it."""
+    n = len(runs)
+    out = {s.label: sum(s in r.states for r in runs) / n for s in State}
+    for old, new in sorted(TRANSITIONS):
+        out[f"{old.label}->{new.label}"] = sum((old, new) in r.transitions for r in runs) / n
+    out["unload"] = sum(r.unload for r in runs) / n
+    out["loss"] = sum(r.loss for r in runs) / n
+    out["all"] = sum(r.whole_machine for r in runs) / n
+    return out
+
+
+def test_fuzz_runs_reach_the_whole_state_machine():
+    table = {}
+    for name, runs, n in (("machine", machine_runs(), BATCH), ("wide", wide_runs(), BATCH // 4)):
+        reached = batch(runs, n)
+        assert len(reached) >= 0.95 * n  # (Hypothesis may drop a few: none is dropped today)
+        table[name] = shares(reached)
+        print(f"\n{len(reached)} {name} runs (seed {BATCH_SEED}): "
+              + ", ".join(f"{k} {v:.0%}" for k, v in table[name].items()))
+    assert table["machine"]["all"] >= SHARE, table
+
+
+@settings(max_examples=4)
+@given(run=machine_runs() | wide_runs())
+def test_the_checker_and_the_transition_log_do_not_change_the_run(run):
+    run = Run(run.mode, {**run.params, "duration": min(run.params["duration"], 30.0)}, run.seed,
+              run.grid)
+    plain, recorded = build(run), build(run)
+    recorded.checker, recorded.transition_log = InvariantChecker(), []
+    assert plain.run() == recorded.run()
+    assert np.array_equal(plain.space.agent_positions, recorded.space.agent_positions)
