@@ -146,6 +146,13 @@ class Parameters:
             raise ParameterError(f"belt_speed = {self.belt_speed}: an item must move less than the "
                                  f"arrival area (k2 = {self.k2} L) in one step, so belt_speed must "
                                  f"be < k2 * steps_per_second = {self.k2 * self.steps_per_second} L/s")
+        if self.v_max / self.steps_per_second >= self.k4:
+            # a wider step crosses the corridor at once: an s4 robot bounces from wall to wall
+            # (each touch pushes it straight back) and never gets through
+            raise ParameterError(f"v_max = {self.v_max}: a robot must move less than the inlet "
+                                 f"corridor's width (k4 = {self.k4} L) in one step, so v_max must "
+                                 f"be < k4 * steps_per_second = {self.k4 * self.steps_per_second:g} "
+                                 "L/s")
         # Densest packing of equal discs (hexagonal, pi / sqrt(12)) is a hard limit; random
         # placement (model.spawning) may give up earlier and says so.
         capacity = fleet_capacity(self.k1, self.footprint_diameter) * self.belts

@@ -103,3 +103,13 @@ def test_only_a_parameter_that_may_be_0_says_so_when_too_small():
     with pytest.raises(ParameterError) as err:
         Parameters(belt_speed=1e-12)
     assert "must be between 1e-09 and 1e+09" in str(err.value) and "(or 0)" not in str(err.value)
+
+
+def test_a_step_wider_than_the_corridor_is_refused():
+    """v_max / steps_per_second >= k4: s4 robots bounced between the corridor's walls for good
+    (v_max 0.4 L/s at 2 steps/s: 120 items lost to 16 collected, all 16 robots stuck in s4)."""
+    with pytest.raises(ParameterError, match=re.escape(
+            "v_max = 0.4: a robot must move less than the inlet corridor's width (k4 = 0.15 L) in "
+            "one step, so v_max must be < k4 * steps_per_second = 0.3 L/s")):
+        Parameters(v_max=0.4, steps_per_second=2)
+    Parameters(v_max=0.29, steps_per_second=2)  # a step of 0.145 L still fits
