@@ -119,7 +119,9 @@ def _machine(draw, per_belt: int, n: int) -> dict:
     edge = draw(st.floats(0.01, 0.5))
     return dict(belt_speed=belt, v_max=v_max, arrival_mean=mean,
                 arrival_sd=draw(st.just(0.0) | st.floats(1e-9, mean)), duration=duration,
-                steps_per_second=sps, r_ea=r_ea, grasp_radius=draw(st.floats(step, min(0.5, r_ea / 3))),
+                steps_per_second=sps, r_ea=r_ea,
+                grasp_radius=draw(st.floats(step, max(step, min(0.5, r_ea / 3)))),  # (r_ea / 3 may
+                # round below step)
                 n_eng_max=draw(st.integers(2, 5)), r_edge_nav=edge,
                 k_a=_log_uniform(draw, 10.0, 1000.0),  # a spring the edges do not hold back
                 # pulls to U and I that the edges and the other robots cannot hold back for long:
@@ -212,8 +214,9 @@ def test_every_invariant_holds_on_wide_runs(run):
 
 
 def batch(runs, n: int) -> list[Reached]:
-    """n runs drawn from the strategy ``runs`` from a fixed seed: the same runs every time (for
-    one Hypothesis version)."""
+    """n runs drawn from the strategy ``runs`` from a fixed seed. The same runs for one Hypothesis
+    version and the same tests before this one in the process: Hypothesis also draws constants it
+    finds in the modules loaded so far (alone: 97% reach it all; after two other test files: 96%)."""
     out: list[Reached] = []
 
     @seed(BATCH_SEED)
