@@ -111,15 +111,13 @@ def check_findings(table: pd.DataFrame, runs: pd.DataFrame) -> list[Finding]:
                        all(ok) if ok else None, "; ".join(ev) or "needs 16 robots"))
 
     # 3. with the rule: reliable from 14 to 30, degrading beyond 30
-    on_sizes = [n for n in sizes if _ge(table, n, True) is not None]  # not every size has both rules
-    mid = [n for n in on_sizes if 14 <= n <= 30]
-    big = [n for n in on_sizes if n > 30]
-    if mid and big and 30 in on_sizes:
-        worst_mid = max(_ge(table, n, True) for n in mid)
-        beyond = {n: _ge(table, n, True) for n in big}
-        holds = _at_most(worst_mid, 0.01) and all(
-            _above(g, _ge(table, 30, True)) for g in beyond.values()) and _above(
-            max(beyond.values()), 0.01)
+    on = {n: g for n in sizes if (g := _ge(table, n, True)) is not None}  # not every size has both
+    mid = [g for n, g in on.items() if 14 <= n <= 30]
+    beyond = {n: g for n, g in on.items() if n > 30}
+    if mid and beyond and 30 in on:
+        worst_mid = max(mid)
+        holds = _at_most(worst_mid, 0.01) and all(_above(g, on[30]) for g in beyond.values()) \
+            and _above(max(beyond.values()), 0.01)
         ev = (f"with the rule, worst g_e for 14..30 robots = {pct(worst_mid)}; beyond 30: "
               + ", ".join(f"{n}: {pct(g)}" for n, g in beyond.items()))
         out.append(Finding(3, "with the rule the fleet is reliable (g_e ≤ 1%) from 14 to 30 "
