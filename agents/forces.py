@@ -32,6 +32,7 @@ class Motion(NamedTuple):
     c_ic: float  #: attraction to I, Eq. 8
     v_c: float  #: constant speed of Eq. 4
     dt: float  #: one step, in simulated seconds
+    footprint: float  #: footprint diameter under rigid contact; 0: soft footprints (no contact)
 
 
 @compilable
@@ -123,13 +124,104 @@ def own_force(state, x, y, target_x, goals, k):
     return 0.0, 0.0
 
 
+# -- rigid contact (parameter ``contact = "rigid"``; beyond the paper, docs/model.md) -----------
+# Eq. 4 gives the velocity a robot *commands*. Under rigid contact the robot achieves the velocity
+# closest to it that keeps its footprint clear of every other footprint and every wall, all robots
+# moving at once from the same frame. Each obstacle is one linear limit n . u <= b on the step's
+# displacement u (n: unit vector from the robot towards the obstacle): a robot may close at most
+# half the gap to another robot (the other closes at most the other half, so the pair never
+# overlaps) and the whole gap to a wall. The nearest point of the feasible polygon to the commanded
+# displacement is found exactly: a robot slides along a contact and stops head-on.
+
+#: slack of the limits, in L per step: rounding may leave a footprint this far inside another
+CONTACT_SLACK = 1e-12
+
+
 @compilable
-def motion(state, x, y, push_x, push_y, walls, r_edge, target_x, goals, k):
-    """One robot's next position: R_i of Eq. 3 (s1) / Eq. 6 (s2) / §2.3-2.4 (s3, s4), Eq. 4, one step.
+def add_robot_limit(limits, m, dx, dy, diameter, reach):
+    """Append the limit a robot at (dx, dy) from this one sets (if it can bind this step: the
+    gap / 2 is below ``reach``, the longest step); returns the new count of limits."""
+    d = math.sqrt(dx * dx + dy * dy)
+    if d <= 0.0:  # itself (or a robot at the very same point: no direction to keep clear)
+        return m
+    half_gap = max(d - diameter, 0.0) / 2.0
+    if half_gap >= reach:
+        return m
+    limits[m, 0] = dx / d
+    limits[m, 1] = dy / d
+    limits[m, 2] = half_gap
+    return m + 1
+
+
+@compilable
+def add_wall_limit(limits, m, x, y, wall, radius, reach):
+    """Append the limit one wall (``edge_repulsion``'s segment) sets on a footprint of ``radius``
+    centred at (x, y), if it can bind this step; returns the new count of limits."""
+    dx = min(max(x, wall[0]), wall[1]) - x
+    dy = min(max(y, wall[2]), wall[3]) - y
+    d = math.sqrt(dx * dx + dy * dy)
+    gap = max(d - radius, 0.0)
+    if gap >= reach:
+        return m
+    if d < WALL_CONTACT:  # centre on the wall: keep it from going further out
+        limits[m, 0] = -wall[4]
+        limits[m, 1] = -wall[5]
+    else:
+        limits[m, 0] = dx / d
+        limits[m, 1] = dy / d
+    limits[m, 2] = gap
+    return m + 1
+
+
+@compilable
+def within_limits(ux, uy, limits, m):
+    for q in range(m):
+        if limits[q, 0] * ux + limits[q, 1] * uy > limits[q, 2] + CONTACT_SLACK:
+            return False
+    return True
+
+
+@compilable
+def closest_feasible(ux, uy, limits, m):
+    """The displacement nearest to (ux, uy) that meets every limit n . u <= b (b >= 0, so
+    standing still always does): (ux, uy) itself, else its projection onto one limit's line
+    (sliding), else a corner of two limits, else 0 (the first of equally near ones wins)."""
+    if within_limits(ux, uy, limits, m):
+        return ux, uy
+    best_x = 0.0
+    best_y = 0.0
+    best = ux * ux + uy * uy
+    for q in range(m):
+        nx, ny, b = limits[q, 0], limits[q, 1], limits[q, 2]
+        excess = nx * ux + ny * uy - b
+        if excess > 0.0:
+            px = ux - excess * nx
+            py = uy - excess * ny
+            far = (px - ux) * (px - ux) + (py - uy) * (py - uy)
+            if far < best and within_limits(px, py, limits, m):
+                best_x, best_y, best = px, py, far
+    for q in range(m):
+        for s in range(q + 1, m):
+            det = limits[q, 0] * limits[s, 1] - limits[q, 1] * limits[s, 0]
+            if abs(det) > 1e-12:
+                px = (limits[q, 2] * limits[s, 1] - limits[s, 2] * limits[q, 1]) / det
+                py = (limits[q, 0] * limits[s, 2] - limits[s, 0] * limits[q, 2]) / det
+                far = (px - ux) * (px - ux) + (py - uy) * (py - uy)
+                if far < best and within_limits(px, py, limits, m):
+                    best_x, best_y, best = px, py, far
+    return best_x, best_y
+
+
+@compilable
+def motion(state, x, y, push_x, push_y, walls, r_edge, target_x, goals, k, limits, m):
+    """One robot's step: R_i of Eq. 3 (s1) / Eq. 6 (s2) / §2.3-2.4 (s3, s4), Eq. 4, one step.
 
     (push_x, push_y) is the sum of Eq. 1 over the robots it perceives; ``walls`` are the edges of
     its area in its state (``World.walls_for``), each adding Eq. 2 within ``r_edge``; then the
-    state's ``own_force``. The robot moves at v_c along R_i for ``k.dt`` seconds.
+    state's ``own_force``. The robot commands v_c along R_i for ``k.dt`` seconds. Under rigid
+    contact (``k.footprint`` > 0) ``limits[:m]`` holds the limits the other robots set
+    (``add_robot_limit``, added by the caller); the walls' are added here, and the robot achieves
+    ``closest_feasible``. Returns (new x, new y, commanded speed: v_c or 0).
     """
     ex = 0.0
     ey = 0.0
@@ -141,7 +233,22 @@ def motion(state, x, y, push_x, push_y, walls, r_edge, target_x, goals, k):
     ry = push_y + ey
     ox, oy = own_force(state, x, y, target_x, goals, k)
     vx, vy = velocity(rx + ox, ry + oy, k.v_c)
-    return x + vx * k.dt, y + vy * k.dt
+    ux = vx * k.dt
+    uy = vy * k.dt
+    commanded = k.v_c if (vx != 0.0 or vy != 0.0) else 0.0
+    if k.footprint > 0.0:
+        reach = k.v_c * k.dt
+        for wall in walls:
+            m = add_wall_limit(limits, m, x, y, wall, k.footprint / 2.0, reach)
+        ux, uy = closest_feasible(ux, uy, limits, m)
+    return x + ux, y + uy, commanded
+
+
+@compilable
+def footprint_inside(x, y, x0, x1, y0, y1, radius):
+    """Whether a footprint of ``radius`` centred at (x, y) lies in the rectangle (a robot has
+    *reached* an area, §2.3-2.4; with soft footprints, radius 0: its centre is in it)."""
+    return x0 + radius <= x <= x1 - radius and y0 + radius <= y <= y1 - radius
 
 
 def perception_radius(working_area: float, n_robots: int) -> float:

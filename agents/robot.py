@@ -16,8 +16,10 @@ robot decides in it and what moves it, then the motion of the reference path.
 
 from __future__ import annotations
 
+import numpy as np
+
 from agents.base import PlacedAgent
-from agents.forces import add_repulsion, motion
+from agents.forces import add_repulsion, add_robot_limit, footprint_inside, motion
 from agents.item import Item, ItemStatus
 from agents.state import TRANSITIONS, Area, State, has_decision
 
@@ -43,7 +45,10 @@ class Robot(PlacedAgent):
         """Make this step's transition of Fig. 2c, if ``has_decision`` says there may be one."""
         state = self.state
         items = self.model.perception.engageable(self.row) if state is State.COVER else ()
-        if not has_decision(state, self.area, len(items) > 0):
+        rect = self.cell.rects[self.area]
+        arrived = footprint_inside(self.x, self.y, rect.x0, rect.x1, rect.y0, rect.y1,
+                                   self.model.contact_radius)
+        if not has_decision(state, self.area, len(items) > 0, arrived):
             return
         if state is State.COVER:
             item = self.choose_item(items)
@@ -140,20 +145,31 @@ class Robot(PlacedAgent):
     def plan_move(self) -> None:
         """Where this robot goes this step (every robot plans from the same positions).
 
-        It asks Mesa's space for the agents within its perception radius of this state and adds
-        Eq. 1 for each robot among them, in ascending row order (the fast path's order); the
-        walls, its state's own force and Eq. 4 are ``forces.motion``.
+        It asks Mesa's space for the agents within its perception radius of this state (and,
+        under rigid contact, within the reach of contact) and adds Eq. 1 for each robot among
+        them, in ascending row order (the fast path's order), with the limit each sets under
+        rigid contact; the walls, its state's own force, Eq. 4 and contact are ``forces.motion``.
         """
         m = self.model
         x, y, state = self.x, self.y, self.state
         r, r_edge = m.radii[state]
-        near, _ = self.get_neighbors_in_radius(r * (1 + 1e-9))  # a superset; Eq. 1 tests d <= r
+        k = m.motion
+        reach = k.v_c * k.dt
+        rigid = k.footprint > 0.0
+        search = max(r, k.footprint + 2 * reach) if rigid else r
+        near, _ = self.get_neighbors_in_radius(search * (1 + 1e-9))  # a superset; exact tests below
+        walls = self.cell.walls_for(state, self.area)
+        limits = np.empty((len(near) + len(walls), 3))
+        n_limits = 0
         push_x = push_y = 0.0
         for other in sorted((a for a in near if isinstance(a, Robot)), key=lambda a: a.row):
             push_x, push_y = add_repulsion(push_x, push_y, x - other.x, y - other.y, r)
-        walls = self.cell.walls_for(state, self.area)
-        self._plan = (x, y, *motion(state, x, y, push_x, push_y, walls, r_edge, self.target_x,
-                                    self.cell.goals, m.motion))
+            if rigid:
+                n_limits = add_robot_limit(limits, n_limits, other.x - x, other.y - y,
+                                           k.footprint, reach)
+        nx, ny, m.commanded[self.row] = motion(state, x, y, push_x, push_y, walls, r_edge,
+                                               self.target_x, self.cell.goals, k, limits, n_limits)
+        self._plan = (x, y, nx, ny)
 
     def advance(self) -> None:
         """Move to the planned point, kept in the areas this state allows (``World.confine``)."""

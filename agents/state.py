@@ -57,18 +57,22 @@ def may_engage(distance, item_y, robot_y, r_ea):
 
 
 @compilable
-def has_decision(state, area, sees_item):
+def has_decision(state, area, sees_item, arrived):
     """Whether a robot's step can make a transition of Fig. 2c this step:
 
     * s1 -> s2 needs an item it may engage (``sees_item``: ``may_engage`` holds for one, §2.2);
     * s2 always has one to check: grasp (s2 -> s3) or release (s2 -> s1), §2.2;
-    * s3 -> s4 fires once the robot is in the unload area (§2.3);
+    * s3 -> s4 fires once the robot has reached the unload area (§2.3);
     * s4 -> s1 fires once it is back in the working area (§2.4).
+
+    ``arrived``: the robot is wholly in its area (``forces.footprint_inside``): with soft
+    footprints its centre is; under rigid contact its whole footprint is, so that the walls of its
+    new state (the unload area's side is a wall to s4, the corridor's mouth to s1) never cut it.
     """
     if state == State.COVER:
         return sees_item
     if state == State.ENGAGE:
         return True
     if state == State.UNLOAD:
-        return area == Area.UA
-    return area == Area.WA
+        return area == Area.UA and arrived
+    return area == Area.WA and arrived

@@ -63,7 +63,11 @@ class FleetModel(Model):
         #: (robots, edges) perception radius of each state (Eq. 1, Eq. 2, Eq. 6)
         self.radii = radii_by_state(self.r_perc, self.r_perc_ea, self.r_edge_nav)
         # constants per L (the model is scale-free in L): k_a, c_ua, c_ic, v_c, dt
-        self.motion = Motion(p.k_a / (L * L), p.c_ua / L, p.c_ic / L, p.v_max * L, self.dt)
+        rigid = p.contact == "rigid"
+        #: the footprint's radius where it counts for walls and arrivals (0: soft footprints)
+        self.contact_radius = self.footprint / 2 if rigid else 0.0
+        self.motion = Motion(p.k_a / (L * L), p.c_ua / L, p.c_ic / L, p.v_max * L, self.dt,
+                             self.footprint if rigid else 0.0)
 
         self.space = ContinuousSpace(self.floor.dimensions, torus=False, random=self.random,
                                      n_agents=p.n_robots + 64 * p.belts)
@@ -94,6 +98,17 @@ class FleetModel(Model):
         self.overlap_pairs = 0
         self._overlap_sum = 0
         self.overlap_pairs_max = 0
+        # crowding: touching pairs, achieved against commanded speed, stalls (kernels.crowding)
+        self.contacts = 0
+        self._contact_sum = 0
+        self.contacts_max = 0
+        self.commanded = np.zeros(p.n_robots)  # each robot's commanded speed this step (Eq. 4)
+        self._stall_run = np.zeros(p.n_robots, dtype=np.int64)
+        self._ratio_sum = 0.0
+        self._moving = 0
+        self._stalled = 0
+        self.stalled = 0  # robots stalled in the last step
+        self.longest_stall_steps = 0
         self.corridor_incursions = 0
         self.transition_log: list | None = None  # set to a list to record (step, robot, old, new)
         self.checker = None  # set to a model.invariants.InvariantChecker to check every step
@@ -138,6 +153,27 @@ class FleetModel(Model):
         """Mean number of robot pairs whose footprints intersect, over the steps run so far."""
         return self._overlap_sum / self.steps if self.steps else float(self.overlap_pairs)
 
+    @property
+    def contacts_mean(self) -> float:
+        """Mean number of robot pairs in contact (footprints within 5 % of a diameter), per step."""
+        return self._contact_sum / self.steps if self.steps else float(self.contacts)
+
+    @property
+    def speed_ratio_mean(self) -> float:
+        """Achieved speed / commanded speed (v_c) over the robot-steps that commanded a move
+        (1 where nothing ever slowed a robot; robots at rest, R_i = 0, are left out)."""
+        return self._ratio_sum / self._moving if self._moving else 1.0
+
+    @property
+    def stalled_share(self) -> float:
+        """Share of the robot-steps commanding a move that achieved under 10 % of it."""
+        return self._stalled / self._moving if self._moving else 0.0
+
+    @property
+    def longest_stall_s(self) -> float:
+        """The longest time any robot stayed stalled, in simulated seconds."""
+        return self.longest_stall_steps * self.dt
+
     def summary(self) -> dict:
         """The run's final figures (what ``fleet run --json`` prints)."""
         return {
@@ -156,6 +192,12 @@ class FleetModel(Model):
             "overlap_pairs_mean": self.overlap_pairs_mean,
             "overlap_pairs_max": self.overlap_pairs_max,
             "corridor_incursions": self.corridor_incursions,
+            "contact": self.p.contact,
+            "contacts_mean": self.contacts_mean,
+            "contacts_max": self.contacts_max,
+            "speed_ratio_mean": self.speed_ratio_mean,
+            "stalled_share": self.stalled_share,
+            "longest_stall_s": self.longest_stall_s,
             "robots_by_state": {s.label: self.state_counts[s] for s in State},
             "r_perc": self.r_perc,
             "r_perc_ea": self.r_perc_ea,
@@ -167,9 +209,11 @@ class FleetModel(Model):
         if self.p.perception == "reference":
             self.perception = ReferencePerception(self, self.belt)
             self.robots.shuffle_do("step")
+            before = self.space.agent_positions[:self.p.n_robots].copy()
             self.robots.do("plan_move")  # every robot plans from the same positions ...
             self.robots.do("advance")  # ... then all move
             self._carry()
+            self._tally(before, self.space.agent_positions[:self.p.n_robots])
         else:
             self.perception = self._perceive()
             # in the order Mesa's shuffle_do would use; robots with nothing to decide this step
@@ -180,6 +224,7 @@ class FleetModel(Model):
             self._move_fleet()
         self._update_pairs()
         self._overlap_sum += self.overlap_pairs
+        self._contact_sum += self.contacts
         if self.checker is not None:
             self.checker(self)
         if self.steps >= self.n_steps:
@@ -252,8 +297,8 @@ class FleetModel(Model):
         n = self.p.n_robots
         pos = self.space.agent_positions
         P = self.perception.robot_xy  # the frame's copy: no robot has moved since it was taken
-        new, outside = self.kernel.move(P, self.state_codes, self.area_codes, self.belt_codes,
-                                        self.target_x)
+        new, self.commanded, outside = self.kernel.move(P, self.state_codes, self.area_codes,
+                                                        self.belt_codes, self.target_x)
         fleet = self.fleet
         for i in outside.tolist():  # rows whose move would leave their area
             robot = fleet[i]
@@ -262,6 +307,16 @@ class FleetModel(Model):
             self.moved(robot, area)
         pos[:n] = new
         self._carry()
+        self._tally(P, new)
+
+    def _tally(self, before, after) -> None:
+        ratio_sum, moving, stalled, longest = self.kernel.crowding(before, after, self.commanded,
+                                                                   self._stall_run)
+        self._ratio_sum += ratio_sum
+        self._moving += moving
+        self._stalled += stalled
+        self.stalled = stalled
+        self.longest_stall_steps = max(self.longest_stall_steps, longest)
 
     def moved(self, robot: Robot, area: Area) -> None:
         """Record that ``robot`` is now in ``area`` (it may have passed an opening)."""
@@ -279,8 +334,10 @@ class FleetModel(Model):
                 pos[row] = pos[item.carrier.row]
 
     def _update_pairs(self) -> None:
-        self.overlap_pairs = self.kernel.overlaps(self.space.agent_positions[:self.p.n_robots])
+        self.overlap_pairs, self.contacts = self.kernel.pairs(
+            self.space.agent_positions[:self.p.n_robots])
         self.overlap_pairs_max = max(self.overlap_pairs_max, self.overlap_pairs)
+        self.contacts_max = max(self.contacts_max, self.contacts)
 
     # -- hand-placed scenarios (tests, notebooks) ----------------------------------------------------
     def place_robots(self, xy) -> None:

@@ -7,7 +7,8 @@ Each step the model asks the fleet four questions, each answered by one compiled
 * ``awake_in_order``: those robots in the order Mesa's ``shuffle_do`` would call the fleet;
 * ``move``: each robot's next position under the forces of its state (``forces.motion``: Eq. 1-8
   and Eq. 4), and the rows whose move leaves their area (the model then calls ``World.confine``);
-* ``overlaps``: how many robot pairs' footprints intersect.
+* ``pairs``: how many robot pairs' footprints intersect, and how many touch;
+* ``crowding``: how fast the fleet moved against what Eq. 4 commanded (stalls).
 
 No equation and no guard is written here. The loops call the very functions of ``agents/`` that
 the reference path calls (``@compilable``), which numba compiles into them, so both paths give
@@ -32,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 import agents
-from agents.forces import Motion, add_repulsion, distance, motion
+from agents.forces import Motion, add_repulsion, add_robot_limit, distance, footprint_inside, motion
 from agents.state import ROBOT_AREAS, State, has_decision, may_engage
 from model import world
 from model.world import combo_index
@@ -42,6 +43,13 @@ try:  # a dependency; without it the kernels run as plain Python
     from numba.extending import register_jitable
 except ImportError:  # pragma: no cover
     numba = None
+
+#: a robot-step achieving under this share of its commanded speed is *stalled*
+STALLED_BELOW = 0.1
+#: footprints closer than a diameter by more than this overlap (rounding of the contact limits
+#: aside, ``forces.CONTACT_SLACK``); within a diameter plus ``TOUCH_MARGIN`` of one they touch
+CONTACT_TOLERANCE = 1e-9
+TOUCH_MARGIN = 0.05  # of the footprint diameter
 
 #: fleet size from which neighbour search uses a cell grid instead of all pairs: near where it
 #: starts paying off (``benchmarks/performance.py``, docs/performance.md)
@@ -160,16 +168,17 @@ def neighbour_search(P, consts, ints):
     """(grid?, cid, start, members, buf): the all-pairs candidates are buf = 0..n-1 itself."""
     buf = np.arange(P.shape[0])
     if ints[0] != 0:
-        cid, start, members = grid_cells(P, consts[5], consts[6], consts[7], ints[1], ints[2])
+        cid, start, members = grid_cells(P, consts[6], consts[7], consts[8], ints[1], ints[2])
         return True, cid, start, members, buf
     return False, buf, buf, buf, buf
 
 
 # -- the kernels ----------------------------------------------------------------------------------
 @compiled
-def perceive(rxy, rbelt, ixy, ibelt, n_belts, r_ea, states, areas):
+def perceive(rxy, rbelt, ixy, ibelt, n_belts, r_ea, states, areas, bounds, radius):
     """(start, cols, awake): the columns of the items robot i may engage, nearest first (ties by
-    column), are cols[start[i]:start[i + 1]]; awake[i] tells whether it has a decision."""
+    column), are cols[start[i]:start[i + 1]]; awake[i] tells whether it has a decision (a
+    footprint of ``radius`` wholly in its area: ``bounds[belt, area]``)."""
     n = rxy.shape[0]
     bstart, bitems = buckets(ibelt, n_belts)  # the items of each belt, in column order
     start = np.zeros(n + 1, dtype=np.int64)
@@ -196,7 +205,10 @@ def perceive(rxy, rbelt, ixy, ibelt, n_belts, r_ea, states, areas):
                 dists[p] = d
                 count += 1
         start[i + 1] = count
-        awake[i] = has_decision(states[i], areas[i], count > first)
+        a = areas[i]
+        arrived = footprint_inside(rxy[i, 0], rxy[i, 1], bounds[b, a, 0], bounds[b, a, 1],
+                                   bounds[b, a, 2], bounds[b, a, 3], radius)
+        awake[i] = has_decision(states[i], a, count > first, arrived)
     return start, cols[:count].copy(), awake
 
 
@@ -231,12 +243,15 @@ def shuffled_awake(words, at, awake, order):
 
 @compiled
 def move(P, states, areas, belts, target_x, walls, wall_start, bounds, goals, radii, consts, ints,
-         new, outside):
+         new, commanded, outside):
     """Each robot's next position (``forces.motion`` after Eq. 1 summed over the robots it
-    perceives, in ascending order) into ``new``, and the rows whose new position leaves their area
-    into ``outside``; returns how many rows left. (Output arrays given, not returned: numba boxes
-    each returned array through a Python call.)"""
-    k = Motion(consts[0], consts[1], consts[2], consts[3], consts[4])
+    perceives, in ascending order, and under rigid contact the limits the robots within reach
+    set, in the same order) into ``new``, its commanded speed into ``commanded``, and the rows
+    whose new position leaves their area into ``outside``; returns how many rows left. (Output
+    arrays given, not returned: numba boxes each returned array through a Python call.)"""
+    k = Motion(consts[0], consts[1], consts[2], consts[3], consts[4], consts[5])
+    reach = k.v_c * k.dt
+    limits = np.empty((P.shape[0] + walls.shape[0], 3))
     grid, cid, start, members, buf = neighbour_search(P, consts, ints)
     n = P.shape[0]
     n_out = 0
@@ -248,15 +263,20 @@ def move(P, states, areas, belts, target_x, walls, wall_start, bounds, goals, ra
             m = candidates(i, cid, start, members, ints[1], ints[2], buf)
         push_x = 0.0
         push_y = 0.0
+        n_limits = 0
         for q in range(m):
             j = buf[q]
             push_x, push_y = add_repulsion(push_x, push_y, x - P[j, 0], y - P[j, 1], r)
+            if k.footprint > 0.0:
+                n_limits = add_robot_limit(limits, n_limits, P[j, 0] - x, P[j, 1] - y,
+                                           k.footprint, reach)
         c = combo_index(b, s, a)
         g = (goals[b, 0], goals[b, 1], goals[b, 2], goals[b, 3])  # (a tuple: no array view)
-        nx, ny = motion(s, x, y, push_x, push_y, walls[wall_start[c]:wall_start[c + 1]],
-                        radii[s, 1], target_x[i], g, k)
+        nx, ny, speed = motion(s, x, y, push_x, push_y, walls[wall_start[c]:wall_start[c + 1]],
+                               radii[s, 1], target_x[i], g, k, limits, n_limits)
         new[i, 0] = nx
         new[i, 1] = ny
+        commanded[i] = speed
         x0, x1, y0, y1 = bounds[b, a, 0], bounds[b, a, 1], bounds[b, a, 2], bounds[b, a, 3]
         if not (x0 <= nx <= x1 and y0 <= ny <= y1):
             outside[n_out] = i
@@ -265,19 +285,51 @@ def move(P, states, areas, belts, target_x, walls, wall_start, bounds, goals, ra
 
 
 @compiled
-def overlaps(P, footprint, consts, ints):
-    """How many robot pairs are closer than one footprint diameter."""
+def pairs(P, footprint, touch, consts, ints):
+    """(overlapping, touching): how many robot pairs are closer than one footprint diameter, and
+    closer than ``touch`` (a diameter and a little: footprints in contact)."""
     grid, cid, start, members, buf = neighbour_search(P, consts, ints)
     m = P.shape[0]
-    count = 0
+    overlapping = 0
+    touching = 0
     for i in range(P.shape[0]):
         if grid:
             m = candidates(i, cid, start, members, ints[1], ints[2], buf)
         for q in range(m):
             j = buf[q]
-            if j > i and distance(P[i, 0], P[i, 1], P[j, 0], P[j, 1]) < footprint:
-                count += 1
-    return count
+            if j > i:
+                d = distance(P[i, 0], P[i, 1], P[j, 0], P[j, 1])
+                if d < footprint - CONTACT_TOLERANCE:
+                    overlapping += 1
+                if d < touch:
+                    touching += 1
+    return overlapping, touching
+
+
+@compiled
+def crowding(P, new, commanded, dt, stall_run):
+    """How the fleet moved this step against what Eq. 4 commanded: (sum over the robots that
+    commanded a move of achieved / commanded speed, how many commanded one, how many of them
+    achieved under ``STALLED_BELOW`` of it, the longest current stall in steps). ``stall_run[i]``
+    (robot i's consecutive stalled steps) is updated in place."""
+    ratio_sum = 0.0
+    moving = 0
+    stalled = 0
+    longest = 0
+    for i in range(P.shape[0]):
+        if commanded[i] > 0.0:
+            ratio = distance(P[i, 0], P[i, 1], new[i, 0], new[i, 1]) / (commanded[i] * dt)
+            ratio_sum += ratio
+            moving += 1
+            if ratio < STALLED_BELOW:
+                stalled += 1
+                stall_run[i] += 1
+            else:
+                stall_run[i] = 0
+        else:
+            stall_run[i] = 0
+        longest = max(longest, stall_run[i])
+    return ratio_sum, moving, stalled, longest
 
 
 class Kernel:
@@ -292,9 +344,13 @@ class Kernel:
         self.bounds = floor.rect_bounds.reshape(len(floor.cells), len(ROBOT_AREAS), 4)
         self.n_belts = len(floor.cells)
         self.footprint = model.footprint
+        self.dt = model.dt
+        self.arrival_margin = model.contact_radius  # see forces.footprint_inside
         self.grid = model.p.n_robots >= GRID_FROM if grid is None else grid
         # the grid: cells at least as wide as every interaction radius, over the floor
-        cell = float(max(self.radii.max(), self.footprint))
+        # (and as wide as the reach of rigid contact: a diameter plus two steps)
+        reach = model.footprint + 2 * model.motion.v_c * model.dt
+        cell = float(max(self.radii.max(), self.footprint * (1 + TOUCH_MARGIN), reach))
         (x0, x1), (y0, y1) = floor.dimensions
         gnx = max(1, math.ceil((x1 - x0) / cell))
         gny = max(1, math.ceil((y1 - y0) / cell))
@@ -304,11 +360,11 @@ class Kernel:
         self._words = np.zeros(0, dtype=np.uint32)  # model.random's next 32-bit words
         self._at = 0
         self._order = self._outside = np.empty(0, dtype=np.int64)  # outputs, reused step by step
-        self._new = np.empty((0, 2))
+        self._new = self._commanded = np.empty((0, 2))
 
     def perceive(self, robot_xy, robot_belt, item_xy, item_belt, r_ea, states, areas):
         return perceive(robot_xy, robot_belt, item_xy, item_belt, self.n_belts, r_ea, states,
-                        areas)
+                        areas, self.bounds, self.arrival_margin)
 
     def awake_in_order(self, rnd, awake) -> list[int]:
         """The rows with ``awake`` set, in the order ``mesa_adapter.shuffle_do_order(rnd, n)``
@@ -332,13 +388,21 @@ class Kernel:
         self._at = 0
 
     def move(self, P, states, areas, belts, target_x):
-        """(new, outside): the fleet's next positions and the rows leaving their area, valid until
-        the next call (the arrays are reused)."""
+        """(new, commanded, outside): the fleet's next positions, commanded speeds and the rows
+        leaving their area, valid until the next call (the arrays are reused)."""
         if len(self._new) != len(P):
             self._new, self._outside = np.empty((len(P), 2)), np.empty(len(P), dtype=np.int64)
+            self._commanded = np.empty(len(P))
         n_out = move(P, states, areas, belts, target_x, self.walls, self.wall_start, self.bounds,
-                     self.goals, self.radii, self.consts, self.ints, self._new, self._outside)
-        return self._new, self._outside[:n_out]
+                     self.goals, self.radii, self.consts, self.ints, self._new, self._commanded,
+                     self._outside)
+        return self._new, self._commanded, self._outside[:n_out]
 
-    def overlaps(self, P) -> int:
-        return int(overlaps(P, self.footprint, self.consts, self.ints))
+    def pairs(self, P) -> tuple[int, int]:
+        """(overlapping, touching) robot pairs."""
+        over, touch = pairs(P, self.footprint, self.footprint * (1 + TOUCH_MARGIN), self.consts,
+                            self.ints)
+        return int(over), int(touch)
+
+    def crowding(self, P, new, commanded, stall_run):
+        return crowding(P, new, commanded, self.dt, stall_run)

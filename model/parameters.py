@@ -52,6 +52,11 @@ class Parameters:
                                    lo=0, lo_open=True)
     corridor_rule: bool = _p(True, "", "s3 robots may not enter the inlet corridor (the fix of §4)",
                              "paper, §4")
+    contact: str = _p("none", "", "'none': soft footprints, the paper's forces only steer and "
+                      "footprints may overlap; 'rigid': footprints never overlap nor cross a wall, "
+                      "each robot achieves the velocity closest to its commanded one (Eq. 4) that "
+                      "keeps them clear (docs/model.md)", "open (beyond the paper)",
+                      choices=("none", "rigid"))
 
     # --- Geometry of Fig. 2a (the paper names k1..k4 but gives no values) -------------------------
     L: float = _p(1.0, "", "belt width: the unit of every length; the model is scale-free in L",

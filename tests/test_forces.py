@@ -3,6 +3,7 @@ answers computed by hand. Both paths call these very functions (``@compilable``)
 
 import math
 
+import numpy as np
 import pytest
 
 from agents import forces
@@ -123,8 +124,9 @@ def test_eq10_perception_radius():
 
 
 # -- which force in which state, and their sum (Eq. 3, Eq. 6) --------------------------------------
-K = Motion(k_a=100.0, c_ua=10.0, c_ic=5.0, v_c=0.1, dt=0.05)
+K = Motion(k_a=100.0, c_ua=10.0, c_ic=5.0, v_c=0.1, dt=0.05, footprint=0.0)
 GOALS = (1.25, 2.25, 0.925, 1.475)  # U, then I
+NO_LIMITS = np.empty((0, 3))
 
 
 def test_each_state_adds_its_own_force():
@@ -142,12 +144,15 @@ def test_motion_sums_repulsions_walls_and_the_state_force_then_moves_at_v_c(worl
     # an s2 robot at (0.05, 1.0) near the left wall (r_edge 0.1: force (20, 0)), pushed down by a
     # robot (0, -10), its item at x = 0.2 (spring 100 * 0.15 = 15): R = (35, -10)
     walls = world.walls_for(State.ENGAGE, Area.WA)
-    nx, ny = forces.motion(State.ENGAGE, 0.05, 1.0, 0.0, -10.0, walls, 0.1, 0.2, GOALS, K)
+    nx, ny, speed = forces.motion(State.ENGAGE, 0.05, 1.0, 0.0, -10.0, walls, 0.1, 0.2, GOALS, K,
+                                  NO_LIMITS, 0)
+    assert speed == 0.1
     step = 0.1 * 0.05 / math.hypot(35.0, -10.0)
     assert (nx, ny) == approx((0.05 + 35.0 * step, 1.0 - 10.0 * step), abs=1e-12)
     # nothing acts on an s1 robot in the open: it stays
     walls = world.walls_for(State.COVER, Area.WA)
-    assert forces.motion(State.COVER, 0.5, 1.0, 0.0, 0.0, walls, 0.2, 0.0, GOALS, K) == (0.5, 1.0)
+    assert forces.motion(State.COVER, 0.5, 1.0, 0.0, 0.0, walls, 0.2, 0.0, GOALS, K, NO_LIMITS,
+                         0) == (0.5, 1.0, 0.0)
 
 
 def test_perception_radii_by_state():
