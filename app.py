@@ -169,7 +169,11 @@ def Readout(model):
             f"Items: total {model.items_total}, collected {model.items_collected}, "
             f"lost {model.items_lost}, in flight {model.items_in_flight}",
             f"Lost ratio: {model.lost_ratio:.3f}",
-            f"Overlapping robot pairs: {model.overlap_pairs}",
+            f"Overlapping robot pairs: {model.overlap_pairs} (contact: {model.p.contact})",
+            f"Crowding: {model.contacts} pairs in contact, {model.stalled} robots stalled; "
+            f"speed achieved / commanded {model.speed_ratio_mean:.3f}, longest stall "
+            f"{model.longest_stall_s:.1f} s",
+            f"Idle fleet covers {100 * model.coverage:.0f}% of the working area",
         ]
     with solara.Column(gap="2px", classes=["fleet-readout"]):
         if getattr(model, "input_error", None):
@@ -205,15 +209,20 @@ def StatePlot(model):
     SeriesPlot(model, {f"robots_{s.label}": STATE_COLOURS[s] for s in State})
 
 
+DEFAULTS = Parameters()  # the sliders start at the model's defaults
+
 model_params = {
-    "n_robots": Slider("Number of robots", 16, 1, 60, 1),
-    "corridor_rule": {"type": "Checkbox", "value": True,
+    "n_robots": Slider("Number of robots", DEFAULTS.n_robots, 1, 60, 1),
+    "corridor_rule": {"type": "Checkbox", "value": DEFAULTS.corridor_rule,
                       "label": "Keep s3 robots out of the inlet corridor (corridor rule, §4)"},
-    "arrival_mean": Slider("Mean time between items μ (s)", 4.0, 0.5, 10.0, 0.5),
-    "arrival_sd": Slider("Spread of the time between items σ (s)", 2.0, 0.0, 5.0, 0.5),
-    "belt_speed": Slider("Belt speed (L/s)", 0.05, 0.01, 0.2, 0.01),
-    "v_max": Slider("Robot speed v_c (L/s)", 0.1, 0.02, 0.3, 0.01),
-    "r_ea": Slider("Engaging radius r_ea (L)", 0.3, 0.1, 0.6, 0.05),
+    "contact": {"type": "Select", "value": DEFAULTS.contact, "values": ["none", "rigid"],
+                "label": "Contact between footprints"},
+    "arrival_mean": Slider("Mean time between items μ (s)", DEFAULTS.arrival_mean, 0.5, 10.0, 0.5),
+    "arrival_sd": Slider("Spread of the time between items σ (s)", DEFAULTS.arrival_sd, 0.0, 5.0,
+                         0.5),
+    "belt_speed": Slider("Belt speed (L/s)", DEFAULTS.belt_speed, 0.01, 0.2, 0.01),
+    "v_max": Slider("Robot speed v_c (L/s)", DEFAULTS.v_max, 0.02, 0.3, 0.01),
+    "r_ea": Slider("Engaging radius r_ea (L)", DEFAULTS.r_ea, 0.1, 0.6, 0.05),
     "seed": {"type": "InputText", "value": "1", "label": "Seed"},
     "duration": 3600.0,
     "record_every": RECORD_EVERY,

@@ -133,7 +133,8 @@ def own_force(state, x, y, target_x, goals, k):
 # overlaps) and the whole gap to a wall. The nearest point of the feasible polygon to the commanded
 # displacement is found exactly: a robot slides along a contact and stops head-on.
 
-#: slack of the limits, in L per step: rounding may leave a footprint this far inside another
+#: slack of the limits, in L per step: a displacement may exceed a limit by this much (rounding),
+#: and each limit is set this much tighter, so footprints never creep into each other
 CONTACT_SLACK = 1e-12
 
 
@@ -149,7 +150,7 @@ def add_robot_limit(limits, m, dx, dy, diameter, reach):
         return m
     limits[m, 0] = dx / d
     limits[m, 1] = dy / d
-    limits[m, 2] = half_gap
+    limits[m, 2] = half_gap - CONTACT_SLACK  # (the slack of ``within_limits`` never accumulates)
     return m + 1
 
 
@@ -169,7 +170,7 @@ def add_wall_limit(limits, m, x, y, wall, radius, reach):
     else:
         limits[m, 0] = dx / d
         limits[m, 1] = dy / d
-    limits[m, 2] = gap
+    limits[m, 2] = gap - CONTACT_SLACK
     return m + 1
 
 
@@ -213,15 +214,17 @@ def closest_feasible(ux, uy, limits, m):
 
 
 @compilable
-def motion(state, x, y, push_x, push_y, walls, r_edge, target_x, goals, k, limits, m):
+def motion(state, x, y, push_x, push_y, walls, r_edge, target_x, goals, k, obstacles, limits, m):
     """One robot's step: R_i of Eq. 3 (s1) / Eq. 6 (s2) / §2.3-2.4 (s3, s4), Eq. 4, one step.
 
     (push_x, push_y) is the sum of Eq. 1 over the robots it perceives; ``walls`` are the edges of
     its area in its state (``World.walls_for``), each adding Eq. 2 within ``r_edge``; then the
     state's ``own_force``. The robot commands v_c along R_i for ``k.dt`` seconds. Under rigid
     contact (``k.footprint`` > 0) ``limits[:m]`` holds the limits the other robots set
-    (``add_robot_limit``, added by the caller); the walls' are added here, and the robot achieves
-    ``closest_feasible``. Returns (new x, new y, commanded speed: v_c or 0).
+    (``add_robot_limit``, added by the caller); those of the walls its footprint may not cross
+    (``obstacles``: every wall of the region its state may use, ``World.obstacles_for``) are
+    added here, and the robot achieves ``closest_feasible``. Returns (new x, new y, commanded
+    speed: v_c or 0).
     """
     ex = 0.0
     ey = 0.0
@@ -238,7 +241,7 @@ def motion(state, x, y, push_x, push_y, walls, r_edge, target_x, goals, k, limit
     commanded = k.v_c if (vx != 0.0 or vy != 0.0) else 0.0
     if k.footprint > 0.0:
         reach = k.v_c * k.dt
-        for wall in walls:
+        for wall in obstacles:
             m = add_wall_limit(limits, m, x, y, wall, k.footprint / 2.0, reach)
         ux, uy = closest_feasible(ux, uy, limits, m)
     return x + ux, y + uy, commanded
@@ -256,10 +259,12 @@ def perception_radius(working_area: float, n_robots: int) -> float:
     return math.sqrt(working_area / n_robots / math.pi)
 
 
-def radii_by_state(r_perc: float, r_perc_ea: float, r_edge_nav: float) -> dict[State, tuple]:
+def radii_by_state(r_perc: float, r_perc_ea: float, r_edge_nav: float,
+                   cover_factor: float = 1.0) -> dict[State, tuple]:
     """For each state, the radius within which a robot feels other robots (Eq. 1) and the edges of
-    its area (Eq. 2): r_perc for both in s1 (§2.1); the reduced r_perc_ea for both in s2 (Eq. 6);
-    in s3 (§2.3: "the same size as in state s2") and s4, r_perc_ea for robots and ``r_edge_nav``
-    for the edges of the navigation area."""
-    return {State.COVER: (r_perc, r_perc), State.ENGAGE: (r_perc_ea, r_perc_ea),
+    its area (Eq. 2): r_perc for both in s1 (§2.1; the robots within ``cover_factor`` r_perc, 1
+    being the literal reading); the reduced r_perc_ea for both in s2 (Eq. 6); in s3 (§2.3: "the
+    same size as in state s2") and s4, r_perc_ea for robots and ``r_edge_nav`` for the edges of the
+    navigation area."""
+    return {State.COVER: (cover_factor * r_perc, r_perc), State.ENGAGE: (r_perc_ea, r_perc_ea),
             State.UNLOAD: (r_perc_ea, r_edge_nav), State.RETURN: (r_perc_ea, r_edge_nav)}

@@ -159,7 +159,8 @@ class Robot(PlacedAgent):
         search = max(r, k.footprint + 2 * reach) if rigid else r
         near, _ = self.get_neighbors_in_radius(search * (1 + 1e-9))  # a superset; exact tests below
         walls = self.cell.walls_for(state, self.area)
-        limits = np.empty((len(near) + len(walls), 3))
+        obstacles = self.cell.obstacles_for(state)
+        limits = np.empty((len(near) + len(obstacles), 3))
         n_limits = 0
         push_x = push_y = 0.0
         for other in sorted((a for a in near if isinstance(a, Robot)), key=lambda a: a.row):
@@ -168,7 +169,8 @@ class Robot(PlacedAgent):
                 n_limits = add_robot_limit(limits, n_limits, other.x - x, other.y - y,
                                            k.footprint, reach)
         nx, ny, m.commanded[self.row] = motion(state, x, y, push_x, push_y, walls, r_edge,
-                                               self.target_x, self.cell.goals, k, limits, n_limits)
+                                               self.target_x, self.cell.goals, k, obstacles,
+                                               limits, n_limits)
         self._plan = (x, y, nx, ny)
 
     def advance(self) -> None:

@@ -30,23 +30,31 @@ def global_evaluation(runs: pd.DataFrame, by: list[str] | None = None) -> pd.Dat
     })
     for column, name in (("items_total", "items_total_mean"),
                          ("overlap_pairs_mean", "overlap_pairs_mean"),
-                         ("corridor_incursions", "corridor_incursions_mean")):
+                         ("corridor_incursions", "corridor_incursions_mean"),
+                         *((c, c) for c in CROWDING)):
         if column in runs.columns:
             table[name] = g[column].mean()
     return table.reset_index()
 
 
+#: the crowding read-outs of a run (means over the replicates), shown where a results table has them
+CROWDING = {"contacts_mean": "pairs in contact", "speed_ratio_mean": "speed achieved / commanded",
+            "stalled_share": "stalled moves (%)", "s1_lower_share": "s1 in lower half (%)"}
 STATS = {"n_robots", "corridor_rule", "replicates", "g_e", "median", "q1", "q3", "min", "max",
-         "items_total_mean", "overlap_pairs_mean", "corridor_incursions_mean"}
+         "items_total_mean", "overlap_pairs_mean", "corridor_incursions_mean", *CROWDING,
+         "longest_stall_s", "coverage_mean", "contacts_max"}
 
 
 def summary_markdown(table: pd.DataFrame) -> str:
     """The g_e table as markdown: one row per configuration (other varied parameters first, then
     the fleet size), g_e and spread for each rule."""
     extra = [c for c in table.columns if c not in STATS]
+    crowding = [c for c in CROWDING if c in table.columns]
     lines = ["| " + "".join(f"{c} | " for c in extra) + "robots | rule | replicates | g_e (%) | "
-             "median (%) | IQR (%) | min–max (%) | overlapping pairs | s3 corridor entries |",
-             "|" + "---:|" * len(extra) + "---:|:---:|---:|---:|---:|---:|---:|---:|---:|"]
+             "median (%) | IQR (%) | min–max (%) | overlapping pairs | s3 corridor entries |"
+             + "".join(f" {CROWDING[c]} |" for c in crowding),
+             "|" + "---:|" * len(extra) + "---:|:---:|---:|---:|---:|---:|---:|---:|---:|"
+             + "---:|" * len(crowding)]
     for _, r in table.iterrows():
         rule = "on" if r["corridor_rule"] else "off"
         cells = "".join(f"{_cell(r[c])} | " for c in extra)
@@ -55,9 +63,14 @@ def summary_markdown(table: pd.DataFrame) -> str:
             f"{100 * r['median']:.2f} | {100 * r['q1']:.2f}–{100 * r['q3']:.2f} | "
             f"{100 * r['min']:.2f}–{100 * r['max']:.2f} | "
             f"{r.get('overlap_pairs_mean', float('nan')):.2f} | "
-            f"{r.get('corridor_incursions_mean', float('nan')):.1f} |")
+            f"{r.get('corridor_incursions_mean', float('nan')):.1f} |"
+            + "".join(f" {_crowding_cell(c, r[c])} |" for c in crowding))
     return "\n".join(lines) + "\n"
 
 
 def _cell(value) -> str:
     return f"{value:.4g}" if isinstance(value, float) else str(value)
+
+
+def _crowding_cell(column: str, value: float) -> str:
+    return f"{100 * value:.1f}" if column.endswith("share") else f"{value:.2f}"

@@ -1,5 +1,6 @@
 """Draw the world of one model at one instant (Fig. 2b style): areas, robots by state, items,
-engagement lines, the waypoint I and the barycentre U."""
+engagement lines, the waypoint I and the barycentre U; a stalled robot (one that achieved under
+10 % of its commanded speed in the last step: a crowd or a wall held it) has a thick rim."""
 
 from __future__ import annotations
 
@@ -35,10 +36,12 @@ def draw_world(model, ax=None, perception: bool = False, legend: bool = True, ti
 
     radius = model.footprint / 2
     lines = []
+    stalled = model.stall_steps > 0  # achieved under 10 % of the commanded speed last step
     for robot in model.fleet:
         x, y = robot.position
+        still = bool(stalled[robot.row])
         ax.add_patch(Circle((x, y), radius, facecolor=STATE_COLOURS[robot.state], edgecolor="k",
-                            lw=0.4, alpha=0.9, zorder=4))
+                            lw=1.8 if still else 0.4, alpha=0.9, zorder=4))
         if perception:
             r = model.radii[robot.state][0]  # the radius within which it feels other robots
             ax.add_patch(Circle((x, y), r, fill=False, ls=":", lw=0.5, color="#555555", zorder=2))
@@ -55,6 +58,7 @@ def draw_world(model, ax=None, perception: bool = False, legend: bool = True, ti
         for state in State:
             ax.scatter([], [], s=40, color=STATE_COLOURS[state], edgecolor="k", lw=0.4,
                        label=STATE_NAMES[state])
+        ax.scatter([], [], s=40, color="white", edgecolor="k", lw=1.8, label="stalled")
         ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7, frameon=False)
     x0, x1 = model.floor.dimensions[0]
     y0, y1 = model.floor.dimensions[1]

@@ -5,6 +5,8 @@ One command (by hand; CI runs ``--quick`` as a smoke test of the script)::
     python benchmarks/performance.py [--repeats 5] [--out docs/performance.md] [--no-reproduce]
                                      [--quick]
 
+* steps per second with soft footprints and under rigid contact (``contact``), 16 and 34 robots
+  and the scaled world up to 10,000 robots;
 * steps per second for 4, 16, 34, 100 robots in the paper's world and 100, 300, 1000 robots in the
   scaled world (``belts`` = robots / 16, the paper's 16-robot density), on the fast path (the
   compiled kernels) and the reference path, and their ratio, all in this one run;
@@ -45,9 +47,14 @@ QUICK = [(4, 1, 200, 50), (16, 1, 200, 50), (100, 6, 100, 10)]
 CROSSOVER = [50, 100, 200, 300, 500, 1000]
 
 
-def _model(n, belts, steps, seed, perception="vectorised", grid=None):
+# rigid contact against soft footprints (robots, belts, timed steps)
+CONTACT = [(16, 1, 4000), (34, 1, 4000), (1000, 62, 300), (3000, 187, 100), (10000, 625, 40)]
+CONTACT_QUICK = [(34, 1, 200), (1000, 62, 20)]
+
+
+def _model(n, belts, steps, seed, perception="vectorised", grid=None, contact="none"):
     m = FleetModel(rng=seed, n_robots=n, belts=belts, duration=(WARMUP + steps) / 20,
-                   perception=perception)
+                   perception=perception, contact=contact)
     if grid is not None:
         m.kernel = kernels.Kernel(m, grid=grid)
     return m
@@ -74,6 +81,20 @@ def step_table(sizes, repeats):
         rows.append((n, belts, statistics.median(fast), statistics.median(ref)))
         print(f"  {n} robots, {belts} belt(s): fast {rows[-1][2]:,.0f}, "
               f"reference {rows[-1][3]:,.0f} steps/s", flush=True)
+    return rows
+
+
+def contact_table(sizes, repeats):
+    """Steps per second with soft footprints and under rigid contact, alternating per seed."""
+    rows = []
+    for n, belts, steps in sizes:
+        soft, rigid = [], []
+        for seed in range(repeats):
+            soft.append(rate(n, belts, steps, seed))
+            rigid.append(rate(n, belts, steps, seed, contact="rigid"))
+        rows.append((n, belts, statistics.median(soft), statistics.median(rigid)))
+        print(f"  {n} robots, {belts} belt(s): none {rows[-1][2]:,.1f}, rigid {rows[-1][3]:,.1f} "
+              "steps/s", flush=True)
     return rows
 
 
@@ -188,6 +209,8 @@ def main() -> None:
 
     print("steps per second ...", flush=True)
     table = step_table(QUICK if args.quick else FULL, repeats)
+    print("contact ...", flush=True)
+    contact = contact_table(CONTACT_QUICK if args.quick else CONTACT, repeats)
     print("phases ...", flush=True)
     total, split = phases(steps=400 if args.quick else 6000)
     print("crossover ...", flush=True)
@@ -204,14 +227,14 @@ def main() -> None:
         print("fleet reproduce ...", flush=True)
         repro = reproduce()
 
-    text = render(args, table, total, split, cross, (mem_import, mem16, mem1000), repro,
+    text = render(args, table, contact, total, split, cross, (mem_import, mem16, mem1000), repro,
                   time.perf_counter() - started)
     Path(args.out).write_text(text, encoding="utf-8")
     print(text)
     print(f"written to {args.out}")
 
 
-def render(args, table, total, split, cross, mem, repro, elapsed) -> str:
+def render(args, table, contact, total, split, cross, mem, repro, elapsed) -> str:
     import mesa
     import numpy
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
@@ -256,6 +279,17 @@ def render(args, table, total, split, cross, mem, repro, elapsed) -> str:
               f"({1e6 / by[(100, 6)] / 100:.2f} → {1e6 / by[(1000, 62)] / 1000:.2f} µs per robot-step); "
               f"1000 robots run {by[(1000, 62)]:,.0f} steps/s, "
               f"{by[(1000, 62)] / 20:.0f}× real time at 20 steps per simulated second."]
+    L += ["", "## Rigid contact against soft footprints", "",
+          "`contact=\"rigid\"` adds, for every robot, the limits its neighbours within reach and "
+          "the walls of its region set, and the nearest feasible displacement (`agents/forces.py`, "
+          "compiled into the same `move` kernel). Steps per second of the fast path, both settings "
+          "alternating within each seed; scaled world from 1000 robots (16 per belt). Under rigid "
+          "contact at the defaults the fleet may jam, so a step's work differs too: this is the "
+          "cost of the model as it runs, not of the projection alone.", "",
+          "| robots | belts | none steps/s | rigid steps/s | rigid / none | rigid × real time |",
+          "|---:|---:|---:|---:|---:|---:|"]
+    L += [f"| {n} | {b} | {_fmt(a, 1)} | {_fmt(r, 1)} | {r / a:.2f} | {r / 20:.1f}× |"
+          for n, b, a, r in contact]
     L += ["", "## Where a step's time goes (fast path, 34 robots, paper world)", "",
           f"{total:.1f} µs per step in all (`phases()` in the script: a timer around each phase, "
           "which adds about 1 µs per phase).", "", "| phase | µs per step |", "|---|---:|"]

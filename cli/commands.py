@@ -305,7 +305,12 @@ def _human_summary(s: dict, wall: float, trace: Path | None) -> str:
         f"  lost ratio: {s['lost_ratio']:.4f} ({pct:.1f}% of the items whose fate is decided)",
         f"  robots by state at the end: {states}",
         f"  overlapping robot pairs: mean {s['overlap_pairs_mean']:.3f}, "
-        f"max {s['overlap_pairs_max']}",
+        f"max {s['overlap_pairs_max']} (contact: {s['contact']})",
+        f"  crowding: {s['contacts_mean']:.2f} pairs in contact on average (max "
+        f"{s['contacts_max']}); speed achieved / commanded {s['speed_ratio_mean']:.3f}; "
+        f"{100 * s['stalled_share']:.1f}% of moves stalled, longest stall {s['longest_stall_s']:.1f} s",
+        f"  idle fleet: covers {100 * s['coverage_mean']:.0f}% of the working area on average; "
+        f"{100 * s['s1_lower_share']:.0f}% of s1 robots in its lower half (uniform: 50%)",
         f"  r_perc (Eq. 10) {s['r_perc']:.4f} L, r_perc_ea {s['r_perc_ea']:.4f} L",
     ]
     if trace is not None:

@@ -23,6 +23,7 @@ from agents.item import Item, ItemStatus
 from agents.robot import Robot
 from agents.state import Area, State
 from model import mesa_adapter
+from model.coverage import Coverage
 from model.kernels import Kernel
 from model.parameters import Parameters
 from model.perception import Perception, ReferencePerception
@@ -61,7 +62,7 @@ class FleetModel(Model):
         self.belt_speed = p.belt_speed * L
         self.r_edge_nav = p.r_edge_nav * L
         #: (robots, edges) perception radius of each state (Eq. 1, Eq. 2, Eq. 6)
-        self.radii = radii_by_state(self.r_perc, self.r_perc_ea, self.r_edge_nav)
+        self.radii = radii_by_state(self.r_perc, self.r_perc_ea, self.r_edge_nav, p.cover_factor)
         # constants per L (the model is scale-free in L): k_a, c_ua, c_ic, v_c, dt
         rigid = p.contact == "rigid"
         #: the footprint's radius where it counts for walls and arrivals (0: soft footprints)
@@ -116,6 +117,8 @@ class FleetModel(Model):
         self._next_arrival = [self._gap() for _ in self.floor.cells]  # one arrival process per belt
         self.kernel = Kernel(self)  # (the reference path uses it only to count overlaps)
         self._update_pairs()
+        self._coverage = Coverage(self)  # §2.1, measured once per simulated second
+        self._coverage.measure(self)
         self.datacollector = DataCollector(model_reporters=MODEL_REPORTERS,
                                            agent_reporters=AGENT_REPORTERS if p.trace else None)
         self.datacollector.collect(self)
@@ -154,6 +157,23 @@ class FleetModel(Model):
         return self._overlap_sum / self.steps if self.steps else float(self.overlap_pairs)
 
     @property
+    def coverage(self) -> float:
+        """Share of the working area within r_perc of an s1 robot, at the last measurement
+        (``model.coverage``: once per simulated second)."""
+        return self._coverage.last
+
+    @property
+    def coverage_mean(self) -> float:
+        """``coverage`` averaged over the run's measurements (§2.1)."""
+        return self._coverage.mean
+
+    @property
+    def s1_lower_share(self) -> float:
+        """Share of the s1 robots in the lower half of the working area, over the run's
+        measurements (0.5 if the idle fleet were spread uniformly along the belt)."""
+        return self._coverage.lower_share
+
+    @property
     def contacts_mean(self) -> float:
         """Mean number of robot pairs in contact (footprints within 5 % of a diameter), per step."""
         return self._contact_sum / self.steps if self.steps else float(self.contacts)
@@ -168,6 +188,11 @@ class FleetModel(Model):
     def stalled_share(self) -> float:
         """Share of the robot-steps commanding a move that achieved under 10 % of it."""
         return self._stalled / self._moving if self._moving else 0.0
+
+    @property
+    def stall_steps(self) -> np.ndarray:
+        """For each robot row, how many steps in a row it has been stalled (0: it is not)."""
+        return self._stall_run
 
     @property
     def longest_stall_s(self) -> float:
@@ -198,6 +223,8 @@ class FleetModel(Model):
             "speed_ratio_mean": self.speed_ratio_mean,
             "stalled_share": self.stalled_share,
             "longest_stall_s": self.longest_stall_s,
+            "coverage_mean": self.coverage_mean,
+            "s1_lower_share": self.s1_lower_share,
             "robots_by_state": {s.label: self.state_counts[s] for s in State},
             "r_perc": self.r_perc,
             "r_perc_ea": self.r_perc_ea,
@@ -225,6 +252,8 @@ class FleetModel(Model):
         self._update_pairs()
         self._overlap_sum += self.overlap_pairs
         self._contact_sum += self.contacts
+        if self.steps % self.p.steps_per_second == 0:
+            self._coverage.measure(self)
         if self.checker is not None:
             self.checker(self)
         if self.steps >= self.n_steps:
@@ -240,7 +269,8 @@ class FleetModel(Model):
 
     def _gap(self) -> float:
         p = self.p
-        return interarrival(self.rng, p.arrival_mean, p.arrival_sd, p.min_interarrival)
+        return interarrival(self.rng, p.arrival_mean, p.arrival_sd, p.min_interarrival,
+                            p.arrival_floor)
 
     def _run_belt(self) -> None:
         """Move the belt, let new items arrive, and lose the ones that passed the working area."""

@@ -24,8 +24,11 @@ class InvariantViolation(AssertionError):
 class InvariantChecker:
     """Checks the model after each step; remembers states to check transitions between steps."""
 
-    def __init__(self):
-        self._robot_state: dict[int, State] = {}
+    def __init__(self, model=None):
+        # the robots' states to check the first step's transitions against: s1 (every robot
+        # starts in it), or those of ``model`` as it is now (a scene set up by hand)
+        self._robot_state: dict[int, State] = {} if model is None else {
+            r.unique_id: r.state for r in model.fleet}
         self._picked: set[int] = set()
         self._finished: set[int] = set()
         #: the states robots were seen in after a step (s1 from the start: every robot starts in it)
@@ -94,9 +97,41 @@ class InvariantChecker:
         if [int(r.state) for r in model.fleet] != model.state_codes.tolist() or \
                 [int(r.area) for r in model.fleet] != model.area_codes.tolist():
             out.append("the model's state/area arrays disagree with the robots")
+        if p.contact == "rigid":
+            out += self.contact_problems(model)
         counts = {s: 0 for s in State}
         for robot in model.fleet:
             counts[robot.state] += 1
         if counts != model.state_counts:
             out.append(f"state counts {model.state_counts} != robots' states {counts}")
         return out
+
+    #: how far a footprint may reach into another or past a wall by rounding, in L
+    TOLERANCE = 1e-9
+    #: points on a footprint's rim checked against the areas its state allows
+    RIM = np.exp(2j * np.pi * np.arange(32) / 32)
+
+    def contact_problems(self, model) -> list[str]:
+        """Under rigid contact: no two footprints overlap, and every footprint lies in the areas
+        its robot's state allows (checked at 32 points of its rim), computed here from the
+        positions, independently of the kernels."""
+        out = []
+        n = model.p.n_robots
+        P = model.space.agent_positions[:n]
+        diameter = model.footprint
+        d = np.sqrt(((P[:, None, :] - P[None, :, :]) ** 2).sum(-1))
+        close = np.argwhere(np.triu(d < diameter - self.TOLERANCE, 1))
+        for i, j in close[:3].tolist():
+            out.append(f"robots {model.fleet[i].unique_id} and {model.fleet[j].unique_id} overlap "
+                       f"(centres {d[i, j]:.12f} apart, footprint {diameter})")
+        radius = diameter / 2 - self.TOLERANCE
+        for robot in model.fleet:
+            rects = [robot.cell.rects[a] for a in robot.cell.allowed_areas(robot.state)]
+            for z in robot.x + 1j * robot.y + radius * self.RIM:
+                if not any(r.contains(z.real, z.imag) for r in rects):
+                    out.append(f"robot {robot.unique_id} in {robot.state.label} at "
+                               f"({robot.x}, {robot.y}): its footprint leaves the areas its state "
+                               f"allows at ({z.real:.6f}, {z.imag:.6f})")
+                    break
+        return out
+

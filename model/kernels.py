@@ -44,6 +44,8 @@ try:  # a dependency; without it the kernels run as plain Python
 except ImportError:  # pragma: no cover
     numba = None
 
+N_STATES = len(State)
+
 #: a robot-step achieving under this share of its commanded speed is *stalled*
 STALLED_BELOW = 0.1
 #: footprints closer than a diameter by more than this overlap (rounding of the contact limits
@@ -242,8 +244,8 @@ def shuffled_awake(words, at, awake, order):
 
 
 @compiled
-def move(P, states, areas, belts, target_x, walls, wall_start, bounds, goals, radii, consts, ints,
-         new, commanded, outside):
+def move(P, states, areas, belts, target_x, walls, wall_start, obstacles, obstacle_start, bounds,
+         goals, radii, consts, ints, new, commanded, outside):
     """Each robot's next position (``forces.motion`` after Eq. 1 summed over the robots it
     perceives, in ascending order, and under rigid contact the limits the robots within reach
     set, in the same order) into ``new``, its commanded speed into ``commanded``, and the rows
@@ -251,7 +253,7 @@ def move(P, states, areas, belts, target_x, walls, wall_start, bounds, goals, ra
     arrays given, not returned: numba boxes each returned array through a Python call.)"""
     k = Motion(consts[0], consts[1], consts[2], consts[3], consts[4], consts[5])
     reach = k.v_c * k.dt
-    limits = np.empty((P.shape[0] + walls.shape[0], 3))
+    limits = np.empty((P.shape[0] + obstacles.shape[0], 3))
     grid, cid, start, members, buf = neighbour_search(P, consts, ints)
     n = P.shape[0]
     n_out = 0
@@ -272,8 +274,10 @@ def move(P, states, areas, belts, target_x, walls, wall_start, bounds, goals, ra
                                            k.footprint, reach)
         c = combo_index(b, s, a)
         g = (goals[b, 0], goals[b, 1], goals[b, 2], goals[b, 3])  # (a tuple: no array view)
+        o = b * N_STATES + s - 1
         nx, ny, speed = motion(s, x, y, push_x, push_y, walls[wall_start[c]:wall_start[c + 1]],
-                               radii[s, 1], target_x[i], g, k, limits, n_limits)
+                               radii[s, 1], target_x[i], g, k,
+                               obstacles[obstacle_start[o]:obstacle_start[o + 1]], limits, n_limits)
         new[i, 0] = nx
         new[i, 1] = ny
         commanded[i] = speed
@@ -341,6 +345,7 @@ class Kernel:
         for state, pair in model.radii.items():
             self.radii[state] = pair
         self.walls, self.wall_start, self.goals = floor.walls, floor.wall_start, floor.goals
+        self.obstacles, self.obstacle_start = floor.obstacles, floor.obstacle_start
         self.bounds = floor.rect_bounds.reshape(len(floor.cells), len(ROBOT_AREAS), 4)
         self.n_belts = len(floor.cells)
         self.footprint = model.footprint
@@ -393,9 +398,9 @@ class Kernel:
         if len(self._new) != len(P):
             self._new, self._outside = np.empty((len(P), 2)), np.empty(len(P), dtype=np.int64)
             self._commanded = np.empty(len(P))
-        n_out = move(P, states, areas, belts, target_x, self.walls, self.wall_start, self.bounds,
-                     self.goals, self.radii, self.consts, self.ints, self._new, self._commanded,
-                     self._outside)
+        n_out = move(P, states, areas, belts, target_x, self.walls, self.wall_start, self.obstacles,
+                     self.obstacle_start, self.bounds, self.goals, self.radii, self.consts, self.ints,
+                     self._new, self._commanded, self._outside)
         return self._new, self._commanded, self._outside[:n_out]
 
     def pairs(self, P) -> tuple[int, int]:

@@ -68,7 +68,14 @@ class Parameters:
     k3: float = _p(0.5, "L", "side of the square unload area beside the top of the working area",
                    "open (Fig. 2a)", lo=0, lo_open=True)
     k4: float = _p(0.15, "L", "width of the inlet corridor", "open (Fig. 2a)", lo=0, lo_open=True)
-    corridor_length: float = _p(0.7, "L", "length of the inlet corridor below the unload area",
+    layout: str = _p("upper_unload", "", "'upper_unload': the unload area beside the top of the "
+                     "working area, the corridor below it down to an opening in the working area's "
+                     "side; 'lower_unload': the unload area beside the bottom, the corridor from it up "
+                     "the whole side to an opening at the top of the working area, where I lies "
+                     "(Eq. 8: 'to the top of the inlet corridor'; docs/model.md)", "open (Fig. 2a)",
+                     choices=("upper_unload", "lower_unload"))
+    corridor_length: float = _p(0.7, "L", "length of the inlet corridor below the unload area "
+                                "(upper_unload; in lower_unload the corridor runs the whole k1 - k3)",
                                 "open (Fig. 2a)", lo=0, lo_open=True)
     corridor_opening: float = _p(0.35, "L", "height of the corridor's opening into the working area",
                                  "open (Fig. 2a)", lo=0, lo_open=True)
@@ -90,10 +97,23 @@ class Parameters:
                               lo=0, lo_open=True, hi=1, hi_open=True)
     r_edge_nav: float = _p(0.1, "L", "edge-repulsion radius in s3 and s4 (Eq. 2 on NA)", "open",
                            lo=0, lo_open=True)
+    edge_walls: str = _p("area", "", "which walls push a robot (Eq. 2, §2.3 'by considering the "
+                         "navigation area'): 'area': the sides of the area it is in, minus the "
+                         "openings its state may pass; 'region': every boundary segment of the region "
+                         "its state may use (a segment shared by two of its areas once; a corner once "
+                         "per segment that ends there)", "open", choices=("area", "region"))
+    cover_factor: float = _p(1.0, "", "s1 robots feel the robots within cover_factor * r_perc "
+                             "(Eq. 1 with Eq. 10; 1 reads Eq. 1 literally: the other robot's centre in "
+                             "my perception area; 2: our perception areas overlap)", "open",
+                             lo=0, lo_open=True, hi=10)
     grasp_radius: float = _p(0.1, "L", "radius of the grasping area (s2->s3)", "open",
                              lo=0, lo_open=True)
     min_interarrival: float = _p(0.05, "s", "lower bound of the truncated-normal inter-arrival time",
                                  "open", lo=0, lo_open=True)
+    arrival_floor: str = _p("truncate", "", "how gaps below min_interarrival are avoided: "
+                            "'truncate': drawn from the normal truncated there (a redraw); 'clip': "
+                            "a normal draw, raised to min_interarrival", "open",
+                            choices=("truncate", "clip"))
     duration: float = _p(600.0, "s", "simulated run length", "open", lo=0, lo_open=True)
 
     # --- The scaled world (beyond the paper, issue 5) -----------------------------------------------
@@ -131,10 +151,17 @@ class Parameters:
         if self.k4 < self.footprint_diameter:
             raise ParameterError(f"k4 = {self.k4}: the corridor must be at least one footprint "
                                  f"(footprint_diameter = {self.footprint_diameter}) wide")
-        if self.corridor_length + self.k3 > self.k1:
+        if self.layout == "lower_unload":
+            if self.k3 >= self.k1:
+                raise ParameterError(f"k3 = {self.k3}: in layout 'lower_unload' the unload area's "
+                                     f"side must be shorter than the working area (k1 = {self.k1})")
+            if self.corridor_opening > self.k1 - self.k3:
+                raise ParameterError(f"corridor_opening = {self.corridor_opening}: must be at most "
+                                     f"the corridor's length k1 - k3 = {self.k1 - self.k3:g}")
+        elif self.corridor_length + self.k3 > self.k1:
             raise ParameterError(f"corridor_length = {self.corridor_length}: corridor_length + k3 "
                                  f"must be at most k1 = {self.k1}")
-        if self.corridor_opening > self.corridor_length:
+        if self.layout == "upper_unload" and self.corridor_opening > self.corridor_length:
             raise ParameterError(f"corridor_opening = {self.corridor_opening}: must be at most "
                                  f"corridor_length = {self.corridor_length}")
         if self.footprint_diameter >= min(1.0, self.k1):

@@ -28,6 +28,16 @@ MODEL_REPORTERS = {
     "overlap_pairs_mean": "overlap_pairs_mean",
     "overlap_pairs_max": "overlap_pairs_max",
     "corridor_incursions": "corridor_incursions",
+    "contacts": "contacts",
+    "contacts_mean": "contacts_mean",
+    "contacts_max": "contacts_max",
+    "speed_ratio_mean": "speed_ratio_mean",
+    "stalled_share": "stalled_share",
+    "stalled": "stalled",
+    "longest_stall_s": "longest_stall_s",
+    "coverage": "coverage",
+    "coverage_mean": "coverage_mean",
+    "s1_lower_share": "s1_lower_share",
     **{f"robots_{s.label}": _state_count(s) for s in State},
 }
 

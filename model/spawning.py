@@ -32,14 +32,19 @@ def place_fleet(rng: np.random.Generator, n: int, width: float, length: float,
     return placed
 
 
-def interarrival(rng: np.random.Generator, mean: float, sd: float, lowest: float) -> float:
-    """Time to the next item: Normal(mean, sd) truncated to [lowest, inf) (§3, Table 1).
+def interarrival(rng: np.random.Generator, mean: float, sd: float, lowest: float,
+                 floor: str = "truncate") -> float:
+    """Time to the next item: Normal(mean, sd) (§3, Table 1), never below ``lowest`` > 0.
 
-    Drawn by inverting the normal CDF on the allowed tail, so one uniform number gives one gap
-    (no rejection loop) and the gap is never below ``lowest`` > 0.
+    ``floor = "truncate"``: the normal truncated to [lowest, inf), drawn by inverting the normal
+    CDF on the allowed tail, so one uniform number gives one gap (a redraw without a rejection
+    loop). ``floor = "clip"``: a normal draw (the same uniform number through the whole CDF)
+    raised to ``lowest``: the short gaps pile up at the bound, about 2 % more items at Table 1.
     """
     if sd == 0:
         return max(mean, lowest)
+    if floor == "clip":
+        return max(mean + sd * float(ndtri(1.0 - rng.random())), lowest)
     a = (lowest - mean) / sd
     tail = ndtr(-a)  # P(Z > a)
     if tail == 0.0:

@@ -1,6 +1,7 @@
 """The simulated world of Fig. 2a: belt, working area, inlet corridor, unload area.
 
-Layout (units of L, items move in +y; defaults k1 = 2.5, k2 = k3 = 0.5, k4 = 0.15)::
+Two layouts (parameter ``layout``; units of L, items move in +y; defaults k1 = 2.5, k2 = k3 = 0.5,
+k4 = 0.15). ``upper_unload``::
 
      y=k1 +---------+------+      WA  working area   [0, 1] x [0, k1]        (on the belt)
           |         |  UA  |      UA  unload area    [1, 1+k3] x [k1-k3, k1], barycentre U
@@ -11,10 +12,21 @@ Layout (units of L, items move in +y; defaults k1 = 2.5, k2 = k3 = 0.5, k4 = 0.1
         0 +---------+             arrival area [0, 1] x [-k2, 0]: items spawn at y = -k2
       -k2 +---------+
 
+``lower_unload`` (Eq. 8's "I ... to the top of the inlet corridor"; the corridor's length follows
+from k1 and k3)::
+
+     y=k1 +---------+--+          UA  unload area    [1, 1+k3] x [0, k3]
+          |        I<  |          IC  inlet corridor [1, 1+k4] x [k3, k1], open into the WA at
+          |         +  |            its top, y in [k1 - opening, k1]; I just inside the WA there
+          |   WA    |IC|
+       k3 |         +--+---+
+          |         |  UA  |
+        0 +---------+------+
+
 The navigation area NA = WA + IC + UA. Each robot is in one of the areas WA, UA, IC; it may only
 cross from one to another through a *portal* open to its state (Fig. 2a and §2.3-2.4, §4):
 
-* WA <-> UA across x = 1, y in [k1-k3, k1]: s3 only (a robot carrying an item reaches UA);
+* WA <-> UA across x = 1 beside the unload area: s3 only (a robot carrying an item reaches UA);
 * WA <-> IC through the opening, and IC <-> UA: s4 always, s3 only without the corridor rule.
 
 Every other side of an area is a wall. The walls bounding a robot's area give the edge forces of
@@ -90,23 +102,38 @@ class World:
     def __init__(self, params: Parameters, x0: float = 0.0, index: int = 0):
         L = params.L
         k1, k2, k3, k4 = (params.k1 * L, params.k2 * L, params.k3 * L, params.k4 * L)
-        c0 = k1 - k3 - params.corridor_length * L
-        c1 = c0 + params.corridor_opening * L
+        opening = params.corridor_opening * L
         self.index = index
         self.x0 = x0
         self.corridor_rule = params.corridor_rule
+        self.layout = params.layout
+        self.edge_walls = params.edge_walls
         X1 = x0 + L  # the working area's right side
         self.belt = Rect(x0, X1, -k2, k1)
+        if self.layout == "upper_unload":
+            # UA beside the top of WA; the corridor hangs below it, its opening at its lower end
+            ua = (k1 - k3, k1)
+            ic = (k1 - k3 - params.corridor_length * L, k1 - k3)
+            mouth = (ic[0], ic[0] + opening)
+            ic_to_ua = "top"
+        else:
+            # UA beside the bottom of WA; the corridor climbs the whole side above it to an
+            # opening at the top of the working area
+            ua = (0.0, k3)
+            ic = (k3, k1)
+            mouth = (k1 - opening, k1)
+            ic_to_ua = "bottom"
         self.rects = {
             Area.WA: Rect(x0, X1, 0.0, k1),
-            Area.UA: Rect(X1, X1 + k3, k1 - k3, k1),
-            Area.IC: Rect(X1, X1 + k4, c0, k1 - k3),
+            Area.UA: Rect(X1, X1 + k3, *ua),
+            Area.IC: Rect(X1, X1 + k4, *ic),
             Area.ARRIVAL: Rect(x0, X1, -k2, 0.0),
         }
         #: barycentre of the unload area (goal of Eq. 7)
         self.U = np.array(self.rects[Area.UA].centre)
-        #: waypoint at the working-area end of the inlet corridor (goal of Eq. 8)
-        self.I = np.array([X1 - k4 / 2, (c0 + c1) / 2])
+        #: waypoint just inside the working area at the corridor's opening (goal of Eq. 8): in
+        #: lower_unload at the top of the corridor, as Eq. 8 says
+        self.I = np.array([X1 - k4 / 2, (mouth[0] + mouth[1]) / 2])
         #: (U_x, U_y, I_x, I_y): the goals of Eq. 7 and Eq. 8 as ``forces.own_force`` takes them
         self.goals = (*self.U.tolist(), *self.I.tolist())
         #: the space's bounds: belt plus the unload area and corridor beside it
@@ -114,13 +141,14 @@ class World:
 
         corridor_users = frozenset({State.RETURN} | (set() if self.corridor_rule else {State.UNLOAD}))
         unload_users = frozenset({State.UNLOAD})
+        ua_to_ic = {"top": "bottom", "bottom": "top"}[ic_to_ua]
         self.portals = (
-            Portal(Area.WA, "right", k1 - k3, k1, Area.UA, unload_users),
-            Portal(Area.UA, "left", k1 - k3, k1, Area.WA, unload_users),
-            Portal(Area.WA, "right", c0, c1, Area.IC, corridor_users),
-            Portal(Area.IC, "left", c0, c1, Area.WA, corridor_users),
-            Portal(Area.IC, "top", X1, X1 + k4, Area.UA, corridor_users),
-            Portal(Area.UA, "bottom", X1, X1 + k4, Area.IC, corridor_users),
+            Portal(Area.WA, "right", *ua, Area.UA, unload_users),
+            Portal(Area.UA, "left", *ua, Area.WA, unload_users),
+            Portal(Area.WA, "right", *mouth, Area.IC, corridor_users),
+            Portal(Area.IC, "left", *mouth, Area.WA, corridor_users),
+            Portal(Area.IC, ic_to_ua, X1, X1 + k4, Area.UA, corridor_users),
+            Portal(Area.UA, ua_to_ic, X1, X1 + k4, Area.IC, corridor_users),
         )
         self._build_walls()
 
@@ -151,6 +179,11 @@ class World:
         of ``wall_table`` (the order in which both paths add their forces)."""
         return self._walls[state, area]
 
+    def obstacles_for(self, state: State) -> list[list[float]]:
+        """Every wall of the region a robot in ``state`` may use (the areas it is allowed in):
+        what a footprint may not cross under rigid contact, wherever in the region it is."""
+        return self._region[state]
+
     # -- walls -----------------------------------------------------------------------------------
     def _open_intervals(self, area: Area, side: str, state: State) -> list[tuple[float, float]]:
         return [(p.lo, p.hi) for p in self.portals
@@ -170,8 +203,22 @@ class World:
                         seg = (value, value, a, b) if axis == "x" else (a, b, value, value)
                         key = (*seg, *_INWARD[side])
                         members[state, area].add(rows.setdefault(key, len(rows)))
+        # the region of each state: every wall of every area it may use, a segment shared by two
+        # of them (both sides of a thin wall) once
+        first_of: dict[tuple, int] = {}
+        for key, row in rows.items():
+            first_of.setdefault(key[:4], row)
+        key_of = {row: key for key, row in rows.items()}
+        region = {state: {first_of[key_of[row][:4]]
+                          for a in self.allowed_areas(state) for row in members[state, a]}
+                  for state in State}
+        if self.edge_walls == "region":  # Eq. 2 from every segment of the region
+            for state in State:
+                for area in ROBOT_AREAS:
+                    members[state, area] = region[state]
         self.wall_table = np.array(list(rows), dtype=float).reshape(-1, 6)
         self._walls = {combo: self.wall_table[sorted(idx)].tolist() for combo, idx in members.items()}
+        self._region = {state: self.wall_table[sorted(idx)].tolist() for state, idx in region.items()}
         self.rect_bounds = np.array([[r.x0, r.x1, r.y0, r.y1] for a, r in self.rects.items()
                                      if a in ROBOT_AREAS])
 
@@ -230,6 +277,11 @@ class Floor:
         self.walls = np.array([w for block in blocks for w in block], dtype=float).reshape(-1, 6)
         #: the walls of combination k are walls[wall_start[k]:wall_start[k + 1]]
         self.wall_start = np.cumsum([0] + [len(block) for block in blocks], dtype=np.int64)
+        #: the obstacles of (belt b, state s) are obstacles[obstacle_start[k]:...[k + 1]] with
+        #: k = b * len(State) + s - 1 (``World.obstacles_for``)
+        blocks = [c.obstacles_for(s) for c in self.cells for s in State]
+        self.obstacles = np.array([w for block in blocks for w in block], dtype=float).reshape(-1, 6)
+        self.obstacle_start = np.cumsum([0] + [len(block) for block in blocks], dtype=np.int64)
         self.rect_bounds = np.concatenate([c.rect_bounds for c in self.cells])  # (belts * 3, 4)
 
     @property

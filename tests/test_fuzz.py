@@ -47,6 +47,7 @@ BATCH_SEED = 12
 SHARE = 0.9  # of the batch of machine runs that must reach the whole machine
 
 SPS = (2, 5, 10, 20, 40)
+CONTACTS = ("none", "rigid")  # both contact models, every other option of the world too
 MAX_STEPS = 5000  # per run (its duration * steps_per_second)
 MAX_ITEMS = 300  # items the belts would hold at once if no robot picked any
 _DEFAULT = Parameters()  # (the geometry is not fuzzed)
@@ -151,13 +152,31 @@ def _common(draw) -> tuple[dict, int]:
     return dict(
         n_robots=per_belt * belts, belts=belts, corridor_rule=draw(st.booleans()),
         r_perc_ea=draw(st.floats(0.01, 0.8)), r_perc_ea_mode=draw(st.sampled_from(["fixed", "capped"])),
-        footprint_diameter=draw(st.floats(0.02, 0.15))), per_belt
+        footprint_diameter=draw(st.floats(0.02, 0.15)), contact=draw(st.sampled_from(CONTACTS)),
+        layout=draw(st.sampled_from(["upper_unload", "lower_unload"])),
+        edge_walls=draw(st.sampled_from(["area", "region"])),
+        arrival_floor=draw(st.sampled_from(["truncate", "clip"])),
+        cover_factor=draw(st.floats(0.5, 3.0))), per_belt
 
 
 @st.composite
 def machine_runs(draw) -> Run:
     params, per_belt = _common(draw)
     params |= _machine(draw, per_belt, params["n_robots"])
+    if params["contact"] == "rigid":
+        # under rigid contact an s3 robot meeting an s4 robot head-on in the corridor, without
+        # the rule, stalls both for good (the spiral of §4), and so may a dense crowd at the
+        # corridor's mouth when its walls repel across its whole width (r_edge_nav > k4 / 2) or
+        # a footprint as wide as the corridor: machine runs, which are to reach the whole
+        # machine, keep the rule on, the edge radius within half the corridor and the footprint
+        # within 0.8 of it; wide runs draw all of them freely
+        params["corridor_rule"] = True
+        params["r_edge_nav"] = min(params["r_edge_nav"], K4 / 2)
+        params["footprint_diameter"] = min(params["footprint_diameter"], 0.8 * K4)
+    # Eq. 2 from every segment of the region (edge_walls = "region") can hold an s4 robot hovering
+    # above the corridor's mouth for good, pushed up by the two segments that meet at its corner
+    # (docs/calibration.md): wide runs draw it, machine runs keep the sides of the robot's area
+    params["edge_walls"] = "area"
     return Run("machine", params, draw(st.integers(0, 2**32 - 1)), draw(st.booleans()))
 
 

@@ -62,6 +62,40 @@ def test_both_paths_give_the_same_run_away_from_the_defaults(rule, seed):
                      2200)
 
 
+# rigid contact and every option of the world: the contact limits (robots in ascending order,
+# then the obstacles in table order) are the same operations on both paths too
+CONTACT_CASES = [
+    (16, True, 21, dict(contact="rigid")),
+    (34, False, 22, dict(contact="rigid")),  # the corridor jams: stalls, contacts
+    (30, False, 23, dict(contact="rigid", layout="lower_unload", edge_walls="region",
+                         cover_factor=2.0, arrival_floor="clip")),
+    (34, True, 24, dict(contact="rigid", k1=1.0, corridor_length=0.4, corridor_opening=0.3,
+                        cover_factor=2.0, r_perc_ea_mode="capped")),
+]
+
+
+@pytest.mark.parametrize("n, rule, seed, options", CONTACT_CASES)
+def test_both_paths_give_the_same_run_under_rigid_contact(n, rule, seed, options):
+    kw = dict(n_robots=n, corridor_rule=rule, duration=110, arrival_mean=2.0, **options)
+    fast = fast_model(seed, **kw)
+    run_side_by_side(fast, FleetModel(rng=seed, perception="reference", **kw), 2200)
+    assert fast.overlap_pairs_max == 0 and fast.contacts_max > 0
+    s = fast.summary()
+    ref = FleetModel(rng=seed, perception="reference", **kw)
+    ref.run()
+    assert {k: v for k, v in ref.summary().items()} == s  # the crowding read-outs too
+
+
+def test_grid_and_all_pairs_agree_under_rigid_contact():
+    kw = dict(n_robots=60, belts=2, corridor_rule=False, duration=60, contact="rigid")
+    grid, pairs = fast_model(8, grid=True, **kw), fast_model(8, grid=False, **kw)
+    for _ in range(1200):
+        grid.step()
+        pairs.step()
+    assert grid.summary() == pairs.summary()
+    np.testing.assert_array_equal(grid.space.agent_positions, pairs.space.agent_positions)
+
+
 @pytest.mark.parametrize("rule", [True, False])
 def test_grid_neighbour_search_on_several_belts_gives_the_reference_run(rule):
     kw = dict(n_robots=50, belts=3, corridor_rule=rule, duration=110, arrival_mean=2.0)

@@ -46,6 +46,16 @@ def test_the_g_e_table_in_markdown_exactly():
         "| 50 | 16 | on | 3 | 2.00 | 2.00 | 1.00–3.00 | 0.00–4.00 | 0.10 | 0.0 |\n")
 
 
+def test_crowding_columns_appear_where_the_runs_have_them():
+    runs = hand_runs().assign(speed_ratio_mean=[0.9, 0.7, 1.0, 1.0, 0.4],
+                              stalled_share=[0.01, 0.03, 0.0, 0.0, 0.3])
+    t = global_evaluation(runs, by=["n_robots", "corridor_rule"])
+    assert t["speed_ratio_mean"].tolist() == pytest.approx([0.8, 0.8])
+    md = summary_markdown(t).splitlines()
+    assert md[0].endswith("s3 corridor entries | speed achieved / commanded | stalled moves (%) |")
+    assert md[2].endswith("| 3.0 | 0.80 | 2.0 |") and md[3].endswith("| 0.0 | 0.80 | 10.0 |")
+
+
 def test_the_summary_says_how_many_runs_failed(tmp_path, monkeypatch):
     runs = hand_runs().drop(columns="k_a")
     runs["run_id"], runs["seed"], runs["duration_s"] = range(5), range(1, 6), 600.0
