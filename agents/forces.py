@@ -133,9 +133,10 @@ def own_force(state, x, y, target_x, goals, k):
 # overlaps) and the whole gap to a wall. The nearest point of the feasible polygon to the commanded
 # displacement is found exactly: a robot slides along a contact and stops head-on.
 
-#: slack of the limits, in L per step: a displacement may exceed a limit by this much (rounding),
-#: and each limit is set this much tighter, so footprints never creep into each other
-CONTACT_SLACK = 1e-12
+#: slack of the limits, as a share of the footprint's diameter (1e-12 L at 0.1 L): a displacement may
+#: exceed a limit by this much (rounding), and each limit is set this much tighter, so footprints
+#: never creep into each other; relative, so that the model stays scale-free in L
+CONTACT_SLACK = 1e-11
 
 
 @compilable
@@ -150,7 +151,7 @@ def add_robot_limit(limits, m, dx, dy, diameter, reach):
         return m
     limits[m, 0] = dx / d
     limits[m, 1] = dy / d
-    limits[m, 2] = half_gap - CONTACT_SLACK  # (the slack of ``within_limits`` never accumulates)
+    limits[m, 2] = half_gap - CONTACT_SLACK * diameter  # (``within_limits``' slack never adds up)
     return m + 1
 
 
@@ -170,24 +171,25 @@ def add_wall_limit(limits, m, x, y, wall, radius, reach):
     else:
         limits[m, 0] = dx / d
         limits[m, 1] = dy / d
-    limits[m, 2] = gap - CONTACT_SLACK
+    limits[m, 2] = gap - CONTACT_SLACK * 2.0 * radius
     return m + 1
 
 
 @compilable
-def within_limits(ux, uy, limits, m):
+def within_limits(ux, uy, limits, m, slack):
     for q in range(m):
-        if limits[q, 0] * ux + limits[q, 1] * uy > limits[q, 2] + CONTACT_SLACK:
+        if limits[q, 0] * ux + limits[q, 1] * uy > limits[q, 2] + slack:
             return False
     return True
 
 
 @compilable
-def closest_feasible(ux, uy, limits, m):
+def closest_feasible(ux, uy, limits, m, slack):
     """The displacement nearest to (ux, uy) that meets every limit n . u <= b (b >= 0, so
     standing still always does): (ux, uy) itself, else its projection onto one limit's line
-    (sliding), else a corner of two limits, else 0 (the first of equally near ones wins)."""
-    if within_limits(ux, uy, limits, m):
+    (sliding), else a corner of two limits, else 0 (the first of equally near ones wins). A
+    limit counts as met within ``slack``."""
+    if within_limits(ux, uy, limits, m, slack):
         return ux, uy
     best_x = 0.0
     best_y = 0.0
@@ -199,7 +201,7 @@ def closest_feasible(ux, uy, limits, m):
             px = ux - excess * nx
             py = uy - excess * ny
             far = (px - ux) * (px - ux) + (py - uy) * (py - uy)
-            if far < best and within_limits(px, py, limits, m):
+            if far < best and within_limits(px, py, limits, m, slack):
                 best_x, best_y, best = px, py, far
     for q in range(m):
         for s in range(q + 1, m):
@@ -208,7 +210,7 @@ def closest_feasible(ux, uy, limits, m):
                 px = (limits[q, 2] * limits[s, 1] - limits[s, 2] * limits[q, 1]) / det
                 py = (limits[q, 0] * limits[s, 2] - limits[s, 0] * limits[q, 2]) / det
                 far = (px - ux) * (px - ux) + (py - uy) * (py - uy)
-                if far < best and within_limits(px, py, limits, m):
+                if far < best and within_limits(px, py, limits, m, slack):
                     best_x, best_y, best = px, py, far
     return best_x, best_y
 
@@ -243,7 +245,7 @@ def motion(state, x, y, push_x, push_y, walls, r_edge, target_x, goals, k, obsta
         reach = k.v_c * k.dt
         for wall in obstacles:
             m = add_wall_limit(limits, m, x, y, wall, k.footprint / 2.0, reach)
-        ux, uy = closest_feasible(ux, uy, limits, m)
+        ux, uy = closest_feasible(ux, uy, limits, m, CONTACT_SLACK * k.footprint)
     return x + ux, y + uy, commanded
 
 

@@ -68,7 +68,7 @@ import numpy as np  # noqa: E402
 import pymunk  # noqa: E402
 import pymunk.batch as pb  # noqa: E402
 
-from agents.forces import add_robot_limit, add_wall_limit, closest_feasible  # noqa: E402
+from agents.forces import CONTACT_SLACK, add_robot_limit, add_wall_limit, closest_feasible  # noqa: E402
 
 D = 0.1  # footprint diameter, L
 R = D / 2
@@ -184,7 +184,7 @@ def step_a(P, V, walls, w, h, limits, new):
                         m = add_robot_limit(limits, m, P[j, 0] - x, P[j, 1] - y, D, REACH)
         for k in range(walls.shape[0]):
             m = add_wall_limit(limits, m, x, y, walls[k], R, REACH)
-        ux, uy = closest_feasible(V[i, 0] * DT, V[i, 1] * DT, limits, m)
+        ux, uy = closest_feasible(V[i, 0] * DT, V[i, 1] * DT, limits, m, CONTACT_SLACK * D)
         new[i, 0] = x + ux
         new[i, 1] = y + uy
 

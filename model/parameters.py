@@ -52,7 +52,7 @@ class Parameters:
                                    lo=0, lo_open=True)
     corridor_rule: bool = _p(True, "", "s3 robots may not enter the inlet corridor (the fix of §4)",
                              "paper, §4")
-    contact: str = _p("none", "", "'none': soft footprints, the paper's forces only steer and "
+    contact: str = _p("rigid", "", "'none': soft footprints, the paper's forces only steer and "
                       "footprints may overlap; 'rigid': footprints never overlap nor cross a wall, "
                       "each robot achieves the velocity closest to its commanded one (Eq. 4) that "
                       "keeps them clear (docs/model.md)", "open (beyond the paper)",
@@ -61,23 +61,23 @@ class Parameters:
     # --- Geometry of Fig. 2a (the paper names k1..k4 but gives no values) -------------------------
     L: float = _p(1.0, "", "belt width: the unit of every length; the model is scale-free in L",
                   "paper, §2", lo=0, lo_open=True)
-    k1: float = _p(2.5, "L", "length of the working area along the belt", "open (Fig. 2a)",
+    k1: float = _p(1.1, "L", "length of the working area along the belt", "open (Fig. 2a)",
                    lo=0, lo_open=True)
     k2: float = _p(0.5, "L", "length of the items arrival area (belt before the working area)",
                    "open (Fig. 2a)", lo=0, lo_open=True)
     k3: float = _p(0.5, "L", "side of the square unload area beside the top of the working area",
                    "open (Fig. 2a)", lo=0, lo_open=True)
-    k4: float = _p(0.15, "L", "width of the inlet corridor", "open (Fig. 2a)", lo=0, lo_open=True)
+    k4: float = _p(0.24, "L", "width of the inlet corridor", "open (Fig. 2a)", lo=0, lo_open=True)
     layout: str = _p("upper_unload", "", "'upper_unload': the unload area beside the top of the "
                      "working area, the corridor below it down to an opening in the working area's "
                      "side; 'lower_unload': the unload area beside the bottom, the corridor from it up "
                      "the whole side to an opening at the top of the working area, where I lies "
                      "(Eq. 8: 'to the top of the inlet corridor'; docs/model.md)", "open (Fig. 2a)",
                      choices=("upper_unload", "lower_unload"))
-    corridor_length: float = _p(0.7, "L", "length of the inlet corridor below the unload area "
+    corridor_length: float = _p(0.4, "L", "length of the inlet corridor below the unload area "
                                 "(upper_unload; in lower_unload the corridor runs the whole k1 - k3)",
                                 "open (Fig. 2a)", lo=0, lo_open=True)
-    corridor_opening: float = _p(0.35, "L", "height of the corridor's opening into the working area",
+    corridor_opening: float = _p(0.18, "L", "height of the corridor's opening into the working area",
                                  "open (Fig. 2a)", lo=0, lo_open=True)
 
     # --- Values the paper leaves open ------------------------------------------------------------
@@ -90,7 +90,7 @@ class Parameters:
                      lo=0, lo_open=True)
     r_perc_ea: float = _p(0.18, "L", "reduced perception radius in s2, s3, s4 (Eq. 6)", "open",
                           lo=0, lo_open=True)
-    r_perc_ea_mode: str = _p("fixed", "", "'fixed': use r_perc_ea as given even where Eq. 10 makes "
+    r_perc_ea_mode: str = _p("capped", "", "'fixed': use r_perc_ea as given even where Eq. 10 makes "
                              "r_perc smaller; 'capped': use min(r_perc_ea, r_perc_ea_cap * r_perc)",
                              "open", choices=("fixed", "capped"))
     r_perc_ea_cap: float = _p(0.8, "", "largest r_perc_ea / r_perc ratio in 'capped' mode", "open",
@@ -102,7 +102,7 @@ class Parameters:
                          "openings its state may pass; 'region': every boundary segment of the region "
                          "its state may use (a segment shared by two of its areas once; a corner once "
                          "per segment that ends there)", "open", choices=("area", "region"))
-    cover_factor: float = _p(1.0, "", "s1 robots feel the robots within cover_factor * r_perc "
+    cover_factor: float = _p(2.0, "", "s1 robots feel the robots within cover_factor * r_perc "
                              "(Eq. 1 with Eq. 10; 1 reads Eq. 1 literally: the other robot's centre in "
                              "my perception area; 2: our perception areas overlap)", "open",
                              lo=0, lo_open=True, hi=10)

@@ -44,7 +44,7 @@ def test_scaled_world_from_the_command_line():
     s = json.loads(out.stdout)
     assert s["parameters"]["belts"] == 3 and s["items_total"] > 30  # three belts' arrivals
     bad = fleet("run", "--robots", "900", "--set", "belts=3", "--duration", "1")
-    assert bad.returncode == 2 and "at most 864" in bad.stderr and "Traceback" not in bad.stderr
+    assert bad.returncode == 2 and "at most 381" in bad.stderr and "Traceback" not in bad.stderr
 
 
 def test_human_summary_and_a_fresh_seed_is_reported():
@@ -130,8 +130,8 @@ def test_trace_is_deterministic(tmp_path):
      "arrival_floor = 'redraw': must be one of 'truncate', 'clip'"),
     (["run", "--set", "cover_factor=0"], "cover_factor = 0.0: must be > 0 and <= 10"),
     (["run", "--set", "cover_factor=11"], "cover_factor = 11.0: must be > 0 and <= 10"),
-    (["run", "--set", "layout=lower_unload", "--set", "corridor_opening=2.1"],
-     "corridor_opening = 2.1: must be at most the corridor's length k1 - k3 = 2"),
+    (["run", "--set", "layout=lower_unload", "--set", "corridor_opening=0.7"],
+     "corridor_opening = 0.7: must be at most the corridor's length k1 - k3 = 0.6"),
     (["run", "--set", "layout=lower_unload", "--set", "k3=2.5"],
      "k3 = 2.5: in layout 'lower_unload' the unload area's side must be shorter"),
     (["run", "--bogus"], "unrecognized arguments: --bogus"),

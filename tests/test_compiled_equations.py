@@ -10,6 +10,7 @@ import math
 
 import numba
 import pytest
+from conftest import HAND_WORLD
 from pytest import approx
 
 from agents.state import Area, State
@@ -20,7 +21,8 @@ STEP = 0.1 * 0.05  # v_c * dt at the defaults
 
 
 def fleet(n, **kw):
-    m = FleetModel(rng=0, n_robots=n, arrival_mean=1e6, arrival_sd=0.0, duration=100, **kw)
+    m = FleetModel(rng=0, n_robots=n, arrival_mean=1e6, arrival_sd=0.0, duration=100,
+                   **{**HAND_WORLD, **kw})
     assert isinstance(m.kernel, kernels.Kernel) and not numba.config.DISABLE_JIT  # compiled
     assert m.p.perception != "reference"
     return m

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import HAND_WORLD
 
 from agents import forces
 from agents.forces import Motion
@@ -17,6 +18,10 @@ from model.invariants import InvariantChecker
 D = 0.1  # footprint diameter
 STEP = 0.1 * 0.05  # v_c * dt at the defaults: 0.005 L per step
 RIGID = Motion(k_a=100.0, c_ua=10.0, c_ic=10.0, v_c=0.1, dt=0.05, footprint=D)
+
+
+def feasible(ux, uy, limits, m):
+    return forces.closest_feasible(ux, uy, limits, m, forces.CONTACT_SLACK * D)
 
 
 def limits_of(*rows):
@@ -55,24 +60,24 @@ def test_a_wall_limits_the_footprint_not_the_centre():
 
 def test_free_moves_are_kept_head_on_stops_and_a_slant_slides():
     limits, m = limits_of((1.0, 0.0, 0.0))  # touching an obstacle to the right (n = +x, b = 0)
-    assert forces.closest_feasible(0.0, STEP, limits, m) == (0.0, STEP)  # along it: free
-    assert forces.closest_feasible(-STEP, 0.0, limits, m) == (-STEP, 0.0)  # away: free
-    assert forces.closest_feasible(STEP, 0.0, limits, m) == (0.0, 0.0)  # head-on: stops
+    assert feasible(0.0, STEP, limits, m) == (0.0, STEP)  # along it: free
+    assert feasible(-STEP, 0.0, limits, m) == (-STEP, 0.0)  # away: free
+    assert feasible(STEP, 0.0, limits, m) == (0.0, 0.0)  # head-on: stops
     u = STEP / math.sqrt(2)
-    assert forces.closest_feasible(u, u, limits, m) == (0.0, u)  # at 45 degrees: slides
+    assert feasible(u, u, limits, m) == (0.0, u)  # at 45 degrees: slides
 
 
 def test_a_corner_of_two_limits():
     # touching on the right and above: a move up-right stops; up-left slides left
     limits, m = limits_of((1.0, 0.0, 0.0), (0.0, 1.0, 0.0))
-    assert forces.closest_feasible(STEP, STEP, limits, m) == (0.0, 0.0)
-    assert forces.closest_feasible(-STEP, STEP, limits, m) == (-STEP, 0.0)
+    assert feasible(STEP, STEP, limits, m) == (0.0, 0.0)
+    assert feasible(-STEP, STEP, limits, m) == (-STEP, 0.0)
     # a wedge where sliding along either limit breaks the other: the corner is the nearest point.
     # Along x <= 0.001: (0.001, 0), but 0.6 * 0.001 > 0.0002; along the second:
     # (0.005, 0) - 0.0028 (0.6, -0.8) = (0.00332, 0.00224), but 0.00332 > 0.001. The corner:
     # x = 0.001 and 0.6 x - 0.8 y = 0.0002, so y = 0.0005
     limits, m = limits_of((1.0, 0.0, 0.001), (0.6, -0.8, 0.0002))
-    x, y = forces.closest_feasible(STEP, 0.0, limits, m)
+    x, y = feasible(STEP, 0.0, limits, m)
     assert x == pytest.approx(0.001, abs=1e-15) and y == pytest.approx(0.0005, abs=1e-15)
 
 
@@ -95,7 +100,7 @@ def test_motion_under_contact_slides_a_robot_along_a_wall():
 
 # -- hand-placed scenes in the model -----------------------------------------------------------------
 def scene(positions, rule=True, **params):
-    params = {"arrival_mean": 1e6, "arrival_sd": 0.0, "contact": "rigid", **params}
+    params = {"arrival_mean": 1e6, "arrival_sd": 0.0, **HAND_WORLD, "contact": "rigid", **params}
     m = FleetModel(rng=0, n_robots=len(positions), corridor_rule=rule, **params)
     m.place_robots([(0.5, 0.2 + 0.2 * k) for k in range(len(positions))])
     return m
@@ -224,7 +229,7 @@ def test_crowding_counts_achieved_against_commanded_speed_and_stalls():
 
 
 def test_pairs_count_overlaps_and_contacts():
-    m = FleetModel(rng=0, n_robots=4, duration=1)
+    m = FleetModel(rng=0, n_robots=4, duration=1, **HAND_WORLD)
     P = np.array([[0.2, 0.5], [0.29, 0.5], [0.5, 0.5], [0.604, 0.5]])  # 0.09, 0.104 apart
     assert m.kernel.pairs(P) == (1, 2)  # one overlap; two in contact (within 5 % of D)
 
@@ -232,7 +237,7 @@ def test_pairs_count_overlaps_and_contacts():
 def test_coverage_of_the_idle_fleet():
     """16 robots (r_perc^2 pi = WA / 16) in four tight groups: four discs inside the working
     area cover 4/16 of it; two groups in its lower half."""
-    m = FleetModel(rng=0, n_robots=16, duration=1)
+    m = FleetModel(rng=0, n_robots=16, duration=1, **HAND_WORLD)
     groups = [(0.3, 0.4), (0.7, 0.9), (0.3, 1.7), (0.7, 2.2)]
     m.place_robots([(x + 0.001 * k, y) for x, y in groups for k in range(4)])
     cover = type(m._coverage)(m)  # a fresh measure of this scene

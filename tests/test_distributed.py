@@ -121,14 +121,14 @@ n_robots = [10, 16]
 @pytest.mark.parametrize("where", [[], ["--scheduler", "local", "--processes", "2"]],
                          ids=["local processes", "dask"])
 def test_a_run_that_raises_is_recorded_as_failed_and_the_sweep_completes(tmp_path, where):
-    # 250 robots pass the parameter check (the hexagonal bound is 288) but random placement
+    # 115 robots pass the parameter check (the hexagonal bound is 127) but random placement
     # cannot fit them: those runs raise inside the model
     exp = write(tmp_path, """
 name = "some_fail"
 replicates = 2
 duration = 20
 [sweep]
-n_robots = [8, 250]
+n_robots = [8, 115]
 """)
     out = tmp_path / "out"
     res = fleet("sweep", "--config", str(exp), "--out", str(out), "--no-progress", *where)
@@ -140,7 +140,7 @@ n_robots = [8, 250]
     failed = pd.read_csv(out / "failed.csv")
     assert list(failed.run_id) == [2, 3] and list(failed.seed) == [1, 2]
     assert failed.error.str.contains("could not place").all()
-    assert all(json.loads(p)["n_robots"] == 250 for p in failed.parameters)
+    assert all(json.loads(p)["n_robots"] == 115 for p in failed.parameters)
     # a resume tries the failed runs again (and records them again), keeping the finished ones
     again = fleet("sweep", "--config", str(exp), "--out", str(out), "--no-progress")
     assert again.returncode == 0 and "2 of 4 runs failed" in again.stderr

@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import HAND_WORLD
 
 from agents import forces
 from agents.forces import Motion
@@ -45,7 +46,7 @@ def test_eq1_adds_each_perceived_robot_to_the_sum_of_eq3():
 # -- Eq. 2 ----------------------------------------------------------------------------------------
 @pytest.fixture
 def world():
-    return World(Parameters())
+    return World(Parameters(**HAND_WORLD))
 
 
 def _edges(world, P, state=State.COVER, area=Area.WA, r=0.2):
@@ -88,7 +89,7 @@ def test_eq2_corridor_opening_has_no_wall_for_s4_but_has_one_for_s3_under_the_ru
     # s3 with the corridor rule: the opening is a wall, force -1/0.05 in x
     assert _edges(world, (0.95, y), State.UNLOAD, Area.WA, r=0.1) == approx((-20.0, 0.0))
     # s3 without the rule: no wall there
-    free = World(Parameters(corridor_rule=False))
+    free = World(Parameters(**HAND_WORLD, corridor_rule=False))
     assert _edges(free, (0.95, y), State.UNLOAD, Area.WA, r=0.1) == (0.0, 0.0)
 
 

@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import HAND_WORLD
 
 from agents.item import ItemStatus
 from agents.state import TRANSITIONS, Area, State
@@ -13,7 +14,7 @@ from model.invariants import InvariantChecker
 
 def scene(robots, items=(), **params):
     """A model with hand-placed robots and items and no random arrivals."""
-    params = {"arrival_mean": 1e6, "arrival_sd": 0.0, **params}
+    params = {"arrival_mean": 1e6, "arrival_sd": 0.0, **HAND_WORLD, **params}
     m = FleetModel(rng=0, n_robots=len(robots), **params)
     m.place_robots(robots)
     placed = [m.add_item(x, y) for x, y in items]
@@ -185,7 +186,7 @@ def test_eq7_a_loaded_robot_heads_for_the_unload_barycentre():
 # -- no other transition, on random runs -------------------------------------------------------------
 @pytest.mark.parametrize("rule", [True, False])
 def test_random_runs_make_only_the_papers_transitions(rule):
-    m = FleetModel(rng=5, n_robots=20, corridor_rule=rule, duration=300)
+    m = FleetModel(rng=5, n_robots=20, corridor_rule=rule, duration=300, **HAND_WORLD)
     m.transition_log = []
     m.run()
     kinds = {(old, new) for _, _, old, new in m.transition_log}

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from conftest import HAND_WORLD
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -87,7 +88,7 @@ def test_start_positions_are_in_the_working_area_without_overlap():
         m = FleetModel(rng=seed, n_robots=60, duration=1)
         P = m.space.agent_positions[:60]
         assert (P[:, 0] >= 0.05).all() and (P[:, 0] <= 0.95).all()
-        assert (P[:, 1] >= 0.05).all() and (P[:, 1] <= 2.45).all()
+        assert (P[:, 1] >= 0.05).all() and (P[:, 1] <= m.p.k1 - 0.05).all()
         assert m.overlap_pairs == 0
 
 
@@ -128,7 +129,7 @@ def test_items_arrive_uniformly_across_the_belt_and_move_at_belt_speed():
 
 
 def test_an_item_passing_the_top_unpicked_is_lost():
-    m = FleetModel(rng=0, n_robots=1, arrival_mean=1e6, arrival_sd=0.0, duration=100)
+    m = FleetModel(rng=0, n_robots=1, arrival_mean=1e6, arrival_sd=0.0, duration=100, **HAND_WORLD)
     m.place_robots([(0.05, 0.05)])
     item = m.add_item(0.95, 2.49)
     for _ in range(5):
@@ -161,7 +162,7 @@ def test_data_collector_reports_the_named_variables():
 
 
 def test_overlapping_pairs_are_counted():
-    m = FleetModel(rng=0, n_robots=3, arrival_mean=1e6, arrival_sd=0.0, duration=10)
+    m = FleetModel(rng=0, n_robots=3, arrival_mean=1e6, arrival_sd=0.0, duration=10, **HAND_WORLD)
     m.place_robots([(0.5, 1.0), (0.55, 1.0), (0.5, 2.0)])
     assert m.overlap_pairs == 1
     m.place_robots([(0.5, 1.0), (0.62, 1.0), (0.5, 2.0)])
@@ -169,8 +170,8 @@ def test_overlapping_pairs_are_counted():
 
 
 def test_capped_mode_keeps_r_perc_ea_below_r_perc():
-    fixed = FleetModel(rng=0, n_robots=34, duration=1)
-    capped = FleetModel(rng=0, n_robots=34, duration=1, r_perc_ea_mode="capped")
+    fixed = FleetModel(rng=0, n_robots=34, duration=1, **HAND_WORLD)
+    capped = FleetModel(rng=0, n_robots=34, duration=1, **{**HAND_WORLD, "r_perc_ea_mode": "capped"})
     assert fixed.r_perc_ea == 0.18 > fixed.r_perc
     assert capped.r_perc_ea == pytest.approx(0.8 * capped.r_perc)
 
@@ -196,7 +197,7 @@ def test_lost_ratio_at_the_end_of_a_run_counts_carried_items_and_leaves_out_the_
     """Eq. 9's n_lost / n_tot at the end of a hand-built run: one item collected, one carried,
     one lost, one still on the belt -> 1 lost of 3 decided = 1/3 (the belt's item is not decided;
     a carried item is picked, so it counts)."""
-    m = FleetModel(rng=0, n_robots=2, arrival_mean=1e6, arrival_sd=0.0, duration=1e4)
+    m = FleetModel(rng=0, n_robots=2, arrival_mean=1e6, arrival_sd=0.0, duration=1e4, **HAND_WORLD)
     m.place_robots([(0.5, 1.0), (0.5, 2.0)])
     lower = m.fleet[0]
     m.add_item(0.5, 0.9)  # just below the lower robot: engaged and grasped at once

@@ -107,9 +107,10 @@ def test_only_a_parameter_that_may_be_0_says_so_when_too_small():
 
 def test_a_step_wider_than_the_corridor_is_refused():
     """v_max / steps_per_second >= k4: s4 robots bounced between the corridor's walls for good
-    (v_max 0.4 L/s at 2 steps/s: 120 items lost to 16 collected, all 16 robots stuck in s4)."""
+    (with k4 = 0.15, v_max 0.4 L/s at 2 steps/s: 120 items lost to 16 collected, all 16 robots
+    stuck in s4)."""
     with pytest.raises(ParameterError, match=re.escape(
-            "v_max = 0.4: a robot must move less than the inlet corridor's width (k4 = 0.15 L) in "
-            "one step, so v_max must be < k4 * steps_per_second = 0.3 L/s")):
-        Parameters(v_max=0.4, steps_per_second=2)
-    Parameters(v_max=0.29, steps_per_second=2)  # a step of 0.145 L still fits
+            "v_max = 0.5: a robot must move less than the inlet corridor's width (k4 = 0.24 L) in "
+            "one step, so v_max must be < k4 * steps_per_second = 0.48 L/s")):
+        Parameters(v_max=0.5, steps_per_second=2)
+    Parameters(v_max=0.47, steps_per_second=2)  # a step of 0.235 L still fits

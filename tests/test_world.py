@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from conftest import HAND_WORLD
 
 from agents.state import Area, State
 from model.fleet import FleetModel
@@ -11,12 +12,12 @@ from model.world import Floor, World, combo_index
 
 @pytest.fixture
 def world():
-    return World(Parameters())
+    return World(Parameters(**HAND_WORLD))
 
 
 @pytest.fixture
 def free():
-    return World(Parameters(corridor_rule=False))
+    return World(Parameters(**HAND_WORLD, corridor_rule=False))
 
 
 @pytest.mark.parametrize("point, area", [
@@ -117,7 +118,7 @@ def test_a_robot_may_slide_along_a_wall_and_through_the_end_of_a_portal(world):
 
 def test_the_kernel_reports_exactly_the_rows_whose_move_leaves_their_area():
     """``move``'s bounds check agrees with ``Rect.contains`` of each robot's area, on every belt."""
-    m = FleetModel(rng=0, n_robots=60, belts=3, duration=1)
+    m = FleetModel(rng=0, n_robots=60, belts=3, duration=1, **HAND_WORLD)
     rng = np.random.default_rng(0)
     for _ in range(20):
         P = rng.uniform([-0.2, -0.6], [4.7, 2.7], size=(60, 2))
@@ -130,7 +131,7 @@ def test_the_kernel_reports_exactly_the_rows_whose_move_leaves_their_area():
 
 
 def test_floor_puts_belts_side_by_side_each_a_shifted_copy_of_fig_2a():
-    one, three = Floor(Parameters()), Floor(Parameters(belts=3))
+    one, three = Floor(Parameters(**HAND_WORLD)), Floor(Parameters(**HAND_WORLD, belts=3))
     assert three.dimensions == [[0.0, 4.5], [-0.5, 2.5]]
     assert three.working_area == pytest.approx(3 * one.working_area)
     for b, cell in enumerate(three.cells):
