@@ -45,9 +45,11 @@ class Robot(PlacedAgent):
         """Make this step's transition of Fig. 2c, if ``has_decision`` says there may be one."""
         state = self.state
         items = self.model.perception.engageable(self.row) if state is State.COVER else ()
-        rect = self.cell.rects[self.area]
-        arrived = footprint_inside(self.x, self.y, rect.x0, rect.x1, rect.y0, rect.y1,
-                                   self.model.contact_radius)
+        arrived = False  # (only s3 and s4 ask whether they have reached their area)
+        if state is State.UNLOAD or state is State.RETURN:
+            rect = self.cell.rects[self.area]
+            arrived = footprint_inside(self.x, self.y, rect.x0, rect.x1, rect.y0, rect.y1,
+                                       self.model.contact_radius)
         if not has_decision(state, self.area, len(items) > 0, arrived):
             return
         if state is State.COVER:
@@ -160,7 +162,7 @@ class Robot(PlacedAgent):
         near, _ = self.get_neighbors_in_radius(search * (1 + 1e-9))  # a superset; exact tests below
         walls = self.cell.walls_for(state, self.area)
         obstacles = self.cell.obstacles_for(state)
-        limits = np.empty((len(near) + len(obstacles), 3))
+        limits = np.empty((len(near) + len(obstacles) if rigid else 0, 3))
         n_limits = 0
         push_x = push_y = 0.0
         for other in sorted((a for a in near if isinstance(a, Robot)), key=lambda a: a.row):

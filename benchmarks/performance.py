@@ -52,9 +52,11 @@ CONTACT = [(16, 1, 4000), (34, 1, 4000), (1000, 62, 300), (3000, 187, 100), (100
 CONTACT_QUICK = [(34, 1, 200), (1000, 62, 20)]
 
 
-def _model(n, belts, steps, seed, perception="vectorised", grid=None, contact="none"):
-    m = FleetModel(rng=seed, n_robots=n, belts=belts, duration=(WARMUP + steps) / 20,
-                   perception=perception, contact=contact)
+def _model(n, belts, steps, seed, **kw):
+    """A model of ``n`` robots on ``belts`` belts that runs ``steps`` steps after the warm-up, at
+    the defaults but for ``kw`` (``grid``: force or forbid the grid neighbour search)."""
+    grid = kw.pop("grid", None)
+    m = FleetModel(rng=seed, n_robots=n, belts=belts, duration=(WARMUP + steps) / 20, **kw)
     if grid is not None:
         m.kernel = kernels.Kernel(m, grid=grid)
     return m
@@ -71,31 +73,31 @@ def rate(n, belts, steps, seed, **kw) -> float:
     return (m.steps - WARMUP) / (time.perf_counter() - start)
 
 
-def step_table(sizes, repeats):
+def paired(sizes, repeats, first: dict, second: dict, names: tuple[str, str]):
+    """(robots, belts, median steps/s of ``first``, of ``second``) per size; ``sizes`` rows are
+    (robots, belts, steps of first, steps of second); the two settings alternate within each seed
+    so that a noisy machine affects them alike."""
     rows = []
-    for n, belts, s_fast, s_ref in sizes:
-        fast, ref = [], []
+    for n, belts, steps_a, steps_b in sizes:
+        a, b = [], []
         for seed in range(repeats):
-            fast.append(rate(n, belts, s_fast, seed))
-            ref.append(rate(n, belts, s_ref, seed, perception="reference"))
-        rows.append((n, belts, statistics.median(fast), statistics.median(ref)))
-        print(f"  {n} robots, {belts} belt(s): fast {rows[-1][2]:,.0f}, "
-              f"reference {rows[-1][3]:,.0f} steps/s", flush=True)
+            a.append(rate(n, belts, steps_a, seed, **first))
+            b.append(rate(n, belts, steps_b, seed, **second))
+        rows.append((n, belts, statistics.median(a), statistics.median(b)))
+        print(f"  {n} robots, {belts} belt(s): {names[0]} {rows[-1][2]:,.1f}, {names[1]} "
+              f"{rows[-1][3]:,.1f} steps/s", flush=True)
     return rows
+
+
+def step_table(sizes, repeats):
+    """The fast path against the reference path, at the defaults."""
+    return paired(sizes, repeats, {}, {"perception": "reference"}, ("fast", "reference"))
 
 
 def contact_table(sizes, repeats):
-    """Steps per second with soft footprints and under rigid contact, alternating per seed."""
-    rows = []
-    for n, belts, steps in sizes:
-        soft, rigid = [], []
-        for seed in range(repeats):
-            soft.append(rate(n, belts, steps, seed))
-            rigid.append(rate(n, belts, steps, seed, contact="rigid"))
-        rows.append((n, belts, statistics.median(soft), statistics.median(rigid)))
-        print(f"  {n} robots, {belts} belt(s): none {rows[-1][2]:,.1f}, rigid {rows[-1][3]:,.1f} "
-              "steps/s", flush=True)
-    return rows
+    """Soft footprints against rigid contact on the fast path; ``sizes``: (robots, belts, steps)."""
+    return paired([(n, b, s, s) for n, b, s in sizes], repeats, {"contact": "none"},
+                  {"contact": "rigid"}, ("none", "rigid"))
 
 
 def phases(n=34, steps=6000, seed=1):

@@ -253,7 +253,7 @@ def move(P, states, areas, belts, target_x, walls, wall_start, obstacles, obstac
     arrays given, not returned: numba boxes each returned array through a Python call.)"""
     k = Motion(consts[0], consts[1], consts[2], consts[3], consts[4], consts[5])
     reach = k.v_c * k.dt
-    limits = np.empty((P.shape[0] + obstacles.shape[0], 3))
+    limits = np.empty((P.shape[0] + obstacles.shape[0] if k.footprint > 0.0 else 0, 3))
     grid, cid, start, members, buf = neighbour_search(P, consts, ints)
     n = P.shape[0]
     n_out = 0

@@ -83,7 +83,7 @@ def test_both_paths_give_the_same_run_under_rigid_contact(n, rule, seed, options
     s = fast.summary()
     ref = FleetModel(rng=seed, perception="reference", **kw)
     ref.run()
-    assert {k: v for k, v in ref.summary().items()} == s  # the crowding read-outs too
+    assert ref.summary() == s  # the crowding read-outs too
 
 
 def test_grid_and_all_pairs_agree_under_rigid_contact():
