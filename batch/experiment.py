@@ -62,6 +62,7 @@ class RunSpec:
     params: dict[str, Any]  # every parameter that differs from the defaults or is swept
     swept: tuple[str, ...]
     series: tuple[str, ...] = ()
+    point: int | None = None  # its point of an explicit design (a sensitivity sample), if any
 
     def key(self) -> str:
         return json.dumps({"params": self.params, "seed": self.seed}, sort_keys=True)
@@ -79,6 +80,8 @@ class Experiment:
     seeds: list[int] | None = None  # explicit seed per replicate (else seed, seed + 1, ...)
     out: str | None = None  # default results folder
     lhs: dict[str, Any] = field(default_factory=dict)  # {"points": N, "seed": S, "ranges": {...}}
+    #: explicit configurations (a sensitivity sample, batch.sensitivity), crossed with the grid
+    design: list[dict[str, Any]] = field(default_factory=list)
 
     # -- building ---------------------------------------------------------------------------------
     @classmethod
@@ -156,12 +159,17 @@ class Experiment:
                                   f"{len(self.seeds)}")
         names = set(Parameters.names())
         ranges = self.lhs.get("ranges", {})
-        for name in [*self.fixed, *self.sweep, *ranges]:
+        designed = dict.fromkeys(k for point in self.design for k in point)
+        if self.design and self.lhs:
+            raise ConfigError(f"{source}: an explicit design and [lhs] cannot be combined")
+        for name in [*self.fixed, *self.sweep, *ranges, *designed]:
             if name not in names:
                 raise ConfigError(f"{source}: {unknown_name_message(name)}")
         for a, b, what in ((self.fixed, self.sweep, "both fixed and swept"),
                            (self.fixed, ranges, "both fixed and sampled ([lhs])"),
-                           (self.sweep, ranges, "both swept and sampled ([lhs])")):
+                           (self.sweep, ranges, "both swept and sampled ([lhs])"),
+                           (self.fixed, designed, "both fixed and sampled"),
+                           (self.sweep, designed, "both swept and sampled")):
             both = set(a) & set(b)
             if both:
                 raise ConfigError(f"{source}: '{sorted(both)[0]}' is {what}")
@@ -177,7 +185,7 @@ class Experiment:
         for name, values in self.sweep.items():
             if not values:
                 raise ConfigError(f"{source}: sweep of '{name}' is empty")
-        total = self.replicates * (self.lhs.get("points") or 1)
+        total = self.replicates * (self.lhs.get("points") or len(self.design) or 1)
         for values in self.sweep.values():
             total *= len(values)
         if total > MAX_RUNS:
@@ -193,15 +201,17 @@ class Experiment:
     @property
     def varied(self) -> tuple[str, ...]:
         """The parameters that differ between configurations: swept, then sampled."""
-        return (*self.sweep, *self.lhs.get("ranges", {}))
+        designed = dict.fromkeys(k for point in self.design for k in point)
+        return (*self.sweep, *self.lhs.get("ranges", {}), *designed)
 
     def combinations(self) -> list[dict[str, Any]]:
-        """The grid of ``[sweep]`` (in order), each crossed with the Latin hypercube points."""
+        """The grid of ``[sweep]`` (in order), each crossed with the Latin hypercube points or the
+        explicit design's points (in their order)."""
         base = dict(self.fixed)
         if self.duration is not None:
             base["duration"] = float(self.duration)
         names = list(self.sweep)
-        points = lhs_points(self.lhs) if self.lhs else [{}]
+        points = lhs_points(self.lhs) if self.lhs else (self.design or [{}])
         return [{**base, **dict(zip(names, values)), **point}
                 for values in itertools.product(*(self.sweep[n] for n in names))
                 for point in points]
@@ -215,10 +225,11 @@ class Experiment:
         (``seeds[r]``, or ``seed + r``: common random numbers across configurations)."""
         out = []
         seeds = self.replicate_seeds()
-        for params in self.combinations():
+        for k, params in enumerate(self.combinations()):
+            point = k % len(self.design) if self.design else None
             for r, seed in enumerate(seeds):
                 out.append(RunSpec(run_id=len(out), replicate=r, seed=seed, params=params,
-                                   swept=self.varied, series=tuple(self.series)))
+                                   swept=self.varied, series=tuple(self.series), point=point))
         return out
 
     def to_json(self) -> dict:
@@ -229,6 +240,8 @@ class Experiment:
             data["seeds"] = self.seeds
         if self.lhs:
             data["lhs"] = self.lhs
+        if self.design:
+            data["design"] = self.design
         return data
 
 

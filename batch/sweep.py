@@ -68,6 +68,8 @@ def run_one(spec: RunSpec) -> tuple[dict[str, Any], list[dict[str, Any]] | None]
     row: dict[str, Any] = {"run_id": spec.run_id}
     for name in dict.fromkeys([*spec.swept, "n_robots", "corridor_rule"]):
         row[name] = getattr(p, name)
+    if spec.point is not None:
+        row["point"] = spec.point
     row["replicate"] = spec.replicate
     row["seed"] = spec.seed
     row["duration_s"] = float(last["time_s"])

@@ -216,6 +216,39 @@ def _print_report(result: dict, folder: Path) -> None:
     print(f"runs:    {folder / 'runs.parquet'}, {folder / 'runs.csv'}")
 
 
+def cmd_sensitivity(args) -> int:
+    """Rank the parameters that decide each finding: Morris screening or Sobol' indices (SALib).
+
+    The design file names the method, the sampled parameters and their ranges, the fleet sizes,
+    the rule, the seeds of each sample point's replicates, the sample size and the outputs
+    (experiments/sensitivity_morris.toml). The runs go through the sweep machinery (resumable,
+    local processes or Dask); indices.csv, sensitivity.png/.svg and summary.md are written beside
+    runs.parquet. Exit status 1 if some indices could not be computed (failed runs)."""
+    _files_only()
+    from analysis.sensitivity import check_outputs, write_report
+    from batch.sensitivity import prepare, read_design, write_design
+    from batch.sweep import METRICS
+
+    processes = _processes(args.processes)
+    design = read_design(args.config, quick=args.quick)
+    check_outputs(design.outputs, METRICS, len(design.seeds))
+    unit, exp = prepare(design)
+    out = Path(args.out or design.out or f"results/{design.name}")
+    runs, _, wall = _run_sweep(exp, str(out), processes, not args.no_progress, args.scheduler)
+    write_design(design, unit, out)
+    result = write_report(out)
+    print(result["text"])
+    print(f"indices: {out / 'indices.csv'}")
+    print(f"figure:  {', '.join(str(p) for p in result['figures'])}")
+    print(f"summary: {result['summary']}")
+    print(f"runs:    {out / 'runs.parquet'} ({len(runs)} runs, {wall:.1f} s wall this time)")
+    if not result["complete"]:
+        print("fleet: some indices could not be computed (failed runs or an undefined output); "
+              "see summary.md", file=sys.stderr)
+        return 1
+    return 0
+
+
 def app_command(host: str, port: int) -> tuple[list[str], dict[str, str]]:
     """The ``solara run`` command line and environment of ``fleet app`` (offline, no telemetry)."""
     import importlib.util

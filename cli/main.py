@@ -89,6 +89,15 @@ def build_parser() -> argparse.ArgumentParser:
                            "replicates, 180 s) for a first look and the tests")
     _add_runner_options(reproduce)
 
+    sens = _command(sub, "sensitivity", commands.cmd_sensitivity)
+    sens.add_argument("--config", metavar="FILE.toml", required=True, help="sensitivity design "
+                      "(see experiments/sensitivity_morris.toml)")
+    sens.add_argument("--quick", action="store_true", help="the design's [quick] version (a "
+                      "small sample and short runs, for a first look and CI)")
+    sens.add_argument("--out", metavar="DIR", help="results folder (default: the file's `out`, "
+                      "else results/NAME)")
+    _add_runner_options(sens)
+
     app = _command(sub, "app", commands.cmd_app)
     app.add_argument("--host", default="127.0.0.1", help="interface to listen on (default "
                      "127.0.0.1: this machine only)")

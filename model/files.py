@@ -7,6 +7,10 @@ import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
+#: the file of a sensitivity results folder that says what was sampled (written by
+#: batch.sensitivity, read by analysis.sensitivity)
+SENSITIVITY_DESIGN = "sensitivity.json"
+
 
 def atomic_write(path: str | Path, write: Callable[[str], None]) -> None:
     """Write through ``write(tmp_name)`` to a temporary file beside ``path``, then rename it."""

@@ -223,6 +223,12 @@ class Parameters:
         raise ParameterError(unknown_name_message(name))
 
     @classmethod
+    def check_value(cls, name: str, value: Any) -> None:
+        """Raise ``ParameterError`` unless ``value`` is of ``name``'s type and in its own range
+        (the checks that involve other parameters are made when ``Parameters`` are built)."""
+        _check_value(cls.spec(name), value)
+
+    @classmethod
     def parse_value(cls, name: str, text: str) -> Any:
         """Convert the text of ``--set NAME=VALUE`` to the parameter's type (not yet validated)."""
         kind = _kind(cls.spec(name))
