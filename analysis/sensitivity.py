@@ -292,8 +292,12 @@ def summary_markdown(table: pd.DataFrame, design: dict) -> str:
                 sentence = (f"- **{label}**: decided by {', then '.join(words)}"
                             if words else f"- **{label}**: no parameter has ST above 0.05")
                 s1 = float(np.nansum(part["S1"].clip(lower=0)))
-                sentence += (f"; the S1 sum to {_num(s1)} (the rest is interactions and noise; "
-                             f"noise share {_num(share)}).")
+                sentence += (f"; the S1 add up to {_num(s1)} (the rest is interactions and "
+                             f"noise; noise share {_num(share)}).")
+                widest = float(part["ST_conf"].max())
+                if widest > 0.1:
+                    sentence += (f" The intervals are wide (up to ± {_num(widest)}): a larger "
+                                 "sample (samples) narrows them.")
             for p in top["parameter"]:
                 matters[p] += 1
             lines.append(sentence)

@@ -14,7 +14,7 @@ Design file (``experiments/sensitivity_morris.toml``)::
     method = "morris"          # or "sobol"
     samples = 10               # Morris: trajectories r; Sobol: base sample N (a power of 2)
     levels = 4                 # Morris: levels of its grid (even)
-    second_order = false       # Sobol: also the second-order indices (N (2D + 2) points)
+    second_order = false       # Sobol: S1 and ST only, N (D + 2) points (S2 is not computed)
     sample_seed = 2026         # of SALib's sample and of the bootstrap confidence intervals
     robots = [16, 32]          # fleet sizes (each one gets its own indices)
     rule = "both"              # corridor rule: "on", "off" or "both"
@@ -247,8 +247,10 @@ def design_from_dict(data: dict, source: str = "sensitivity design", quick: bool
     if "second_order" in data and method != "sobol":
         raise ConfigError(f"{source}: second_order is Sobol's; method {method!r} has none")
     second_order = data.get("second_order", False)
-    if not isinstance(second_order, bool):
-        raise ConfigError(f"{source}: second_order = {second_order!r}: must be true or false")
+    if second_order is not False:
+        raise ConfigError(f"{source}: second_order = {second_order!r}: fleet sensitivity computes "
+                          "first-order and total indices (S1, ST: N (D + 2) points); leave it "
+                          "false or out")
     sample_seed = _whole(data, "sample_seed", source, low=0, default=1)
     resamples = _whole(data, "resamples", source, low=2, default=1000)
     confidence = data.get("confidence", 0.95)

@@ -61,6 +61,7 @@ GROUPS = {
     "model": ["model"],
     "analysis/metrics.py": ["analysis/metrics.py"],
     "analysis/report.py": ["analysis/report.py"],
+    "sensitivity": ["batch/sensitivity.py", "analysis/sensitivity.py"],
 }
 _MODEL_TESTS = ["tests/test_forces.py", "tests/test_parameters.py", "tests/test_world.py",
                 "tests/test_fsm.py", "tests/test_compiled_equations.py", "tests/test_model.py",
@@ -68,7 +69,9 @@ _MODEL_TESTS = ["tests/test_forces.py", "tests/test_parameters.py", "tests/test_
 # (tests/test_report.py, 50 s, renders every figure: too slow to run per mutant)
 _ANALYSIS_TESTS = ["tests/test_tables.py", "tests/test_findings.py", "tests/test_report_order.py"]
 TESTS = {"agents": _MODEL_TESTS, "model": _MODEL_TESTS,
-         "analysis/metrics.py": _ANALYSIS_TESTS, "analysis/report.py": _ANALYSIS_TESTS}
+         "analysis/metrics.py": _ANALYSIS_TESTS, "analysis/report.py": _ANALYSIS_TESTS,
+         # (the command end to end, tests/test_sensitivity.py, takes minutes: not per mutant)
+         "sensitivity": ["tests/test_sensitivity_indices.py"]}
 
 IGNORE = shutil.ignore_patterns(".git", ".venv", "venv", "mutants", "__pycache__", ".pytest_cache",
                                 ".hypothesis", "*.egg-info", "node_modules", "runs", "results")
@@ -184,7 +187,8 @@ def _wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--modules", nargs="+", default=list(GROUPS),
-                    help="groups (agents, model, analysis/metrics.py, analysis/report.py) or files in them")
+                    help="groups (agents, model, analysis/metrics.py, analysis/report.py, "
+                    "sensitivity) or files in them")
     ap.add_argument("--sample", type=int, default=0, help="mutants per group, seeded random sample (0: all)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--jobs", type=int, default=1, help="mutants run at once (each in its own copy)")
@@ -201,8 +205,9 @@ def main(argv: list[str] | None = None) -> int:
 
     # the files of each requested group
     chosen: dict[str, list[str]] = {}
-    for spec in args.modules:
-        spec = spec.rstrip("/")
+    specs = [s.rstrip("/") for s in args.modules]
+    specs = [d for s in specs for d in (GROUPS[s] if s in GROUPS else [s])]  # a group: its files
+    for spec in specs:
         group = next((g for g, dirs in GROUPS.items()
                       if any(spec == d or spec.startswith(d + "/") for d in dirs)), None)
         if group is None:
@@ -219,7 +224,7 @@ def main(argv: list[str] | None = None) -> int:
     here = os.getcwd()
     os.chdir(ROOT)
     try:
-        mcfg._guess_source_paths = lambda: ["model", "agents", "analysis"]
+        mcfg._guess_source_paths = lambda: ["model", "agents", "analysis", "batch"]
         cfg = mcfg.config()
     finally:
         os.chdir(here)

@@ -1,0 +1,184 @@
+"""The sensitivity analysis in-process (fast enough to run against planted bugs,
+benchmarks/mutation.py): SALib's analyses through our code on functions whose indices are known,
+the replicates of a sample point, the unit cube to parameter values, designs and their errors."""
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+from SALib.sample import morris as morris_sample
+from SALib.sample import sobol as sobol_sample
+from SALib.test_functions import Ishigami, Sobol_G
+from test_sensitivity import BAD
+
+from analysis.sensitivity import (
+    SensitivityError,
+    check_outputs,
+    morris_indices,
+    point_values,
+    sobol_indices,
+    summary_markdown,
+)
+from batch.config import ConfigError
+from batch.sensitivity import Range, design_from_dict, parse_range, read_design
+from batch.sweep import METRICS
+
+
+def unit_problem(d):
+    return {"num_vars": d, "names": [f"x{i}" for i in range(d)], "bounds": [[0.0, 1.0]] * d}
+
+
+# -- our analysis code on functions whose indices are known ---------------------------------------
+def test_morris_of_a_linear_function_gives_its_slopes_exactly():
+    # y = 3 x0 - 2 x1 + 0 x2: every elementary effect of x_i is its slope, whatever the trajectory
+    problem = unit_problem(3)
+    X = morris_sample.sample(problem, 8, num_levels=4, seed=3)
+    Y = 3 * X[:, 0] - 2 * X[:, 1] + 0 * X[:, 2]
+    t = morris_indices(problem, X, Y, levels=4, seed=1).set_index("parameter")
+    np.testing.assert_allclose(t["mu_star"], [3, 2, 0], atol=1e-12)
+    np.testing.assert_allclose(t["mu"], [3, -2, 0], atol=1e-12)
+    np.testing.assert_allclose(t["sigma"], [0, 0, 0], atol=1e-12)
+    assert t.loc["x2", "mu_star"] == 0.0  # exactly: its effects are all exactly 0
+    assert (t["trajectories"] == 8).all()
+
+
+def test_morris_leaves_out_a_trajectory_with_a_missing_value():
+    problem = unit_problem(3)
+    X = morris_sample.sample(problem, 6, num_levels=4, seed=5)
+    Y = np.sin(3 * X[:, 0]) + X[:, 1] ** 2 + X[:, 0] * X[:, 2]
+    holed = Y.copy()
+    holed[4 * 2 + 1] = np.nan  # a point of trajectory 2 (4 points each)
+    keep = np.r_[0:8, 12:24]
+    full = morris_indices(problem, X[keep], Y[keep], seed=1)
+    t = morris_indices(problem, X, holed, seed=1)
+    assert (t["trajectories"] == 5).all()
+    pd.testing.assert_frame_equal(t, full)
+
+
+def test_sobol_recovers_the_g_function_indices_within_their_confidence_intervals():
+    a = np.array([0.0, 1.0, 4.5, 9.0, 99.0])  # Saltelli's G-function: x0 decides most, x4 nothing
+    problem = unit_problem(len(a))
+    X = sobol_sample.sample(problem, 2048, calc_second_order=False, seed=7)
+    t = sobol_indices(problem, Sobol_G.evaluate(X, a), seed=7)
+    s1, st = Sobol_G.sensitivity_index(a), Sobol_G.total_sensitivity_index(a)
+    assert (np.abs(t["S1"] - s1) <= t["S1_conf"]).all(), (t, s1)
+    assert (np.abs(t["ST"] - st) <= t["ST_conf"]).all(), (t, st)
+    assert list(t.sort_values("ST", ascending=False)["parameter"]) == [f"x{i}" for i in range(5)]
+
+
+def test_sobol_recovers_the_ishigami_indices_within_their_confidence_intervals():
+    problem = {"num_vars": 3, "names": ["x1", "x2", "x3"], "bounds": [[-math.pi, math.pi]] * 3}
+    X = sobol_sample.sample(problem, 4096, calc_second_order=False, seed=11)
+    t = sobol_indices(problem, Ishigami.evaluate(X), seed=11)
+    a, b = 7.0, 0.1  # the analytic variances (Ishigami and Homma 1990)
+    v1 = 0.5 * (1 + b * math.pi**4 / 5) ** 2
+    v2 = a**2 / 8
+    v13 = b**2 * math.pi**8 / 18 - b**2 * math.pi**8 / 50
+    v = v1 + v2 + v13
+    s1, st = np.array([v1, v2, 0]) / v, np.array([v1 + v13, v2, v13]) / v
+    assert (np.abs(t["S1"] - s1) <= t["S1_conf"]).all(), (t, s1)
+    assert (np.abs(t["ST"] - st) <= t["ST_conf"]).all(), (t, st)
+
+
+def test_noise_share_and_floor_from_the_replicates_standard_error():
+    problem = unit_problem(2)
+    X = morris_sample.sample(problem, 4, num_levels=4, seed=1)
+    Y = X[:, 0]
+    se = np.full(len(Y), 0.03)
+    t = morris_indices(problem, X, Y, levels=4, se=se)
+    # 2 SE / sqrt(pi) per Morris step (2/3 of the range at 4 levels)
+    assert t["noise_floor"].iloc[0] == pytest.approx(2 * 0.03 / math.sqrt(math.pi) / (2 / 3))
+    Xs = sobol_sample.sample(problem, 64, calc_second_order=False, seed=1)
+    Ys = Xs[:, 0]
+    ts = sobol_indices(problem, Ys, se=np.full(len(Ys), 0.1))
+    assert ts["noise_share"].iloc[0] == pytest.approx(0.01 / np.var(Ys))
+
+
+def test_point_values_over_the_replicates_on_a_hand_made_table():
+    runs = pd.DataFrame({"n_robots": [8] * 6, "point": [0, 0, 0, 1, 1, 1],
+                         "lost_ratio": [0.1, 0.3, 0.2, 0.0, 0.5, 0.4],
+                         "stalled_share": [0.0, 0.3, 0.3, 0.2, 0.2, 0.2]})
+    design = {"groups": ["n_robots"], "outputs": ["g_e", "lost_ratio_spread", "stalled_share"],
+              "unit_sample": [[0.0], [1.0], [0.5]], "seeds": [1, 2, 3]}
+    v = point_values(runs, design).set_index("point")
+    assert v.loc[0, "g_e"] == pytest.approx(0.2) and v.loc[1, "g_e"] == pytest.approx(0.3)
+    assert v.loc[0, "lost_ratio_spread"] == pytest.approx(0.2)
+    assert v.loc[1, "lost_ratio_spread"] == pytest.approx(0.5)
+    assert v.loc[0, "stalled_share"] == pytest.approx(0.2)
+    assert v.loc[1, "stalled_share_se"] == pytest.approx(0, abs=1e-15)
+    assert v.loc[0, "g_e_se"] == pytest.approx(0.1 / math.sqrt(3))
+    assert math.isnan(v.loc[2, "g_e"])  # a point without runs (they failed) has no value
+
+
+# -- the unit cube -> parameter values ---------------------------------------------------------------
+def test_whole_numbers_booleans_and_choices_take_each_value_equally_often():
+    u = (np.arange(6000) + 0.5) / 6000
+    ints = Range("n_eng_max", "int", 1.0, 3.0)
+    assert sorted(set(map(ints.value, u))) == [1, 2, 3]
+    assert [sum(ints.value(x) == k for x in u) for k in (1, 2, 3)] == [2000, 2000, 2000]
+    assert ints.value(0.0) == 1 and ints.value(1.0) == 3  # the closed ends stay in bounds
+    flag = parse_range("corridor_rule", [False, True], "t")
+    assert (flag.value(0.0), flag.value(0.49), flag.value(0.5), flag.value(1.0)) == \
+        (False, False, True, True)
+    choice = parse_range("contact", ["rigid", "none"], "t")
+    assert (choice.value(0.2), choice.value(0.7), choice.value(1.0)) == ("rigid", "none", "none")
+    real = parse_range("k_a", [30.0, 200.0], "t")
+    assert (real.value(0.0), real.value(1.0), real.value(0.5)) == (30.0, 200.0, 115.0)
+
+
+def test_a_design_samples_the_stated_grid_with_its_seeds():
+    design = design_from_dict({
+        "method": "morris", "samples": 3, "levels": 4, "sample_seed": 5, "robots": [8, 12],
+        "rule": "both", "seeds": [4, 9], "duration": 20,
+        "parameters": {"k_a": [30.0, 200.0], "n_eng_max": [1, 2]}})
+    exp = design.experiment()
+    runs = exp.runs()
+    assert len(runs) == 3 * 3 * 2 * 2 * 2 == design.runs_needed()
+    assert {r.seed for r in runs} == {4, 9}
+    assert {r.params["n_robots"] for r in runs} == {8, 12}
+    assert {r.params["n_eng_max"] for r in runs} <= {1, 2}
+    assert {r.point for r in runs} == set(range(9))
+    # the same design gives the same sample (SALib's sampler is seeded)
+    assert design_from_dict({**design_as_dict(design)}).experiment().to_json() == exp.to_json()
+
+
+def design_as_dict(d):
+    return {"method": d.method, "samples": d.samples, "levels": d.levels,
+            "sample_seed": d.sample_seed, "robots": d.robots, "rule": "both", "seeds": d.seeds,
+            "duration": d.duration,
+            "parameters": {r.name: [r.low, r.high] if r.kind == "float" else [int(r.low), int(r.high)]
+                           for r in d.ranges}}
+
+
+def test_design_errors_name_the_problem_in_python_too():
+    with pytest.raises(ConfigError, match="unknown key 'sample'"):
+        design_from_dict({"sample": 3})
+
+
+@pytest.mark.parametrize("text,message", BAD, ids=[m[:40] for _, m in BAD])
+def test_bad_designs_are_refused_before_sampling_runs(tmp_path, text, message):
+    path = tmp_path / "d.toml"
+    path.write_text(text)
+    with pytest.raises((ConfigError, SensitivityError)) as err:
+        design = read_design(path)
+        check_outputs(design.outputs, METRICS, len(design.seeds))
+        design.experiment()
+    assert message in str(err.value)
+
+
+def test_the_summary_ranks_in_words_and_names_noise_and_no_effect():
+    design = {"name": "t", "method": "morris", "groups": ["n_robots"], "outputs": ["g_e"],
+              "parameters": [{"name": n} for n in ("a", "b", "c", "d")], "samples": 10,
+              "unit_sample": [[0] * 4] * 50, "seeds": [1, 2]}
+    t = pd.DataFrame({"output": "g_e", "n_robots": 16, "method": "morris",
+                      "parameter": ["a", "b", "c", "d"], "trajectories": 10,
+                      "mu_star": [0.02, 0.30, 0.0, 0.05], "mu_star_conf": [0.01, 0.05, 0.0, 0.06],
+                      "sigma": [0.01, 0.2, 0.0, 0.04], "mu": [0.0] * 4, "noise_floor": 0.03})
+    text = summary_markdown(t, design)
+    line = next(x for x in text.splitlines() if x.startswith("- **16 robots**"))
+    assert line.startswith("- **16 robots**: decided by b (0.3 ± 0.05")  # a: below the floor
+    assert "noise floor 0.03" in line
+    assert "confidence half-width): d, a." in line  # d: within its own confidence interval
+    assert "No effect at all (mu* = 0): c." in line
+    assert "Parameters that decide none of them in these ranges" in text and "a, c, d." in text
