@@ -241,13 +241,20 @@ def summary_markdown(table: pd.DataFrame, design: dict) -> str:
              f"(seeds {', '.join(map(str, design['seeds']))})"
              + (f" x {len(table[groups].drop_duplicates())} groups" if groups else "") + ".", ""]
     if method == "morris":
-        lines += ["mu* is the mean absolute change of the output when one parameter moves 2/3 of "
-                  "its range (Morris, on the unit cube), ± its 95 % bootstrap half-width; a "
-                  "parameter with mu* below the noise floor cannot be told from replicate noise.", ""]
+        lines += ["mu* is the mean absolute elementary effect (Morris, on the unit cube): the change "
+                  "of the output when one parameter takes a step of 2/3 of its range, divided by "
+                  "2/3 (flipping a choice changes the output by 2/3 mu* on average), ± its "
+                  f"{100 * design.get('confidence', 0.95):g} % bootstrap half-width; a parameter "
+                  "with mu* below the noise floor cannot be told from replicate noise. Outputs in "
+                  "their own units "
+                  "(g_e and the spread as fractions: 0.1 is 10 points of lost items).", ""]
     else:
         lines += ["ST is the share of the output's variance a parameter accounts for alone and in "
-                  "interactions, S1 alone (Sobol'), ± the bootstrap half-width; noise share is the "
+                  f"interactions, S1 alone (Sobol'), ± the {100 * design.get('confidence', 0.95):g} % "
+                  "bootstrap half-width; noise share is the "
                   "part of the variance that the replicates' noise alone would give.", ""]
+    lines += [f"The three parameters with the highest {'mu*' if method == 'morris' else 'ST'} per "
+              "output, fleet size and rule:", "", ranking_markdown(table, design)]
     matters: dict[str, int] = dict.fromkeys(names, 0)
     keys = [*groups]
     for output in design["outputs"]:
@@ -271,13 +278,20 @@ def summary_markdown(table: pd.DataFrame, design: dict) -> str:
                 zero = ranked[ranked["mu_star"] == 0]["parameter"].tolist()
                 words = [f"{r.parameter} ({_num(r.mu_star)} ± {_num(r.mu_star_conf)}, "
                          f"σ {_num(r.sigma)})" for r in top.itertuples()]
-                rest = [p for p in ranked["parameter"] if p not in set(top["parameter"]) | set(zero)]
+                rest = ranked[~ranked["parameter"].isin([*top["parameter"], *zero])]
+                uncertain = rest[rest["mu_star"] > threshold]
+                below = rest[rest["mu_star"] <= threshold]["parameter"].tolist()
                 sentence = (f"- **{label}**: decided by {', then '.join(words)}"
                             if words else f"- **{label}**: no parameter stands out of the noise")
                 sentence += f"; noise floor {_num(floor)}."
-                if rest:
-                    sentence += (" Too small to tell from replicate noise or from zero (mu* below "
-                                 f"the noise floor or its confidence half-width): {', '.join(rest)}.")
+                if len(uncertain):
+                    sentence += (" Uncertain (above the floor but within its confidence half-width: "
+                                 "large effects at a few sample points only; more trajectories "
+                                 "would rank them): " + ", ".join(
+                                     f"{r.parameter} ({_num(r.mu_star)} ± {_num(r.mu_star_conf)})"
+                                     for r in uncertain.itertuples()) + ".")
+                if below:
+                    sentence += f" Below the noise floor: {', '.join(below)}."
                 if zero:
                     sentence += f" No effect at all (mu* = 0): {', '.join(zero)}."
                 if trajectories := int(first["trajectories"]):
@@ -313,6 +327,30 @@ def summary_markdown(table: pd.DataFrame, design: dict) -> str:
         lines.append("")
         lines.append("Parameters that decide none of them in these ranges (candidates to leave at "
                      "their defaults): " + ", ".join(never) + ".")
+    return "\n".join(lines) + "\n"
+
+
+def ranking_markdown(table: pd.DataFrame, design: dict, top: int = 3) -> str:
+    """A table: one row per output and group, its ``top`` parameters by mu* (Morris) or ST
+    (Sobol') with their half-widths, and the noise they stand out of."""
+    groups, method = design["groups"], design["method"]
+    score = "mu_star" if method == "morris" else "ST"
+    noise = "noise_floor" if method == "morris" else "noise_share"
+    head = ["output", *groups, *(f"#{k + 1}" for k in range(top)), noise.replace("_", " ")]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    keys = ["output", *groups]
+    order = {o: i for i, o in enumerate(design["outputs"])}
+    parts = sorted(table.groupby(keys, sort=True), key=lambda kv: (order[kv[0][0]], kv[0][1:]))
+    for key, part in parts:
+        ranked = part[part[score] > 0].sort_values(score, ascending=False).head(top)
+        cells = [str(key[0])]
+        for col, value in zip(groups, key[1:]):
+            cells.append(("on" if value else "off") if col == "corridor_rule" else str(value))
+        cells += [f"{r.parameter} {_num(getattr(r, score))} ± {_num(getattr(r, score + '_conf'))}"
+                  for r in ranked.itertuples()]
+        cells += ["(all 0)" if ranked.empty and not k else "–" for k in range(top - len(ranked))]
+        cells.append(_num(float(part[noise].iloc[0])))
+        lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 

@@ -179,6 +179,7 @@ def test_the_summary_ranks_in_words_and_names_noise_and_no_effect():
     line = next(x for x in text.splitlines() if x.startswith("- **16 robots**"))
     assert line.startswith("- **16 robots**: decided by b (0.3 ± 0.05")  # a: below the floor
     assert "noise floor 0.03" in line
-    assert "confidence half-width): d, a." in line  # d: within its own confidence interval
+    assert "more trajectories would rank them): d (0.05 ± 0.06)." in line  # within its interval
+    assert "Below the noise floor: a." in line
     assert "No effect at all (mu* = 0): c." in line
     assert "Parameters that decide none of them in these ranges" in text and "a, c, d." in text
