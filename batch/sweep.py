@@ -21,9 +21,12 @@ never leaves half a file. A run that raises is recorded as failed and the sweep 
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import json
+import signal
 import sys
+import threading
 import traceback
 from concurrent.futures import FIRST_COMPLETED, BrokenExecutor, wait
 from pathlib import Path
@@ -263,20 +266,47 @@ def run_experiment(experiment: Experiment, out: str | Path, processes: int | Non
             executor.shutdown(wait=False, cancel_futures=True)
         raise
     todo = [s for s in specs if s.run_id not in done]
+    with _interrupt_flag() as interrupted:
+        return _run_todo(folder, experiment, specs, done, todo, executor, interrupted, progress)
+
+
+@contextlib.contextmanager
+def _interrupt_flag():
+    """Ctrl-C (SIGINT) during a sweep, remembered: the handler raises KeyboardInterrupt as usual
+    and also sets the flag, so that an interrupt a library swallows (Dask's client runs code in the
+    main thread, inside its own handlers) still stops the sweep at the next check. A signal may also
+    reach another thread first; the checks poll, so it is acted on within a second."""
+    flag = threading.Event()
+    if threading.current_thread() is not threading.main_thread():
+        yield flag
+        return
+
+    def handler(signum, frame):
+        flag.set()
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        yield flag
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _run_todo(folder, experiment, specs, done, todo, executor, interrupted, progress):
     bar = tqdm(total=len(specs), initial=len(done), unit="run", desc=experiment.name,
                disable=not progress, file=sys.stderr, dynamic_ncols=True)
-    finished = len(done)
     try:
         if todo:
             bar.set_postfix_str(executor.description, refresh=True)
             try:
                 pending = {executor.submit(run_safely, spec): spec for spec in todo}
                 while pending:
-                    ready, _ = wait(pending, return_when=FIRST_COMPLETED)
+                    if interrupted.is_set():
+                        raise KeyboardInterrupt
+                    ready, _ = wait(pending, timeout=1.0, return_when=FIRST_COMPLETED)
                     for future in ready:
                         spec = pending.pop(future)
                         _record(folder, spec, future)
-                        finished += 1
                         bar.update()
             except BaseException:
                 executor.shutdown(wait=False, cancel_futures=True)
@@ -284,9 +314,12 @@ def run_experiment(experiment: Experiment, out: str | Path, processes: int | Non
             executor.shutdown()
         elif executor is not None:  # another sweep finished them while we started
             executor.shutdown()
+        if interrupted.is_set():  # (pressed while the last runs came in or the engine closed)
+            raise KeyboardInterrupt
     except KeyboardInterrupt:
         bar.close()
-        raise SweepInterrupted(finished, len(specs), folder.path) from None
+        # counted in the folder: an interrupt may land between a run's file and its count
+        raise SweepInterrupted(len(folder.finished(specs)), len(specs), folder.path) from None
     bar.close()
     return folder.collect(specs)
 

@@ -223,3 +223,29 @@ def test_results_files_get_the_usual_permissions(tmp_path):
     finally:
         os.umask(old)
     assert (tmp_path / "a.txt").stat().st_mode & 0o777 == 0o644
+
+
+def test_a_ctrl_c_that_a_library_swallows_still_stops_the_sweep(tmp_path, monkeypatch):
+    """Code that catches KeyboardInterrupt (as Dask's client may, in the main thread) must not
+    make a sweep carry on as if Ctrl-C had not been pressed."""
+    import batch.sweep as sweep_module
+
+    real = sweep_module.run_safely
+    calls = []
+
+    def swallowing(spec):
+        calls.append(spec.run_id)
+        if len(calls) == 2:
+            try:
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(1)  # (the handler runs here and raises)
+            except KeyboardInterrupt:
+                pass  # swallowed
+        return real(spec)
+
+    monkeypatch.setattr(sweep_module, "run_safely", swallowing)
+    exp = Experiment(name="swallow", sweep={"n_robots": [4, 6, 8]}, duration=5.0)
+    with pytest.raises(sweep_module.SweepInterrupted) as stop:
+        sweep_module.run_experiment(exp, tmp_path / "o", processes=1, progress=False)
+    assert stop.value.done == len(list((tmp_path / "o" / "parts").glob("run-*.json")))
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handler given back
