@@ -234,8 +234,8 @@ def test_every_invariant_holds_on_wide_runs(run):
 
 def batch(runs, n: int) -> list[Reached]:
     """n runs drawn from the strategy ``runs`` from a fixed seed. The same runs for one Hypothesis
-    version and the same tests before this one in the process: Hypothesis also draws constants it
-    finds in the modules loaded so far (alone: 97% reach it all; after two other test files: 96%)."""
+    version and the same modules loaded before: Hypothesis also draws constants it finds in the
+    modules loaded so far (hence ``FRESH``, a process of its own, for the test below)."""
     out: list[Reached] = []
 
     @seed(BATCH_SEED)
@@ -260,14 +260,44 @@ def shares(runs: list[Reached]) -> dict[str, float]:
     return out
 
 
-def test_fuzz_runs_reach_the_whole_state_machine():
+def reach_table() -> dict[str, dict]:
+    """Both batches' shares (and sizes): what the test below asserts on."""
     table = {}
     for name, runs, n in (("machine", machine_runs(), BATCH), ("wide", wide_runs(), BATCH // 4)):
         reached = batch(runs, n)
-        assert len(reached) >= 0.95 * n  # (Hypothesis may drop a few: none is dropped today)
-        table[name] = shares(reached)
-        print(f"\n{len(reached)} {name} runs (seed {BATCH_SEED}): "
-              + ", ".join(f"{k} {v:.0%}" for k, v in table[name].items()))
+        table[name] = {"n": len(reached), **shares(reached)}
+    return table
+
+
+#: the batches in a fresh interpreter that loads only this file and conftest: Hypothesis draws
+#: constants from the modules loaded so far, so in a pytest worker the runs would depend on which
+#: test files ran before (under xdist's loadfile: 95% of the machine runs reached it all after one
+#: order, 88% after another, the same code)
+FRESH = """
+import json, sys
+sys.path.insert(0, sys.argv[1])
+import conftest, test_fuzz
+print(json.dumps(test_fuzz.reach_table()))
+"""
+
+
+def test_fuzz_runs_reach_the_whole_state_machine():
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    here = Path(__file__).resolve().parent
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(here.parent), str(here)])}
+    res = subprocess.run([sys.executable, "-c", FRESH, str(here)], capture_output=True, text=True,
+                         env=env, cwd=here.parent, timeout=1800)
+    assert res.returncode == 0, res.stderr[-3000:]
+    table = json.loads(res.stdout.strip().splitlines()[-1])
+    for name, n in (("machine", BATCH), ("wide", BATCH // 4)):
+        shares_ = {k: v for k, v in table[name].items() if k != "n"}
+        print(f"\n{table[name]['n']} {name} runs (seed {BATCH_SEED}): "
+              + ", ".join(f"{k} {v:.0%}" for k, v in shares_.items()))
+        assert table[name]["n"] >= 0.95 * n  # (Hypothesis may drop a few: none is dropped today)
     assert table["machine"]["all"] >= SHARE, table
 
 
