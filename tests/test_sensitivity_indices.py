@@ -7,6 +7,8 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 from SALib.sample import morris as morris_sample
 from SALib.sample import sobol as sobol_sample
 from SALib.test_functions import Ishigami, Sobol_G
@@ -125,6 +127,24 @@ def test_whole_numbers_booleans_and_choices_take_each_value_equally_often():
     assert (choice.value(0.2), choice.value(0.7), choice.value(1.0)) == ("rigid", "none", "none")
     real = parse_range("k_a", [30.0, 200.0], "t")
     assert (real.value(0.0), real.value(1.0), real.value(0.5)) == (30.0, 200.0, 115.0)
+
+
+@given(low=st.integers(-50, 50), width=st.integers(1, 40),
+       us=st.lists(st.floats(0, 1), min_size=2, max_size=30))
+def test_whole_numbers_stay_in_bounds_and_never_decrease_with_u(low, width, us):
+    r = Range("x", "int", float(low), float(low + width))
+    values = [r.value(u) for u in sorted(us)]
+    assert all(isinstance(v, int) and low <= v <= low + width for v in values)
+    assert values == sorted(values)
+
+
+@given(low=st.floats(-1e3, 1e3), width=st.floats(1e-3, 1e3), u=st.floats(0, 1),
+       k=st.integers(2, 6))
+def test_numbers_and_choices_stay_in_their_range(low, width, u, k):
+    x = Range("x", "float", low, low + width).value(u)
+    assert low - 1e-9 <= x <= low + width + 1e-9
+    choices = tuple(f"c{i}" for i in range(k))
+    assert Range("c", "choice", choices=choices).value(u) in choices
 
 
 def test_a_design_samples_the_stated_grid_with_its_seeds():
