@@ -1,15 +1,11 @@
-"""``fleet sensitivity`` end to end in subprocesses: a parameter with no effect, the shipped designs
-in quick mode, resume after SIGKILL, the same indices on Dask, the notebook, and every kind of bad
-input refused in one line before a run starts (the analysis itself: test_sensitivity_indices.py)."""
+"""``fleet sensitivity`` end to end in subprocesses: a parameter with no effect, the same indices on
+Dask, the notebook, and each kind of bad input refused in one line before a run starts (the shipped
+designs and resume after SIGKILL: test_sensitivity_runs.py; the analysis: test_sensitivity_indices.py)."""
 
-import os
-import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 import pytest
 
@@ -82,76 +78,6 @@ def test_the_notebook_loads_the_indices(no_effect, monkeypatch):
     assert "belt_speed" in html and "mu_star" in html
 
 
-@pytest.mark.parametrize("name", ["sensitivity_morris", "sensitivity_sobol"])
-def test_shipped_design_in_quick_mode_end_to_end(tmp_path, name):
-    out = tmp_path / name
-    res = fleet("sensitivity", "--config", str(ROOT / "experiments" / f"{name}.toml"), "--quick",
-                "--out", str(out), "--no-progress")
-    assert res.returncode == 0, res.stderr
-    t = pd.read_csv(out / "indices.csv")
-    runs = pd.read_parquet(out / "runs.parquet")
-    import json
-
-    design = json.loads((out / "sensitivity.json").read_text())
-    params = [p["name"] for p in design["parameters"]]
-    groups = runs[design["groups"]].drop_duplicates()
-    assert len(t) == len(params) * len(design["outputs"]) * len(groups)
-    assert set(t.parameter) == set(params) and set(t.output) == set(design["outputs"])
-    method = design["method"]
-    cols = ["mu_star", "mu_star_conf", "sigma"] if method == "morris" else \
-        ["S1", "S1_conf", "ST", "ST_conf"]
-    assert {"output", "parameter", "method", *cols} <= set(t.columns)
-    assert np.isfinite(t[cols]).all().all() and (t.method == method).all()
-    d = len(params)
-    points = design["samples"] * ((d + 1) if method == "morris" else (d + 2))
-    assert len(runs) == points * len(design["seeds"]) * len(groups)
-    assert (out / "sensitivity.png").stat().st_size > 10_000
-    summary = (out / "summary.md").read_text()
-    assert summary.startswith(f"# Sensitivity: {name}_quick ({method})")
-    assert "## g_e" in summary and "## Overall" in summary
-    assert "indices:" in res.stdout and "summary.md" in res.stdout
-
-
-RESUME = """
-name = "resume"
-method = "sobol"
-samples = 4
-sample_seed = 3
-robots = [6, 10]
-seeds = [1, 2]
-duration = 90
-outputs = ["g_e", "stalled_share"]
-[parameters]
-belt_speed = [0.03, 0.09]
-grasp_radius = [0.05, 0.15]
-"""
-
-
-def test_resume_after_sigkill_gives_the_indices_of_an_uninterrupted_run(tmp_path):
-    design = write(tmp_path, RESUME)
-    args = ["sensitivity", "--config", str(design), "--processes", "2", "--no-progress"]
-    out = tmp_path / "killed"
-    proc = subprocess.Popen([FLEET, *args, "--out", str(out)], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, start_new_session=True)
-    parts = out / "parts"
-    deadline = time.time() + 180
-    while time.time() < deadline and len(list(parts.glob("run-*.json"))) < 5:
-        time.sleep(0.05)
-    os.killpg(proc.pid, signal.SIGKILL)
-    proc.wait()
-    kept = len(list(parts.glob("run-*.json")))
-    assert 5 <= kept < 4 * 4 * 2 * 2, "the kill must land mid-run"
-    assert not (out / "indices.csv").exists()
-    res = fleet(*args, "--out", str(out))
-    assert res.returncode == 0, res.stderr
-    whole = fleet(*args, "--out", str(tmp_path / "whole"))
-    assert whole.returncode == 0, whole.stderr
-    pd.testing.assert_frame_equal(pd.read_csv(out / "indices.csv"),
-                                  pd.read_csv(tmp_path / "whole" / "indices.csv"))
-    pd.testing.assert_frame_equal(pd.read_parquet(out / "runs.parquet"),
-                                  pd.read_parquet(tmp_path / "whole" / "runs.parquet"))
-
-
 def test_the_same_indices_on_a_dask_cluster(tmp_path, no_effect):
     design, local = no_effect
     dask = fleet("sensitivity", "--config", str(design), "--out", str(tmp_path / "dask"),
@@ -204,7 +130,13 @@ BAD = [
 ]
 
 
-@pytest.mark.parametrize("text,message", BAD, ids=[m[:40] for _, m in BAD])
+#: one of each kind through the command (all of them in-process: test_sensitivity_indices.py)
+CLI_BAD = [case for case in BAD if case[1].startswith((
+    "unknown parameter", "low must be below", "outside the valid range: k_a", "method = 'bogus'",
+    "SALib's sobol sampler refuses", "output 'lost_items'", "corridor_length + k3", "not valid TOML"))]
+
+
+@pytest.mark.parametrize("text,message", CLI_BAD, ids=[m[:40] for _, m in CLI_BAD])
 def test_bad_design_one_line_exit_2_no_runs(tmp_path, text, message):
     out = tmp_path / "out"
     res = fleet("sensitivity", "--config", str(write(tmp_path, text)), "--out", str(out),
