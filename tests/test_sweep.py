@@ -244,8 +244,9 @@ def test_a_ctrl_c_that_a_library_swallows_still_stops_the_sweep(tmp_path, monkey
         return real(spec)
 
     monkeypatch.setattr(sweep_module, "run_safely", swallowing)
+    before = signal.getsignal(signal.SIGINT)  # (an xdist worker ignores SIGINT)
     exp = Experiment(name="swallow", sweep={"n_robots": [4, 6, 8]}, duration=5.0)
     with pytest.raises(sweep_module.SweepInterrupted) as stop:
         sweep_module.run_experiment(exp, tmp_path / "o", processes=1, progress=False)
     assert stop.value.done == len(list((tmp_path / "o" / "parts").glob("run-*.json")))
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handler given back
+    assert signal.getsignal(signal.SIGINT) is before  # the handler given back
