@@ -203,3 +203,107 @@ def test_the_summary_ranks_in_words_and_names_noise_and_no_effect():
     assert "Below the noise floor: a." in line
     assert "No effect at all (mu* = 0): c." in line
     assert "Parameters that decide none of them in these ranges" in text and "a, c, d." in text
+
+
+def test_a_design_keeps_its_duration_and_quick_renames_it():
+    data = {"name": "d", "method": "morris", "samples": 2, "seeds": [1], "duration": 20,
+            "out": "results/d", "parameters": {"k_a": [30.0, 200.0]},
+            "quick": {"samples": 1, "parameters": {"k_a": [30.0, 40.0]}}}
+    full = design_from_dict(data)
+    assert {r.params["duration"] for r in full.experiment().runs()} == {20.0}
+    quick = design_from_dict(data, quick=True)
+    assert (quick.name, quick.out, quick.samples) == ("d_quick", "results/d_quick", 1)
+    assert (quick.ranges[0].low, quick.ranges[0].high) == (30.0, 40.0)
+    assert full.ranges[0].to_json() == {"name": "k_a", "kind": "float", "low": 30.0, "high": 200.0}
+    flag = parse_range("corridor_rule", [False, True], "t").to_json()
+    assert flag == {"name": "corridor_rule", "kind": "bool", "choices": [False, True]}
+    with pytest.raises(ConfigError, match="seeds = \\[1, 2, 3\\]"):
+        design_from_dict({k: v for k, v in data.items() if k != "seeds"})
+
+
+def fake_folder(tmp_path, method):
+    """A results folder whose 'runs' come from a known function of the unit sample: the lost ratio
+    is 0.3 u0 + 0.1 u1 (u2 has no effect), the same for both replicates and both fleet sizes."""
+    import json
+
+    from batch.sensitivity import write_design
+
+    design = design_from_dict({
+        "name": "fake", "method": method, "samples": 4 if method == "morris" else 64,
+        "sample_seed": 3, "robots": [8, 12], "seeds": [1, 2], "duration": 10,
+        "outputs": ["g_e", "lost_ratio_spread", "items_lost"],
+        "parameters": {"k_a": [30.0, 200.0], "c_ua": [5.0, 20.0], "c_ic": [5.0, 20.0]}})
+    unit = design.unit_sample()
+    rows = []
+    for n in (8, 12):
+        for point, u in enumerate(unit):
+            for r, s in enumerate(design.seeds):
+                lost = 0.3 * u[0] + 0.1 * u[1]
+                rows.append({"run_id": len(rows), "n_robots": n, "corridor_rule": True,
+                             "point": point, "replicate": r, "seed": s, "lost_ratio": lost,
+                             "items_lost": 10 * lost})
+    tmp_path.mkdir(exist_ok=True)
+    pd.DataFrame(rows).to_parquet(tmp_path / "runs.parquet")
+    write_design(design, unit, tmp_path)
+    return json.loads((tmp_path / "sensitivity.json").read_text())
+
+
+def test_the_report_of_a_folder_with_known_effects(tmp_path):
+    from analysis.sensitivity import write_report
+
+    fake_folder(tmp_path, "morris")
+    result = write_report(tmp_path)
+    t = pd.read_csv(tmp_path / "indices.csv")
+    assert result["complete"] and len(t) == 3 * 2 * 3  # outputs x fleet sizes x parameters
+    g = t[(t.output == "g_e") & (t.n_robots == 8)].set_index("parameter")
+    np.testing.assert_allclose(g["mu_star"], [0.3, 0.1, 0.0], atol=1e-12)
+    assert (g["noise_floor"] == 0).all()  # identical replicates: no noise
+    items = t[(t.output == "items_lost") & (t.n_robots == 12)].set_index("parameter")
+    np.testing.assert_allclose(items["mu_star"], [3.0, 1.0, 0.0], atol=1e-12)
+    spread = t[t.output == "lost_ratio_spread"]
+    assert (spread["mu_star"] == 0).all()  # replicates agree: no spread anywhere
+    text = (tmp_path / "summary.md").read_text()
+    assert text.startswith("# Sensitivity: fake (morris)\n")
+    assert "mu* is the mean absolute elementary effect" in text
+    assert "- **8 robots**: decided by k_a (0.3 ± " in text and "then c_ua (0.1 ± " in text
+    assert "Parameters that decide at least one output" in text and "k_a (4), c_ua (4)" in text
+    assert "No effect at all (mu* = 0): c_ic." in text
+    assert (tmp_path / "sensitivity.png").stat().st_size > 20_000
+    assert (tmp_path / "sensitivity.svg").read_text().startswith("<?xml")
+
+
+def test_the_sobol_report_says_how_wide_and_how_noisy(tmp_path):
+    from analysis.sensitivity import write_report
+
+    fake_folder(tmp_path, "sobol")
+    write_report(tmp_path)
+    t = pd.read_csv(tmp_path / "indices.csv")
+    g = t[(t.output == "g_e") & (t.n_robots == 8)].set_index("parameter")
+    # 0.3 u0 + 0.1 u1, u uniform: S1 = ST = 0.9 and 0.1 for the two, 0 for the third
+    np.testing.assert_allclose(g["S1"], [0.9, 0.1, 0.0], atol=0.06)
+    np.testing.assert_allclose(g["ST"], [0.9, 0.1, 0.0], atol=0.06)
+    assert (g["noise_share"] == 0).all()
+    text = (tmp_path / "summary.md").read_text()
+    assert text.startswith("# Sensitivity: fake (sobol)\n")
+    assert "- **8 robots**: decided by k_a (ST 0.9" in text and "noise share 0)" in text
+    design = {"name": "w", "method": "sobol", "groups": [], "outputs": ["g_e"],
+              "parameters": [{"name": "a"}, {"name": "b"}], "unit_sample": [[0, 0]] * 8,
+              "seeds": [1, 2]}
+    wide = pd.DataFrame({"output": "g_e", "method": "sobol", "parameter": ["a", "b"],
+                         "S1": [0.5, 0.1], "S1_conf": [0.3, 0.05], "ST": [0.6, 0.1],
+                         "ST_conf": [0.3, 0.04], "noise_share": 0.2, "points_missing": 0})
+    line = next(x for x in summary_markdown(wide, design).splitlines() if x.startswith("- **all"))
+    assert "noise share 0.2)" in line and "The intervals are wide (up to ± 0.3)" in line
+    narrow = wide.assign(ST_conf=[0.09, 0.04])
+    assert "intervals are wide" not in summary_markdown(narrow, design)
+
+
+def test_a_folder_without_its_runs_is_refused_with_the_reason(tmp_path):
+    from analysis.sensitivity import load
+
+    with pytest.raises(SensitivityError, match="no sensitivity.json"):
+        load(tmp_path)
+    fake_folder(tmp_path, "morris")
+    (tmp_path / "runs.parquet").unlink()
+    with pytest.raises(SensitivityError, match="no runs.parquet: the runs have not completed"):
+        load(tmp_path)
