@@ -303,11 +303,15 @@ def summary_markdown(table: pd.DataFrame, design: dict) -> str:
                 top = ranked[(ranked["ST"] > ranked["ST_conf"]) & (ranked["ST"] > 0.05)]
                 words = [f"{r.parameter} (ST {_num(r.ST)} ± {_num(r.ST_conf)}, S1 {_num(r.S1)})"
                          for r in top.itertuples()]
-                sentence = (f"- **{label}**: decided by {', then '.join(words)}"
-                            if words else f"- **{label}**: no parameter has ST above 0.05")
+                sentence = (f"- **{label}**: decided by {', then '.join(words)}" if words else
+                            f"- **{label}**: no parameter has ST above both 0.05 and its "
+                            "half-width")
                 s1 = float(np.nansum(part["S1"].clip(lower=0)))
                 sentence += (f"; the S1 add up to {_num(s1)} (the rest is interactions and "
                              f"noise; noise share {_num(share)}).")
+                if float(part["ST"].max()) > 1:
+                    sentence += (" An ST above 1 (impossible for converged estimates): the sample "
+                                 "is too small for this output.")
                 widest = float(part["ST_conf"].max())
                 if widest > 0.1:
                     sentence += (f" The intervals are wide (up to ± {_num(widest)}): a larger "

@@ -296,6 +296,10 @@ def test_the_sobol_report_says_how_wide_and_how_noisy(tmp_path):
     assert "noise share 0.2)" in line and "The intervals are wide (up to ± 0.3)" in line
     narrow = wide.assign(ST_conf=[0.09, 0.04])
     assert "intervals are wide" not in summary_markdown(narrow, design)
+    assert "impossible for converged" not in summary_markdown(narrow, design)
+    diverged = summary_markdown(wide.assign(ST=[1.7, 0.2], ST_conf=[300.0, 200.0]), design)
+    assert "no parameter has ST above both 0.05 and its half-width" in diverged
+    assert "An ST above 1 (impossible for converged estimates)" in diverged
 
 
 def test_a_folder_without_its_runs_is_refused_with_the_reason(tmp_path):
