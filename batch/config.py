@@ -14,6 +14,20 @@ class ConfigError(InputError):
     """A configuration file or option that cannot be used."""
 
 
+def read_toml(path: Path, source: str) -> dict:
+    """A TOML file's tables (an experiment or a sensitivity design); ``source`` names it in errors."""
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"{source}: not found") from None
+    except (IsADirectoryError, UnicodeDecodeError):
+        raise ConfigError(f"{source}: not a TOML text file") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{source}: not valid TOML ({err})") from None
+    except OSError as err:
+        raise ConfigError(f"{source}: cannot be read ({err.strerror})") from None
+
+
 def read_parameter_file(path: str | Path) -> dict[str, Any]:
     """Parameter values from a TOML file: top-level ``name = value`` pairs, or a ``[parameters]``
     table. Names are checked here; values when the ``Parameters`` are built."""

@@ -34,14 +34,13 @@ from __future__ import annotations
 import itertools
 import json
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from batch.config import ConfigError
+from batch.config import ConfigError, read_toml
 from model.parameters import ParameterError, Parameters, unknown_name_message
 from model.recording import MODEL_REPORTERS
 
@@ -87,16 +86,7 @@ class Experiment:
     @classmethod
     def from_toml(cls, path: str | Path) -> Experiment:
         path = Path(path)
-        try:
-            data = tomllib.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise ConfigError(f"experiment file {path}: not found") from None
-        except (IsADirectoryError, UnicodeDecodeError):
-            raise ConfigError(f"experiment file {path}: not a TOML text file") from None
-        except tomllib.TOMLDecodeError as err:
-            raise ConfigError(f"experiment file {path}: not valid TOML ({err})") from None
-        except OSError as err:
-            raise ConfigError(f"experiment file {path}: cannot be read ({err.strerror})") from None
+        data = read_toml(path, f"experiment file {path}")
         return cls.from_dict(data, source=f"experiment file {path}")
 
     @classmethod

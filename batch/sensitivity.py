@@ -41,7 +41,6 @@ from __future__ import annotations
 
 import json
 import math
-import tomllib
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -49,7 +48,7 @@ from typing import Any
 
 import numpy as np
 
-from batch.config import ConfigError
+from batch.config import ConfigError, read_toml
 from batch.experiment import Experiment
 from model.files import SENSITIVITY_DESIGN as DESIGN_FILE
 from model.files import atomic_write_text
@@ -189,16 +188,7 @@ class Design:
 def read_design(path: str | Path, quick: bool = False) -> Design:
     path = Path(path)
     source = f"sensitivity file {path}"
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ConfigError(f"{source}: not found") from None
-    except (IsADirectoryError, UnicodeDecodeError):
-        raise ConfigError(f"{source}: not a TOML text file") from None
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"{source}: not valid TOML ({err})") from None
-    except OSError as err:
-        raise ConfigError(f"{source}: cannot be read ({err.strerror})") from None
+    data = read_toml(path, source)
     return design_from_dict(data, source, quick)
 
 
