@@ -114,7 +114,29 @@ class Parameters:
                             "'truncate': drawn from the normal truncated there (a redraw); 'clip': "
                             "a normal draw, raised to min_interarrival", "open",
                             choices=("truncate", "clip"))
+    arrival_process: str = _p("normal", "", "'normal': the gaps between arrivals are Normal(mu, "
+                              "sigma) kept above min_interarrival (Table 1, §3); 'poisson': exponential "
+                              "gaps of mean mu (a Poisson stream, sigma and min_interarrival unused)",
+                              "beyond the paper (issue 15)", choices=("normal", "poisson"))
     duration: float = _p(600.0, "s", "simulated run length", "open", lo=0, lo_open=True)
+
+    # --- Beyond the paper: allocation, failures (issue 15; docs/studies.md) ------------------------
+    policy: str = _p("paper", "", "which item a free (s1) robot engages: 'paper': the local rule of "
+                     "§2.2 (an item within r_ea below it, fewer than n_eng_max engaging it, nearest "
+                     "first); 'greedy': central, the free robots take items in order of earliest "
+                     "intercept, one robot per item; 'assignment': central, the assignment of free "
+                     "robots to items that minimises the sum of intercept times "
+                     "(agents/allocation.py)", "beyond the paper (issue 15)",
+                     choices=("paper", "greedy", "assignment"))
+    failure_rate: float = _p(0.0, "1/h", "failures per robot-hour: each working robot fails after "
+                             "an exponential time of mean 3600 / failure_rate s (0: never)",
+                             "beyond the paper (issue 15)", lo=0, hi=3.6e6)
+    failure_mode: str = _p("stop", "", "'stop': a failed robot halts where it is and stays an "
+                           "obstacle (the others still see it, Eq. 1, and under rigid contact it "
+                           "blocks); 'remove': it is taken off the ceiling at once", "beyond the "
+                           "paper (issue 15)", choices=("stop", "remove"))
+    repair_time: float = _p(0.0, "s", "how long a failed robot is out before it works again (0: "
+                            "never repaired)", "beyond the paper (issue 15)", lo=0)
 
     # --- The scaled world (beyond the paper, issue 5) -----------------------------------------------
     belts: int = _p(1, "", "copies of the Fig. 2a world side by side, each with its own belt, arrivals "
