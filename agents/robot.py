@@ -21,7 +21,7 @@ import numpy as np
 from agents.base import PlacedAgent
 from agents.forces import add_repulsion, add_robot_limit, footprint_inside, motion
 from agents.item import Item, ItemStatus
-from agents.state import TRANSITIONS, Area, State, has_decision
+from agents.state import FAILURE_TRANSITIONS, TRANSITIONS, Area, State, has_decision
 
 
 class Robot(PlacedAgent):
@@ -68,7 +68,7 @@ class Robot(PlacedAgent):
 
     def _go(self, new: State) -> None:
         old = self.state
-        if (old, new) not in TRANSITIONS:
+        if (old, new) not in TRANSITIONS and (old, new) not in FAILURE_TRANSITIONS:
             raise AssertionError(f"robot {self.unique_id}: transition {old.label}->{new.label} "
                                  "is not in the paper's state machine")
         self.state = new
@@ -143,6 +143,28 @@ class Robot(PlacedAgent):
         """s4 -> s1: back in the working area."""
         self._go(State.COVER)
 
+    # -- beyond the paper (issue 15): failures -------------------------------------------------------
+    # A robot may fail (``model.failures`` draws when): it halts in its own state, never moving nor
+    # engaging; with failure_mode "remove" it is also taken off the ceiling (the others no longer
+    # see it). Once repaired it goes on from where it is.
+    def fail(self) -> None:
+        """-> failed. An engaged item stays on the belt for another robot; a carried one falls
+        and is lost (``model.drop``)."""
+        if self.state is State.ENGAGE:
+            self.item.n_engaged -= 1
+        elif self.state is State.UNLOAD:
+            self.model.drop(self.item)
+        self.item = None
+        self._go(State.FAILED)
+
+    def resume(self) -> None:
+        """failed -> s1 if wholly in the working area (``footprint_inside``, as s4 -> s1), else
+        s4: it goes back to the working area through the corridor."""
+        wa = self.cell.rects[Area.WA]
+        inside = self.area is Area.WA and footprint_inside(self.x, self.y, wa.x0, wa.x1, wa.y0,
+                                                           wa.y1, self.model.contact_radius)
+        self._go(State.COVER if inside else State.RETURN)
+
     # -- motion on the reference path: each robot senses and sums its own forces -------------------------
     def plan_move(self) -> None:
         """Where this robot goes this step (every robot plans from the same positions).
@@ -154,6 +176,10 @@ class Robot(PlacedAgent):
         """
         m = self.model
         x, y, state = self.x, self.y, self.state
+        if state is State.FAILED:  # it stays, commanding nothing
+            m.commanded[self.row] = 0.0
+            self._plan = (x, y, x, y)
+            return
         r, r_edge = m.radii[state]
         k = m.motion
         reach = k.v_c * k.dt
@@ -165,7 +191,10 @@ class Robot(PlacedAgent):
         limits = np.empty((len(near) + len(obstacles) if rigid else 0, 3))
         n_limits = 0
         push_x = push_y = 0.0
+        hidden = m.p.failure_mode == "remove"  # failed robots are off the ceiling: unseen
         for other in sorted((a for a in near if isinstance(a, Robot)), key=lambda a: a.row):
+            if hidden and other.state is State.FAILED:
+                continue
             push_x, push_y = add_repulsion(push_x, push_y, x - other.x, y - other.y, r)
             if rigid:
                 n_limits = add_robot_limit(limits, n_limits, other.x - x, other.y - y,

@@ -19,10 +19,16 @@ class State(IntEnum):
     ENGAGE = 2  #: s2, §2.2: move to intercept one engaged item
     UNLOAD = 3  #: s3, §2.3: carry the picked item to the unload area
     RETURN = 4  #: s4, §2.4: go back to the working area through the inlet corridor
+    #: beyond the paper (issue 15): out of order; never moves, never engages (``model.failures``)
+    FAILED = 5
 
     @property
     def label(self) -> str:
-        return f"s{self.value}"
+        return "failed" if self is State.FAILED else f"s{self.value}"
+
+
+#: the paper's four states (Fig. 2c): the ones with forces, walls and transitions of §2
+FSM_STATES = (State.COVER, State.ENGAGE, State.UNLOAD, State.RETURN)
 
 
 class Area(IntEnum):
@@ -46,6 +52,11 @@ TRANSITIONS = frozenset({
     (State.RETURN, State.COVER),
 })
 
+#: Beyond the paper (issue 15): a robot of any state may fail; once repaired it goes on in s1 if it
+#: is in the working area, else in s4 (back to the working area through the corridor).
+FAILURE_TRANSITIONS = frozenset({(s, State.FAILED) for s in FSM_STATES}
+                                | {(State.FAILED, State.COVER), (State.FAILED, State.RETURN)})
+
 
 @compilable
 def may_engage(distance, item_y, robot_y, r_ea):
@@ -68,7 +79,11 @@ def has_decision(state, area, sees_item, arrived):
     ``arrived``: the robot is wholly in its area (``forces.footprint_inside``): with soft
     footprints its centre is; under rigid contact its whole footprint is, so that the walls of its
     new state (the unload area's side is a wall to s4, the corridor's mouth to s1) never cut it.
+
+    A failed robot (beyond the paper) has none: it never engages, nor moves on.
     """
+    if state == State.FAILED:
+        return False
     if state == State.COVER:
         return sees_item
     if state == State.ENGAGE:

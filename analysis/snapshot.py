@@ -12,9 +12,9 @@ from agents.state import Area, State
 from model.files import atomic_write
 
 STATE_COLOURS = {State.COVER: "#d62728", State.ENGAGE: "#ff7f0e", State.UNLOAD: "#2ca02c",
-                 State.RETURN: "#9467bd"}
+                 State.RETURN: "#9467bd", State.FAILED: "#7f7f7f"}
 STATE_NAMES = {State.COVER: "s1 cover", State.ENGAGE: "s2 engage", State.UNLOAD: "s3 unload",
-               State.RETURN: "s4 return"}
+               State.RETURN: "s4 return", State.FAILED: "failed"}
 AREA_STYLE = {Area.ARRIVAL: ("#e8e8e8", "items arrival area"), Area.WA: ("#fdf6e3", "working area"),
               Area.IC: ("#dbe9f6", "inlet corridor"), Area.UA: ("#e3f3df", "unload area")}
 

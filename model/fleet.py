@@ -3,13 +3,17 @@
 One step (1 / steps_per_second simulated seconds):
 
 1. the belt moves every item on it up by belt_speed * dt; new items arrive (§3); items that passed
-   the top of the working area unpicked are lost;
-2. the vision system takes one frame (``Perception``);
+   the top of the working area unpicked are lost; (beyond the paper) robots due to fail fail
+   (``model.failures``);
+2. the vision system takes one frame (``Perception``); under a central ``policy`` (beyond the
+   paper) the allocator chooses the item of every free robot from it (``agents/allocation.py``)
+   instead of each robot's local rule of §2.2;
 3. every robot, in random order, makes its FSM transition (``Robot.step``);
 4. the whole fleet moves at once: the resultant force of each robot's state (Eq. 3 / 6 / 7 / 8)
    gives its velocity (Eq. 4); ``World.confine`` keeps it in the areas its state allows; carried
    items move with their robots;
-5. robot-robot distances for the next step, overlap count, data collection.
+5. (beyond the paper) robots due for repair work again; robot-robot distances for the next step,
+   overlap count, data collection.
 """
 
 from __future__ import annotations
@@ -18,17 +22,19 @@ import numpy as np
 from mesa import DataCollector, Model
 from mesa.experimental.continuous_space import ContinuousSpace
 
+from agents import allocation
 from agents.forces import Motion, perception_radius, radii_by_state
 from agents.item import Item, ItemStatus
 from agents.robot import Robot
 from agents.state import Area, State
 from model import mesa_adapter
 from model.coverage import Coverage
+from model.failures import Failures
 from model.kernels import Kernel
 from model.parameters import Parameters
 from model.perception import Perception, ReferencePerception
 from model.recording import AGENT_REPORTERS, MODEL_REPORTERS
-from model.spawning import interarrival, place_fleet
+from model.spawning import interarrival, place_fleet, poisson_gap
 from model.world import Floor
 
 
@@ -88,6 +94,7 @@ class FleetModel(Model):
         self.items_total = 0
         self.items_collected = 0
         self.items_lost = 0
+        self.items_dropped = 0  # carried items lost because their robot failed (in items_lost)
         # each robot's state and area as arrays for the vectorised motion (kept by on_transition
         # and _move_fleet; the invariant checker compares them with the robots' own attributes)
         self.state_codes = np.full(p.n_robots, int(State.COVER), dtype=np.int64)
@@ -115,6 +122,8 @@ class FleetModel(Model):
         self.checker = None  # set to a model.invariants.InvariantChecker to check every step
         self.perception: Perception | None = None
         self._next_arrival = [self._gap() for _ in self.floor.cells]  # one arrival process per belt
+        #: failure and repair times (None without failures: nothing is drawn, the run is unchanged)
+        self.failure_times = Failures(self) if p.failure_rate > 0 else None
         self.kernel = Kernel(self)  # (the reference path uses it only to count overlaps)
         self._update_pairs()
         self._coverage = Coverage(self)  # §2.1, measured once per simulated second
@@ -150,6 +159,15 @@ class FleetModel(Model):
         """
         decided = self.items_lost + self.items_collected + len(self.carried)
         return self.items_lost / decided if decided else 0.0
+
+    @property
+    def failures(self) -> int:
+        """How many times a robot failed so far (beyond the paper)."""
+        return self.failure_times.count if self.failure_times is not None else 0
+
+    @property
+    def repairs(self) -> int:
+        return self.failure_times.repairs if self.failure_times is not None else 0
 
     @property
     def overlap_pairs_mean(self) -> float:
@@ -210,6 +228,7 @@ class FleetModel(Model):
             "items_total": self.items_total,
             "items_collected": self.items_collected,
             "items_lost": self.items_lost,
+            "items_dropped": self.items_dropped,
             "items_in_flight": self.items_in_flight,
             "items_on_belt": self.items_on_belt,
             "items_carried": self.items_carried,
@@ -225,6 +244,9 @@ class FleetModel(Model):
             "longest_stall_s": self.longest_stall_s,
             "coverage_mean": self.coverage_mean,
             "s1_lower_share": self.s1_lower_share,
+            "policy": self.p.policy,
+            "failures": self.failures,
+            "repairs": self.repairs,
             "robots_by_state": {s.label: self.state_counts[s] for s in State},
             "r_perc": self.r_perc,
             "r_perc_ea": self.r_perc_ea,
@@ -233,8 +255,12 @@ class FleetModel(Model):
     # -- stepping -------------------------------------------------------------------------------------
     def step(self) -> None:
         self._run_belt()
+        if self.failure_times is not None:
+            self.failure_times.fail_due(self)
         if self.p.perception == "reference":
             self.perception = ReferencePerception(self, self.belt)
+            if self.p.policy != "paper":
+                self._allocate()
             self.robots.shuffle_do("step")
             before = self.space.agent_positions[:self.p.n_robots].copy()
             self.robots.do("plan_move")  # every robot plans from the same positions ...
@@ -243,12 +269,16 @@ class FleetModel(Model):
             self._tally(before, self.space.agent_positions[:self.p.n_robots])
         else:
             self.perception = self._perceive()
+            if self.p.policy != "paper":
+                self._allocate()
             # in the order Mesa's shuffle_do would use; robots with nothing to decide this step
             # are skipped: their step would do nothing
             fleet = self.fleet
             for i in self.kernel.awake_in_order(self.random, self.perception.awake):
                 fleet[i].step()
             self._move_fleet()
+        if self.failure_times is not None:
+            self.failure_times.repair_due(self)
         self._update_pairs()
         self._overlap_sum += self.overlap_pairs
         self._contact_sum += self.contacts
@@ -269,6 +299,8 @@ class FleetModel(Model):
 
     def _gap(self) -> float:
         p = self.p
+        if p.arrival_process == "poisson":
+            return poisson_gap(self.rng, p.arrival_mean)
         return interarrival(self.rng, p.arrival_mean, p.arrival_sd, p.min_interarrival,
                             p.arrival_floor)
 
@@ -322,6 +354,27 @@ class FleetModel(Model):
                                      self.state_codes, self.area_codes)
         return Perception(robot_xy, items, item_xy, *frame)
 
+    def _allocate(self) -> None:
+        """Under a central policy: the item each free (s1) robot engages this step, chosen from
+        this frame's positions among the items no robot engages (``agents/allocation.py``; the
+        fast path computes the same with its compiled kernels)."""
+        free = np.flatnonzero(self.state_codes == State.COVER)
+        items = [it for it in self.perception.items if it.n_engaged == 0]
+        assigned = {}
+        if len(free) and items:
+            pos = self.space.agent_positions
+            robot_xy = pos[free]
+            item_xy = pos[mesa_adapter.rows(self.space, items)]
+            item_belt = np.array([it.belt for it in items], dtype=np.int64)
+            args = (robot_xy, self.belt_codes[free], item_xy, item_belt, self.motion.v_c,
+                    self.belt_speed, self.grasp_radius)
+            if self.p.perception == "reference":
+                item_of = allocation.allocate(self.p.policy, *args)
+            else:
+                item_of = self.kernel.allocate(self.p.policy, *args)
+            assigned = {int(free[i]): items[j] for i, j in enumerate(item_of.tolist()) if j >= 0}
+        self.perception.assign(assigned, free)
+
     def _move_fleet(self) -> None:
         """All robots move at once under the forces of their states (Eq. 3, 6, 7, 8 -> Eq. 4)."""
         n = self.p.n_robots
@@ -365,7 +418,7 @@ class FleetModel(Model):
 
     def _update_pairs(self) -> None:
         self.overlap_pairs, self.contacts = self.kernel.pairs(
-            self.space.agent_positions[:self.p.n_robots])
+            self.space.agent_positions[:self.p.n_robots], self.state_codes)
         self.overlap_pairs_max = max(self.overlap_pairs_max, self.overlap_pairs)
         self.contacts_max = max(self.contacts_max, self.contacts)
 
@@ -408,6 +461,24 @@ class FleetModel(Model):
         self.carried.remove(item)
         self.items_collected += 1
         item.remove()
+
+    def drop(self, item: Item) -> None:
+        """The carried ``item`` falls: its robot failed (beyond the paper). It is lost."""
+        item.status = ItemStatus.LOST
+        self.carried.remove(item)
+        self.items_lost += 1
+        self.items_dropped += 1
+        item.remove()
+
+    def spot_is_free(self, robot: Robot) -> bool:
+        """Whether ``robot`` (taken off the ceiling) can be put back where it was: no footprint
+        of a robot on the ceiling overlaps its own (always, with soft footprints)."""
+        if self.p.contact != "rigid":
+            return True
+        P = self.space.agent_positions[:self.p.n_robots]
+        d2 = ((P - P[robot.row]) ** 2).sum(axis=1)
+        on = self.state_codes != State.FAILED
+        return not bool((on & (d2 < self.footprint ** 2)).any())
 
     def on_transition(self, robot: Robot, old: State, new: State) -> None:
         """Keep the fleet's arrays (for the kernels) and counts in step with ``robot``'s state."""

@@ -14,7 +14,7 @@ from collections import Counter
 import numpy as np
 
 from agents.item import ItemStatus
-from agents.state import TRANSITIONS, State
+from agents.state import FAILURE_TRANSITIONS, TRANSITIONS, State
 
 
 class InvariantViolation(AssertionError):
@@ -30,6 +30,7 @@ class InvariantChecker:
         self._robot_state: dict[int, State] = {} if model is None else {
             r.unique_id: r.state for r in model.fleet}
         self._picked: set[int] = set()
+        self._failed_at: dict[int, tuple[float, float]] = {}  # where each failed robot stands
         self._finished: set[int] = set()
         #: the states robots were seen in after a step (s1 from the start: every robot starts in it)
         self.states_seen: set[State] = {State.COVER}
@@ -71,8 +72,15 @@ class InvariantChecker:
             before = self._robot_state.get(robot.unique_id, State.COVER)
             if before is not robot.state:
                 self.transitions_seen[before, robot.state] += 1
-                if (before, robot.state) not in TRANSITIONS:
+                if (before, robot.state) not in TRANSITIONS | FAILURE_TRANSITIONS:
                     out.append(f"robot {robot.unique_id} went {before.label} -> {robot.state.label}")
+            if robot.state is State.FAILED:  # beyond the paper: it never moves, never engages
+                if before is State.FAILED and self._failed_at.get(robot.unique_id) != (x, y):
+                    out.append(f"failed robot {robot.unique_id} moved from "
+                               f"{self._failed_at.get(robot.unique_id)} to ({x}, {y})")
+                self._failed_at[robot.unique_id] = (x, y)
+                if robot.item is not None:
+                    out.append(f"failed robot {robot.unique_id} holds item {robot.item.unique_id}")
             self.states_seen.add(robot.state)
             self._robot_state[robot.unique_id] = robot.state
             if robot.state is State.ENGAGE:
@@ -104,6 +112,9 @@ class InvariantChecker:
             counts[robot.state] += 1
         if counts != model.state_counts:
             out.append(f"state counts {model.state_counts} != robots' states {counts}")
+        if counts[State.FAILED] != model.failures - model.repairs:
+            out.append(f"{counts[State.FAILED]} robots failed, but {model.failures} failures and "
+                       f"{model.repairs} repairs")
         return out
 
     #: how far a footprint may reach into another or past a wall by rounding, in L
@@ -120,12 +131,16 @@ class InvariantChecker:
         P = model.space.agent_positions[:n]
         diameter = model.footprint
         d = np.sqrt(((P[:, None, :] - P[None, :, :]) ** 2).sum(-1))
-        close = np.argwhere(np.triu(d < diameter - self.TOLERANCE, 1))
+        # a robot taken off the ceiling (failure_mode "remove") is in nobody's way
+        on = np.array([not self._off(model, r) for r in model.fleet])
+        close = np.argwhere(np.triu(d < diameter - self.TOLERANCE, 1) & on[:, None] & on[None, :])
         for i, j in close[:3].tolist():
             out.append(f"robots {model.fleet[i].unique_id} and {model.fleet[j].unique_id} overlap "
                        f"(centres {d[i, j]:.12f} apart, footprint {diameter})")
         radius = diameter / 2 - self.TOLERANCE
         for robot in model.fleet:
+            if self._off(model, robot):
+                continue
             rects = [robot.cell.rects[a] for a in robot.cell.allowed_areas(robot.state)]
             for z in robot.x + 1j * robot.y + radius * self.RIM:
                 if not any(r.contains(z.real, z.imag) for r in rects):
@@ -135,3 +150,6 @@ class InvariantChecker:
                     break
         return out
 
+    @staticmethod
+    def _off(model, robot) -> bool:
+        return robot.state is State.FAILED and model.p.failure_mode == "remove"

@@ -8,7 +8,9 @@ Each step the model asks the fleet four questions, each answered by one compiled
 * ``move``: each robot's next position under the forces of its state (``forces.motion``: Eq. 1-8
   and Eq. 4), and the rows whose move leaves their area (the model then calls ``World.confine``);
 * ``pairs``: how many robot pairs' footprints intersect, and how many touch;
-* ``crowding``: how fast the fleet moved against what Eq. 4 commanded (stalls).
+* ``crowding``: how fast the fleet moved against what Eq. 4 commanded (stalls);
+* ``allocate``: under a central policy (issue 15), the item each free robot engages
+  (``agents/allocation.py``).
 
 No equation and no guard is written here. The loops call the very functions of ``agents/`` that
 the reference path calls (``@compilable``), which numba compiles into them, so both paths give
@@ -33,8 +35,9 @@ from pathlib import Path
 import numpy as np
 
 import agents
+from agents.allocation import choose, greedy_pairs, intercept_costs
 from agents.forces import Motion, add_repulsion, add_robot_limit, distance, footprint_inside, motion
-from agents.state import ROBOT_AREAS, State, has_decision, may_engage
+from agents.state import FSM_STATES, ROBOT_AREAS, State, has_decision, may_engage
 from model import world
 from model.world import combo_index
 
@@ -44,7 +47,9 @@ try:  # a dependency; without it the kernels run as plain Python
 except ImportError:  # pragma: no cover
     numba = None
 
-N_STATES = len(State)
+N_STATES = len(FSM_STATES)
+#: a failed robot (beyond the paper, issue 15): it never moves
+FAILED = int(State.FAILED)
 
 #: a robot-step achieving under this share of its commanded speed is *stalled*
 STALLED_BELOW = 0.1
@@ -250,7 +255,10 @@ def move(P, states, areas, belts, target_x, walls, wall_start, obstacles, obstac
     perceives, in ascending order, and under rigid contact the limits the robots within reach
     set, in the same order) into ``new``, its commanded speed into ``commanded``, and the rows
     whose new position leaves their area into ``outside``; returns how many rows left. (Output
-    arrays given, not returned: numba boxes each returned array through a Python call.)"""
+    arrays given, not returned: numba boxes each returned array through a Python call.)
+
+    A failed robot stays where it is and commands nothing; the others still feel it (Eq. 1) and,
+    under rigid contact, it blocks them, unless failed robots are taken off (``ints[3]``)."""
     k = Motion(consts[0], consts[1], consts[2], consts[3], consts[4], consts[5])
     reach = k.v_c * k.dt
     limits = np.empty((P.shape[0] + obstacles.shape[0] if k.footprint > 0.0 else 0, 3))
@@ -258,8 +266,14 @@ def move(P, states, areas, belts, target_x, walls, wall_start, obstacles, obstac
     n = P.shape[0]
     n_out = 0
     m = n
+    hidden = ints[3] != 0
     for i in range(n):
         x, y, s, b, a = P[i, 0], P[i, 1], states[i], belts[i], areas[i]
+        if s == FAILED:
+            new[i, 0] = x
+            new[i, 1] = y
+            commanded[i] = 0.0
+            continue
         r = radii[s, 0]
         if grid:
             m = candidates(i, cid, start, members, ints[1], ints[2], buf)
@@ -268,6 +282,8 @@ def move(P, states, areas, belts, target_x, walls, wall_start, obstacles, obstac
         n_limits = 0
         for q in range(m):
             j = buf[q]
+            if hidden and states[j] == FAILED:
+                continue
             push_x, push_y = add_repulsion(push_x, push_y, x - P[j, 0], y - P[j, 1], r)
             if k.footprint > 0.0:
                 n_limits = add_robot_limit(limits, n_limits, P[j, 0] - x, P[j, 1] - y,
@@ -289,19 +305,23 @@ def move(P, states, areas, belts, target_x, walls, wall_start, obstacles, obstac
 
 
 @compiled
-def pairs(P, footprint, touch, consts, ints):
+def pairs(P, states, footprint, touch, consts, ints):
     """(overlapping, touching): how many robot pairs are closer than one footprint diameter, and
-    closer than ``touch`` (a diameter and a little: footprints in contact)."""
+    closer than ``touch`` (a diameter and a little: footprints in contact); robots taken off the
+    ceiling (failed, ``ints[3]``) are in no pair."""
     grid, cid, start, members, buf = neighbour_search(P, consts, ints)
+    hidden = ints[3] != 0
     m = P.shape[0]
     overlapping = 0
     touching = 0
     for i in range(P.shape[0]):
+        if hidden and states[i] == FAILED:
+            continue
         if grid:
             m = candidates(i, cid, start, members, ints[1], ints[2], buf)
         for q in range(m):
             j = buf[q]
-            if j > i:
+            if j > i and not (hidden and states[j] == FAILED):
                 d = distance(P[i, 0], P[i, 1], P[j, 0], P[j, 1])
                 if d < footprint - CONTACT_TOLERANCE:
                     overlapping += 1
@@ -336,6 +356,18 @@ def crowding(P, new, commanded, dt, stall_run):
     return ratio_sum, moving, stalled, longest
 
 
+@compiled
+def central_costs(rxy, rbelt, ixy, ibelt, v_c, v_b, grasp):
+    """``allocation.intercept_costs``, compiled."""
+    return intercept_costs(rxy, rbelt, ixy, ibelt, v_c, v_b, grasp)
+
+
+@compiled
+def greedy(cost, robot_of, item_of):
+    """``allocation.greedy_pairs``, compiled."""
+    return greedy_pairs(cost, robot_of, item_of)
+
+
 class Kernel:
     """The kernels bound to one model's fixed tables: radii by state, walls, goals, constants."""
 
@@ -361,7 +393,9 @@ class Kernel:
         gny = max(1, math.ceil((y1 - y0) / cell))
         # packed in two arrays: numba's dispatch costs ~0.1 µs per argument
         self.consts = np.array([*model.motion, cell, float(x0), float(y0)])
-        self.ints = np.array([self.grid, gnx, gny], dtype=np.int64)
+        # (ints[3]: failed robots are taken off the ceiling, failure_mode "remove")
+        self.ints = np.array([self.grid, gnx, gny, model.p.failure_mode == "remove"],
+                             dtype=np.int64)
         self._words = np.zeros(0, dtype=np.uint32)  # model.random's next 32-bit words
         self._at = 0
         self._order = self._outside = np.empty(0, dtype=np.int64)  # outputs, reused step by step
@@ -403,11 +437,23 @@ class Kernel:
                      self._new, self._commanded, self._outside)
         return self._new, self._commanded, self._outside[:n_out]
 
-    def pairs(self, P) -> tuple[int, int]:
-        """(overlapping, touching) robot pairs."""
-        over, touch = pairs(P, self.footprint, self.footprint * (1 + TOUCH_MARGIN), self.consts,
-                            self.ints)
+    def pairs(self, P, states=None) -> tuple[int, int]:
+        """(overlapping, touching) robot pairs (``states``: the robots' states, to leave out the
+        ones taken off the ceiling; None: every robot counts)."""
+        if states is None:
+            states = np.zeros(len(P), dtype=np.int64)
+        over, touch = pairs(P, states, self.footprint, self.footprint * (1 + TOUCH_MARGIN),
+                            self.consts, self.ints)
         return int(over), int(touch)
 
     def crowding(self, P, new, commanded, stall_run):
         return crowding(P, new, commanded, self.dt, stall_run)
+
+    def allocate(self, policy, robot_xy, robot_belt, item_xy, item_belt, v_c, v_b, grasp):
+        """``allocation.allocate`` with the cost matrix (and the greedy matching) compiled."""
+        cost = central_costs(robot_xy, robot_belt, item_xy, item_belt, v_c, v_b, grasp)
+        if policy != "greedy":
+            return choose(policy, cost)
+        item_of = np.empty(cost.shape[0], dtype=np.int64)
+        greedy(cost, np.empty(cost.shape[1], dtype=np.int64), item_of)
+        return item_of

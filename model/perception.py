@@ -27,9 +27,20 @@ class Perception:
         self._start = start
         self._cols = cols
         self.awake = awake
+        self.assigned = None  # under a central policy: {robot row: its item} (``assign``)
+
+    def assign(self, assigned: dict, free) -> None:
+        """A central policy's choice: free robot ``row`` may engage ``assigned[row]`` only, and
+        the free robots without one have nothing to decide."""
+        self.assigned = assigned
+        self.awake[free] = False
+        self.awake[list(assigned)] = True
 
     def engageable(self, row: int) -> list:
-        """Items within r_ea of robot ``row``, below it and on its belt, nearest first."""
+        """Items within r_ea of robot ``row``, below it and on its belt, nearest first (under a
+        central policy: the item assigned to it, if any)."""
+        if self.assigned is not None:
+            return _assigned(self.assigned, row)
         a, b = self._start[row], self._start[row + 1]
         if a == b:
             return []
@@ -58,9 +69,16 @@ class ReferencePerception:
 
     def __init__(self, model, items: list):
         self.model = model
+        self.items = list(items)
         self._order = {item: k for k, item in enumerate(items)}
+        self.assigned = None
+
+    def assign(self, assigned: dict, free) -> None:
+        self.assigned = assigned
 
     def engageable(self, row: int) -> list:
+        if self.assigned is not None:
+            return _assigned(self.assigned, row)
         robot = self.model.fleet[row]
         rx, ry = robot.x, robot.y
         r_ea = self.model.r_ea
@@ -85,3 +103,8 @@ class ReferencePerception:
 
     def robot_y(self, row: int) -> float:
         return float(self.model.fleet[row].position[1])
+
+
+def _assigned(assigned: dict, row: int) -> list:
+    item = assigned.get(row)
+    return [] if item is None else [item]

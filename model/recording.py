@@ -20,6 +20,7 @@ MODEL_REPORTERS = {
     "items_total": "items_total",
     "items_collected": "items_collected",
     "items_lost": "items_lost",
+    "items_dropped": "items_dropped",
     "items_in_flight": "items_in_flight",
     "items_on_belt": "items_on_belt",
     "items_carried": "items_carried",
@@ -38,7 +39,8 @@ MODEL_REPORTERS = {
     "coverage": "coverage",
     "coverage_mean": "coverage_mean",
     "s1_lower_share": "s1_lower_share",
-    **{f"robots_{s.label}": _state_count(s) for s in State},
+    **{f"robots_{s.label}": _state_count(s) for s in State},  # (robots_failed: beyond the paper)
+    "failures": "failures",
 }
 
 #: per-agent variables of the trace (robots and items)

@@ -1,4 +1,4 @@
-"""Random placement of the fleet and the items' arrival process (§3)."""
+"""Random placement of the fleet and the items' arrival process (§3; a Poisson stream beyond it)."""
 
 from __future__ import annotations
 
@@ -51,3 +51,9 @@ def interarrival(rng: np.random.Generator, mean: float, sd: float, lowest: float
         return lowest
     z = -ndtri((1.0 - rng.random()) * tail)  # Z > a, with P(Z > z) uniform on (0, tail]
     return max(mean + sd * z, lowest)
+
+
+def poisson_gap(rng: np.random.Generator, mean: float) -> float:
+    """Time to the next item of a Poisson stream (beyond the paper, ``arrival_process =
+    "poisson"``): exponential of mean ``mean``, from one uniform number like ``interarrival``."""
+    return -mean * float(np.log1p(-rng.random()))

@@ -41,11 +41,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from agents.compilable import compilable
-from agents.state import ROBOT_AREAS, Area, State
+from agents.state import FSM_STATES, ROBOT_AREAS, Area, State
 from model.parameters import Parameters
 
 SIDES = ("left", "right", "bottom", "top")
-_N_STATES, _N_AREAS = len(State), len(ROBOT_AREAS)
+_N_STATES, _N_AREAS = len(FSM_STATES), len(ROBOT_AREAS)
 
 
 @dataclass(frozen=True)
@@ -171,6 +171,8 @@ class World:
             return frozenset({Area.WA})
         if state is State.UNLOAD:
             return frozenset({Area.WA, Area.UA} | (set() if self.corridor_rule else {Area.IC}))
+        if state is State.FAILED:  # (beyond the paper) wherever it failed; it never moves
+            return frozenset(ROBOT_AREAS)
         return frozenset({Area.UA, Area.IC, Area.WA})  # s4: WA only on the way out (then s1)
 
     def walls_for(self, state: State, area: Area) -> list[list[float]]:
@@ -193,7 +195,7 @@ class World:
         """All wall segments once (``wall_table``), and the walls bounding each (state, area)."""
         rows: dict[tuple, int] = {}
         members: dict[tuple, set[int]] = {}
-        for state in State:
+        for state in FSM_STATES:
             for area in ROBOT_AREAS:
                 rect = self.rects[area]
                 members[state, area] = set()
@@ -211,9 +213,9 @@ class World:
         key_of = {row: key for key, row in rows.items()}
         region = {state: {first_of[key_of[row][:4]]
                           for a in self.allowed_areas(state) for row in members[state, a]}
-                  for state in State}
+                  for state in FSM_STATES}
         if self.edge_walls == "region":  # Eq. 2 from every segment of the region
-            for state in State:
+            for state in FSM_STATES:
                 for area in ROBOT_AREAS:
                     members[state, area] = region[state]
         self.wall_table = np.array(list(rows), dtype=float).reshape(-1, 6)
@@ -273,13 +275,13 @@ class Floor:
         first = self.cells[0]
         self.dimensions = [[0.0, params.belts * pitch], list(first.dimensions[1])]
         self.goals = np.array([c.goals for c in self.cells])  # (belts, 4): U then I
-        blocks = [c.walls_for(s, a) for c in self.cells for s in State for a in ROBOT_AREAS]
+        blocks = [c.walls_for(s, a) for c in self.cells for s in FSM_STATES for a in ROBOT_AREAS]
         self.walls = np.array([w for block in blocks for w in block], dtype=float).reshape(-1, 6)
         #: the walls of combination k are walls[wall_start[k]:wall_start[k + 1]]
         self.wall_start = np.cumsum([0] + [len(block) for block in blocks], dtype=np.int64)
         #: the obstacles of (belt b, state s) are obstacles[obstacle_start[k]:...[k + 1]] with
-        #: k = b * len(State) + s - 1 (``World.obstacles_for``)
-        blocks = [c.obstacles_for(s) for c in self.cells for s in State]
+        #: k = b * len(FSM_STATES) + s - 1 (``World.obstacles_for``)
+        blocks = [c.obstacles_for(s) for c in self.cells for s in FSM_STATES]
         self.obstacles = np.array([w for block in blocks for w in block], dtype=float).reshape(-1, 6)
         self.obstacle_start = np.cumsum([0] + [len(block) for block in blocks], dtype=np.int64)
         self.rect_bounds = np.concatenate([c.rect_bounds for c in self.cells])  # (belts * 3, 4)

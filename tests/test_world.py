@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from conftest import HAND_WORLD
 
-from agents.state import Area, State
+from agents.state import FSM_STATES, Area, State
 from model.fleet import FleetModel
 from model.parameters import Parameters
 from model.world import Floor, World, combo_index
@@ -141,7 +141,7 @@ def test_floor_puts_belts_side_by_side_each_a_shifted_copy_of_fig_2a():
         shifted = one.cells[0].wall_table + [1.5 * b, 1.5 * b, 0, 0, 0, 0]
         np.testing.assert_allclose(cell.wall_table, shifted)
         # the kernel's block of walls for a robot of this belt in s3 is this belt's, in order
-        for state in State:
+        for state in FSM_STATES:
             for area in (Area.WA, Area.UA, Area.IC):
                 k = combo_index(b, state, area)
                 block = three.walls[three.wall_start[k]:three.wall_start[k + 1]]
