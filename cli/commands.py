@@ -249,6 +249,41 @@ def cmd_sensitivity(args) -> int:
     return 0
 
 
+#: the studies of ``fleet study`` (analysis.studies.STUDIES; a test checks they agree), here so that
+#: the options are built without importing the analysis
+STUDY_NAMES = ("policies", "failures", "capacity")
+
+
+def cmd_study(args) -> int:
+    """Run a study beyond the paper and answer its question (docs/studies.md).
+
+    policies: would smarter allocation save robots? failures: what if robots break? capacity: how
+    many robots for my belt? Runs the shipped experiment file (experiments/studies/NAME.toml, or
+    NAME_quick.toml with --quick) through the sweep machinery (resumable: the same command
+    resumes; local processes or Dask) and writes summary.csv, fleet_sizing.csv (policies,
+    capacity), the figure and summary.md beside runs.parquet."""
+    from importlib.resources import files
+
+    _files_only()
+    from analysis.studies import study_of, write_study
+    from batch.experiment import Experiment
+
+    processes = _processes(args.processes)
+    study_of(args.study)
+    name = f"{args.study}_quick" if args.quick else args.study
+    out = Path(args.out or f"results/study_{name}")
+    exp = Experiment.from_toml(files("batch") / "experiments" / "studies" / f"{name}.toml")
+    runs, _, wall = _run_sweep(exp, str(out), processes, not args.no_progress, args.scheduler)
+    command = f"fleet study {args.study}" + (" --quick" if args.quick else "")
+    result = write_study(args.study, out, command=command)
+    print(result["answer"])
+    print(f"summary: {result['summary']}")
+    print(f"tables:  {', '.join(str(p) for p in result['files'])}")
+    print(f"figure:  {', '.join(str(p) for p in result['figures'])}")
+    print(f"runs:    {out / 'runs.parquet'} ({len(runs)} runs, {wall:.1f} s wall this time)")
+    return 0
+
+
 def app_command(host: str, port: int) -> tuple[list[str], dict[str, str]]:
     """The ``solara run`` command line and environment of ``fleet app`` (offline, no telemetry)."""
     import importlib.util

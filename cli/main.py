@@ -34,7 +34,8 @@ def _add_parameter_options(p, what: str) -> None:
 
 
 def _add_runner_options(p) -> None:
-    """Where and how the runs of a sweep run (``fleet sweep`` and ``fleet reproduce``)."""
+    """Where and how the runs of a sweep run (``fleet sweep``, ``reproduce``, ``sensitivity``,
+    ``study``)."""
     p.add_argument("--processes", type=int, metavar="N", help="parallel processes "
                    "(default: all cores)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="run on Dask: 'local' (a LocalCluster "
@@ -97,6 +98,15 @@ def build_parser() -> argparse.ArgumentParser:
     sens.add_argument("--out", metavar="DIR", help="results folder (default: the file's `out`, "
                       "else results/NAME)")
     _add_runner_options(sens)
+
+    study = _command(sub, "study", commands.cmd_study)
+    study.add_argument("study", choices=commands.STUDY_NAMES, metavar="NAME",
+                       help="the study: " + ", ".join(commands.STUDY_NAMES))
+    study.add_argument("--out", metavar="DIR", help="results folder (default results/study_NAME, "
+                       "or results/study_NAME_quick with --quick)")
+    study.add_argument("--quick", action="store_true", help="a reduced study (few sizes, 2 "
+                       "replicates, 120 s) for a first look and the tests")
+    _add_runner_options(study)
 
     app = _command(sub, "app", commands.cmd_app)
     app.add_argument("--host", default="127.0.0.1", help="interface to listen on (default "
