@@ -10,6 +10,8 @@ One command (by hand; CI runs ``--quick`` as a smoke test of the script)::
 * steps per second for 4, 16, 34, 100 robots in the paper's world and 100, 300, 1000 robots in the
   scaled world (``belts`` = robots / 16, the paper's 16-robot density), on the fast path (the
   compiled kernels) and the reference path, and their ratio, all in this one run;
+* the allocation policies (issue 15): steps per second under the paper's local rule, the greedy
+  and the assignment allocator at 16 and 34 robots, and their cost against the paper's rule;
 * where a step's time goes at 34 robots;
 * all-pairs against grid neighbour search by fleet size (where the switch pays off);
 * the wall time of the full ``fleet reproduce`` and the peak memory of runs.
@@ -50,6 +52,10 @@ CROSSOVER = [50, 100, 200, 300, 500, 1000]
 # rigid contact against soft footprints (robots, belts, timed steps)
 CONTACT = [(16, 1, 4000), (34, 1, 4000), (1000, 62, 300), (3000, 187, 100), (10000, 625, 40)]
 CONTACT_QUICK = [(34, 1, 200), (1000, 62, 20)]
+
+# allocation policies (robots, timed steps)
+POLICIES = [(16, 4000), (34, 4000)]
+POLICIES_QUICK = [(34, 200)]
 
 
 def _model(n, belts, steps, seed, **kw):
@@ -98,6 +104,42 @@ def contact_table(sizes, repeats):
     """Soft footprints against rigid contact on the fast path; ``sizes``: (robots, belts, steps)."""
     return paired([(n, b, s, s) for n, b, s in sizes], repeats, {"contact": "none"},
                   {"contact": "rigid"}, ("none", "rigid"))
+
+
+def policy_table(sizes, repeats):
+    """(robots, {policy: median steps/s}) per size: the three policies alternate within each
+    seed, so that a noisy machine affects them alike."""
+    from agents.allocation import POLICIES as NAMES
+
+    rows = []
+    for n, steps in sizes:
+        runs = {name: [] for name in NAMES}
+        for seed in range(repeats):
+            for name in NAMES:
+                runs[name].append(rate(n, 1, steps, seed, policy=name))
+        alloc = {name: statistics.median(allocator_us(n, steps, seed, name)
+                                         for seed in range(repeats)) for name in NAMES[1:]}
+        rows.append((n, {name: statistics.median(v) for name, v in runs.items()}, alloc))
+        print(f"  {n} robots: " + ", ".join(f"{k} {v:,.1f}" for k, v in rows[-1][1].items())
+              + " steps/s; allocator " + ", ".join(f"{k} {v:.1f}" for k, v in alloc.items())
+              + " µs/step", flush=True)
+    return rows
+
+
+def allocator_us(n, steps, seed, policy) -> float:
+    """µs per step spent choosing the items (``FleetModel._allocate``) under a central policy."""
+    m = _model(n, 1, steps, seed, policy=policy)
+    spent = [0.0]
+    allocate = m._allocate
+
+    def timed():
+        t = time.perf_counter()
+        allocate()
+        spent[0] += time.perf_counter() - t
+
+    m._allocate = timed
+    m.run()
+    return spent[0] / m.steps * 1e6
 
 
 def phases(n=34, steps=6000, seed=1):
@@ -213,6 +255,8 @@ def main() -> None:
     table = step_table(QUICK if args.quick else FULL, repeats)
     print("contact ...", flush=True)
     contact = contact_table(CONTACT_QUICK if args.quick else CONTACT, repeats)
+    print("policies ...", flush=True)
+    policies = policy_table(POLICIES_QUICK if args.quick else POLICIES, repeats)
     print("phases ...", flush=True)
     total, split = phases(steps=400 if args.quick else 6000)
     print("crossover ...", flush=True)
@@ -229,14 +273,14 @@ def main() -> None:
         print("fleet reproduce ...", flush=True)
         repro = reproduce()
 
-    text = render(args, table, contact, total, split, cross, (mem_import, mem16, mem1000), repro,
-                  time.perf_counter() - started)
+    text = render(args, table, contact, policies, total, split, cross,
+                  (mem_import, mem16, mem1000), repro, time.perf_counter() - started)
     Path(args.out).write_text(text, encoding="utf-8")
     print(text)
     print(f"written to {args.out}")
 
 
-def render(args, table, contact, total, split, cross, mem, repro, elapsed) -> str:
+def render(args, table, contact, policies, total, split, cross, mem, repro, elapsed) -> str:
     import mesa
     import numpy
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
@@ -292,6 +336,22 @@ def render(args, table, contact, total, split, cross, mem, repro, elapsed) -> st
           "|---:|---:|---:|---:|---:|---:|"]
     L += [f"| {n} | {b} | {_fmt(a, 1)} | {_fmt(r, 1)} | {r / a:.2f} | {r / 20:.1f}× |"
           for n, b, a, r in contact]
+    L += ["", "## Allocation policies", "",
+          "`policy=\"paper\"` is the local rule of §2.2; `greedy` and `assignment` are the central "
+          "allocators of `agents/allocation.py` (issue 15): each step the intercept times of every "
+          "free robot for every free item (one compiled call), then the greedy matching (compiled) "
+          "or `scipy.optimize.linear_sum_assignment`. Fast path, paper world; the three policies "
+          "alternate within each seed. A policy also changes what the fleet does (how many robots "
+          "are engaged, carrying, jammed), so this is the cost of the model as it runs.", "",
+          "| robots | paper steps/s | greedy steps/s | assignment steps/s | greedy cost / paper's "
+          "| assignment cost / paper's | greedy allocator µs/step | assignment allocator µs/step |",
+          "|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    L += [f"| {n} | {_fmt(r['paper'], 1)} | {_fmt(r['greedy'], 1)} | {_fmt(r['assignment'], 1)} | "
+          f"{r['paper'] / r['greedy']:.2f}× | {r['paper'] / r['assignment']:.2f}× | "
+          f"{a['greedy']:.1f} | {a['assignment']:.1f} |" for n, r, a in policies]
+    L += ["", "The allocator's own time (a timer around `FleetModel._allocate`, the same seeds) is "
+          "what a central policy adds to a step; the rest of the difference is the fleet doing "
+          "other things."]
     L += ["", "## Where a step's time goes (fast path, 34 robots, paper world)", "",
           f"{total:.1f} µs per step in all (`phases()` in the script: a timer around each phase, "
           "which adds about 1 µs per phase).", "", "| phase | µs per step |", "|---|---:|"]

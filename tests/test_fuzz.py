@@ -34,7 +34,8 @@ import numpy as np
 from hypothesis import Phase, assume, event, given, seed, settings
 from hypothesis import strategies as st
 
-from agents.state import TRANSITIONS, State
+from agents.allocation import POLICIES
+from agents.state import FAILURE_TRANSITIONS, FSM_STATES, TRANSITIONS, State
 from model import kernels
 from model.fleet import FleetModel
 from model.invariants import InvariantChecker
@@ -86,7 +87,7 @@ class Reached:
 
     @property
     def whole_machine(self) -> bool:
-        return (self.states == frozenset(State) and set(self.transitions) == TRANSITIONS
+        return (self.states >= frozenset(FSM_STATES) and set(self.transitions) >= TRANSITIONS
                 and self.unload and self.loss)
 
 
@@ -187,6 +188,22 @@ def wide_runs(draw) -> Run:
     return Run("wide", params, draw(st.integers(0, 2**32 - 1)), draw(st.booleans()))
 
 
+@st.composite
+def beyond_runs(draw) -> Run:
+    """A machine or wide run with the options of issue 15 drawn too: any allocation policy,
+    Poisson arrivals, failures (up to several per robot and run) of either mode, with or
+    without repair."""
+    run = draw(machine_runs() | wide_runs())
+    duration = run.params["duration"]
+    per_run = draw(st.floats(0.1, 5.0))  # failures per robot over the run
+    params = {**run.params, "policy": draw(st.sampled_from(POLICIES)),
+              "arrival_process": draw(st.sampled_from(["normal", "poisson"])),
+              "failure_rate": draw(st.just(0.0) | st.just(3600.0 * per_run / duration)),
+              "failure_mode": draw(st.sampled_from(["stop", "remove"])),
+              "repair_time": draw(st.just(0.0) | st.floats(0.01, duration / 2))}
+    return Run(f"{run.mode}+beyond", params, run.seed, run.grid)
+
+
 def build(run: Run) -> FleetModel:
     """The run's model. Every draw is a valid parameter set, so a ParameterError is a failure;
     only the densest fleets may fail random placement, and then with its own clear message."""
@@ -230,6 +247,15 @@ def test_every_invariant_holds_on_machine_runs(run):
 def test_every_invariant_holds_on_wide_runs(run):
     reached = simulate(run)
     event("whole machine" if reached.whole_machine else "not all of it")
+
+
+@settings(max_examples=RUNS // 2)
+@given(run=beyond_runs())
+def test_every_invariant_holds_with_policies_failures_and_poisson_arrivals(run):
+    reached = simulate(run)
+    event(f"policy {run.params['policy']}")
+    if reached.transitions.keys() & FAILURE_TRANSITIONS:
+        event("robots failed")
 
 
 def batch(runs, n: int) -> list[Reached]:

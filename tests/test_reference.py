@@ -86,6 +86,30 @@ def test_both_paths_give_the_same_run_under_rigid_contact(n, rule, seed, options
     assert ref.summary() == s  # the crowding read-outs too
 
 
+# issue 15: every allocation policy, failures of both modes with and without repair, Poisson
+# arrivals: the allocator's costs and matching, the failed robots' stillness and (when taken off)
+# invisibility are the same operations on both paths
+BEYOND_CASES = [
+    (4, True, 31, dict(policy="greedy")),
+    (16, False, 32, dict(policy="assignment", contact="none")),
+    (34, True, 33, dict(policy="greedy", failure_rate=20.0, repair_time=15.0)),
+    (16, True, 34, dict(failure_rate=30.0, failure_mode="remove", repair_time=10.0,
+                        arrival_process="poisson")),
+    (34, False, 35, dict(policy="assignment", failure_rate=20.0, failure_mode="remove",
+                         repair_time=5.0, belts=2)),
+    (24, True, 36, dict(policy="assignment", failure_rate=40.0, contact="none")),
+]
+
+
+@pytest.mark.parametrize("n, rule, seed, options", BEYOND_CASES)
+def test_both_paths_give_the_same_run_under_every_policy_and_with_failures(n, rule, seed, options):
+    kw = dict(n_robots=n, corridor_rule=rule, duration=70, arrival_mean=1.5, **options)
+    fast = fast_model(seed, **kw)
+    run_side_by_side(fast, FleetModel(rng=seed, perception="reference", **kw), 1400)
+    if options.get("failure_rate"):
+        assert fast.failures > 0
+
+
 def test_grid_and_all_pairs_agree_under_rigid_contact():
     kw = dict(n_robots=60, belts=2, corridor_rule=False, duration=60, contact="rigid")
     grid, pairs = fast_model(8, grid=True, **kw), fast_model(8, grid=False, **kw)
