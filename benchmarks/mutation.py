@@ -62,6 +62,7 @@ GROUPS = {
     "analysis/metrics.py": ["analysis/metrics.py"],
     "analysis/report.py": ["analysis/report.py"],
     "sensitivity": ["batch/sensitivity.py", "analysis/sensitivity.py"],
+    "beyond": ["agents/allocation.py", "model/failures.py"],  # issue 15
 }
 _MODEL_TESTS = ["tests/test_forces.py", "tests/test_parameters.py", "tests/test_world.py",
                 "tests/test_fsm.py", "tests/test_compiled_equations.py", "tests/test_model.py",
@@ -71,7 +72,8 @@ _ANALYSIS_TESTS = ["tests/test_tables.py", "tests/test_findings.py", "tests/test
 TESTS = {"agents": _MODEL_TESTS, "model": _MODEL_TESTS,
          "analysis/metrics.py": _ANALYSIS_TESTS, "analysis/report.py": _ANALYSIS_TESTS,
          # (the command end to end, tests/test_sensitivity.py, takes minutes: not per mutant)
-         "sensitivity": ["tests/test_sensitivity_indices.py"]}
+         "sensitivity": ["tests/test_sensitivity_indices.py"],
+         "beyond": ["tests/test_policies.py", "tests/test_failures.py"]}
 
 IGNORE = shutil.ignore_patterns(".git", ".venv", "venv", "mutants", "__pycache__", ".pytest_cache",
                                 ".hypothesis", "*.egg-info", "node_modules", "runs", "results")

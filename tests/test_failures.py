@@ -185,7 +185,7 @@ def test_a_removed_robot_goes_back_only_once_no_footprint_covers_its_place():
 
 @pytest.mark.parametrize("mode", ["stop", "remove"])
 def test_every_invariant_holds_with_failures_and_repairs(mode):
-    m = FleetModel(rng=6, n_robots=24, duration=400, arrival_mean=2.0, failure_rate=30.0,
+    m = FleetModel(rng=6, n_robots=24, duration=200, arrival_mean=2.0, failure_rate=60.0,
                    failure_mode=mode, repair_time=20.0, corridor_rule=False)
     m.checker = checker = InvariantChecker()
     m.run()

@@ -233,10 +233,10 @@ def test_an_engaged_robot_keeps_its_item_and_a_new_item_goes_to_a_free_robot():
 
 @pytest.mark.parametrize("policy", ["greedy", "assignment"])
 def test_central_policies_run_the_papers_machine(policy):
-    m = FleetModel(rng=4, n_robots=16, policy=policy, duration=300, arrival_mean=2.0)
+    m = FleetModel(rng=4, n_robots=16, policy=policy, duration=200, arrival_mean=2.0)
     m.checker = checker = InvariantChecker()
     m.run()
-    assert m.items_collected > 50
+    assert m.items_collected > 30
     seen = set(checker.transitions_seen)
     # the paper's transitions only; all but the release (s2 -> s1), which needs another robot to
     # pick the item (one robot per item here) or the robot to miss it (an allocator gives only
