@@ -3,6 +3,8 @@
 Mesa's SolaraViz with our own components: the world drawn each render by ``analysis.snapshot``
 (areas, robots at their footprint coloured by state, items, engagement lines, optional perception
 circles), text read-outs, and plots of the lost ratio and of the robots per state over time.
+Beyond the paper (issue 15), controls and a read-out line for the allocation policy, the arrival
+process and robot failures (rate, mode, repair time); failed robots are drawn in grey.
 
 Play steps the model in a thread of its own while the page draws it. Two ways that froze a page,
 and what prevents them (``Turns``):
@@ -157,6 +159,17 @@ def WorldView(model):
     solara.FigureMatplotlib(fig, format="png")
 
 
+def failures_line(model) -> str:
+    """The read-out of issue 15's features (beyond the paper): the allocation policy, the arrival
+    process, and the failures so far, repairs, robots failed now and carried items they dropped."""
+    p = model.p
+    repair = f"repair after {p.repair_time:g} s" if p.repair_time > 0 else "never repaired"
+    return (f"Policy: {p.policy}; arrivals: {p.arrival_process}; failures: {model.failures} "
+            f"({p.failure_rate:g} per robot-hour, {p.failure_mode}, {repair}), repairs: "
+            f"{model.repairs}, failed now: {model.state_counts[State.FAILED]}, items dropped: "
+            f"{model.items_dropped}")
+
+
 @solara.component
 def Readout(model):
     update_counter.get()
@@ -174,6 +187,7 @@ def Readout(model):
             f"speed achieved / commanded {model.speed_ratio_mean:.3f}, longest stall "
             f"{model.longest_stall_s:.1f} s",
             f"Idle fleet covers {100 * model.coverage:.0f}% of the working area",
+            failures_line(model),
         ]
     with solara.Column(gap="2px", classes=["fleet-readout"]):
         if getattr(model, "input_error", None):
@@ -217,12 +231,25 @@ model_params = {
                       "label": "Keep s3 robots out of the inlet corridor (corridor rule, §4)"},
     "contact": {"type": "Select", "value": DEFAULTS.contact, "values": ["none", "rigid"],
                 "label": "Contact between footprints"},
+    "policy": {"type": "Select", "value": DEFAULTS.policy,
+               "values": ["paper", "greedy", "assignment"],
+               "label": "Item allocation (paper: local, §2.2; others: central)"},
+    "arrival_process": {"type": "Select", "value": DEFAULTS.arrival_process,
+                        "values": ["normal", "poisson"],
+                        "label": "Arrivals (normal: Table 1, μ and σ; poisson: mean μ)"},
     "arrival_mean": Slider("Mean time between items μ (s)", DEFAULTS.arrival_mean, 0.5, 10.0, 0.5),
     "arrival_sd": Slider("Spread of the time between items σ (s)", DEFAULTS.arrival_sd, 0.0, 5.0,
                          0.5),
     "belt_speed": Slider("Belt speed (L/s)", DEFAULTS.belt_speed, 0.01, 0.2, 0.01),
     "v_max": Slider("Robot speed v_c (L/s)", DEFAULTS.v_max, 0.02, 0.3, 0.01),
     "r_ea": Slider("Engaging radius r_ea (L)", DEFAULTS.r_ea, 0.1, 0.6, 0.05),
+    # failures (beyond the paper): up to 60 per robot-hour, so that 16 robots fail within seconds
+    "failure_rate": Slider("Failures per robot-hour (0: none)", DEFAULTS.failure_rate, 0.0, 60.0,
+                           1.0),
+    "failure_mode": {"type": "Select", "value": DEFAULTS.failure_mode, "values": ["stop", "remove"],
+                     "label": "Failed robot (stop: an obstacle; remove: taken off)"},
+    "repair_time": Slider("Repair time (s; 0: never repaired)", DEFAULTS.repair_time, 0.0, 120.0,
+                          5.0),
     "seed": {"type": "InputText", "value": "1", "label": "Seed"},
     "duration": 3600.0,
     "record_every": RECORD_EVERY,
@@ -231,8 +258,8 @@ model_params = {
 def _layout(num_components):
     """A tall card for the world view, the read-outs and the two plots in a column beside it
     (Mesa 3.5.1's SolaraViz takes no layout argument; this replaces its default grid)."""
-    cards = [dict(x=0, y=0, w=6, h=22), dict(x=6, y=0, w=6, h=6), dict(x=6, y=6, w=6, h=8),
-             dict(x=6, y=14, w=6, h=8)]
+    cards = [dict(x=0, y=0, w=6, h=24), dict(x=6, y=0, w=6, h=8), dict(x=6, y=8, w=6, h=8),
+             dict(x=6, y=16, w=6, h=8)]  # (the read-outs' card holds the line of issue 15)
     return [{"i": i, "moved": False, **cards[i % len(cards)]} for i in range(num_components)]
 
 

@@ -227,3 +227,120 @@ def test_a_bad_seed_is_a_clear_message_not_a_broken_page(app, typed):
     app.get_by_role("button", name="Reset").click()
     assert wait_for(lambda: app.get_by_text(re.compile("^Input error:")).count() == 0)
     assert app.errors == [], app.errors
+
+
+# -- issue 15: the controls of the allocation policy, the arrivals and failures ----------------------
+
+def choose(page, label, option):
+    """Pick ``option`` in the Select labelled ``label`` (a Vuetify menu), as a user would."""
+    page.locator(".v-input", has_text=label).locator(".v-input__slot").click()
+    page.get_by_role("option", name=option, exact=True).click()
+
+
+def issue15(page) -> dict[str, str]:
+    """The read-out line of policy, arrivals and failures, as {"policy": "greedy", ...}."""
+    text = page.get_by_text(re.compile("^Policy:")).first.inner_text()
+    return dict(re.findall(r"(policy|arrivals|failures|repairs|failed now|items dropped): (\w+)",
+                           text.lower()))
+
+
+#: how many pixels of the world view have the failed robots' grey (drawn opaque, so exact)
+GREY_PIXELS = """() => {
+    const img = [...document.images].find(i => i.naturalHeight > i.naturalWidth && i.naturalWidth > 300);
+    const c = document.createElement("canvas");
+    c.width = img.naturalWidth; c.height = img.naturalHeight;
+    const g = c.getContext("2d");
+    g.drawImage(img, 0, 0);
+    const d = g.getImageData(0, 0, c.width, c.height).data;
+    let n = 0;
+    for (let k = 0; k < d.length; k += 4) n += d[k] === 127 && d[k + 1] === 127 && d[k + 2] === 127;
+    return n;
+}"""
+
+
+def test_policy_and_arrival_selects_reach_the_model(app):
+    assert issue15(app) == {"policy": "paper", "arrivals": "normal", "failures": "0",
+                            "repairs": "0", "failed now": "0", "items dropped": "0"}
+    choose(app, "Item allocation", "greedy")
+    choose(app, "Arrivals (normal", "poisson")
+    app.wait_for_timeout(800)
+    app.get_by_role("button", name="Reset").click()
+    assert wait_for(lambda: issue15(app)["policy"] == "greedy")
+    assert issue15(app)["arrivals"] == "poisson"
+    app.get_by_role("button", name="Step").click()  # the central allocator runs in the page
+    assert wait_for(lambda: sim_time(app) > 0)
+    assert server_tracebacks() == [] and app.errors == [], app.errors
+
+
+def test_a_high_failure_rate_fails_robots_the_page_shows(app):
+    rate = app.get_by_role("slider", name=re.compile("^Failures per robot-hour"))
+    rate.focus()
+    app.keyboard.press("End")  # the slider's maximum
+    assert wait_for(lambda: rate.get_attribute("aria-valuenow") == "60")
+    seed = app.get_by_label("Seed")
+    seed.fill("3")  # its first robot fails at 2.8 s, the second at 4.5 s
+    seed.press("Enter")
+    app.wait_for_timeout(800)
+    app.get_by_role("button", name="Reset").click()
+    assert wait_for(lambda: "60 per robot-hour" in readout(app, "Policy"))
+    assert wait_for(lambda: app.evaluate(GREY_PIXELS) > 0)  # the legend's "failed" entry
+    grey_before = app.evaluate(GREY_PIXELS)
+    app.get_by_role("button", name="▶").click()
+    assert wait_for(lambda: int(issue15(app)["failures"]) > 0, timeout=30), server_tracebacks()
+    app.get_by_role("button", name="❚❚").click()
+    app.wait_for_timeout(1000)
+    failed = int(issue15(app)["failed now"])
+    assert failed > 0 and f"failed {failed})" in readout(app, "Robots")
+    # the failed robots' grey footprints (about 50 opaque grey pixels each) are in the world view
+    assert wait_for(lambda: app.evaluate(GREY_PIXELS) > grey_before + 25 * failed)
+    assert server_tracebacks() == [] and app.errors == [], app.errors
+
+
+@pytest.mark.parametrize("mode", ["stop", "remove"])
+def test_draw_world_shows_a_failed_robot_in_the_failed_style(mode):
+    """In process (no browser): a failed robot is a grey disc with a dark cross ("stop": still
+    an obstacle) or only a dashed grey outline ("remove": off the ceiling), and has a legend entry;
+    a run without failures keeps the legend of Fig. 2b."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import LineCollection
+    from matplotlib.colors import to_rgba
+    from matplotlib.patches import Circle
+
+    from agents.state import State
+    from analysis.snapshot import FAILED_GID, STATE_COLOURS, draw_world
+    from model.fleet import FleetModel
+
+    model = FleetModel(rng=1, failure_rate=60.0, failure_mode=mode, duration=60.0)
+    for _ in range(20 * 60):  # seed 1: the first robot fails at 5.1 s
+        if model.state_counts[State.FAILED]:
+            break
+        model.step()
+    failed = [r for r in model.fleet if r.state is State.FAILED]
+    ax = draw_world(model, perception=True)  # (a failed robot has no perception circle)
+    try:
+        footprints = [p for p in ax.patches if isinstance(p, Circle)
+                      and p.get_radius() == pytest.approx(model.footprint / 2)]
+        marked = [p for p in footprints if p.get_gid() == FAILED_GID[mode]]
+        assert sorted(tuple(p.center) for p in marked) == sorted(tuple(r.position) for r in failed)
+        assert len(footprints) == model.p.n_robots  # and no other footprint for them
+        grey = to_rgba(STATE_COLOURS[State.FAILED])
+        crosses = [c for c in ax.collections if isinstance(c, LineCollection)
+                   and c.get_gid() == FAILED_GID["stop"]]
+        for p in marked:
+            if mode == "stop":
+                assert p.get_fill() and p.get_facecolor() == grey
+            else:
+                assert not p.get_fill() and p.get_linestyle() == "--"
+                assert p.get_edgecolor() == grey
+        assert len(crosses) == (mode == "stop")
+        if crosses:
+            assert len(crosses[0].get_segments()) == 2 * len(failed)
+        labels = [t.get_text() for t in ax.get_legend().get_texts()]
+        assert ("failed (stays, an obstacle)" if mode == "stop" else "failed (taken off)") in labels
+    finally:
+        plt.close(ax.figure)
+    ax = draw_world(FleetModel(rng=1, duration=60.0))
+    assert not any(t.get_text().startswith("failed") for t in ax.get_legend().get_texts())
+    plt.close(ax.figure)
