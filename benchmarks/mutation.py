@@ -210,15 +210,17 @@ def main(argv: list[str] | None = None) -> int:
     specs = [s.rstrip("/") for s in args.modules]
     specs = [d for s in specs for d in (GROUPS[s] if s in GROUPS else [s])]  # a group: its files
     for spec in specs:
-        group = next((g for g, dirs in GROUPS.items()
-                      if any(spec == d or spec.startswith(d + "/") for d in dirs)), None)
+        # a file named by a group itself (agents/allocation.py: "beyond") before a folder's group
+        group = next((g for g, dirs in GROUPS.items() if spec in dirs), None) or next(
+            (g for g, dirs in GROUPS.items() if any(spec.startswith(d + "/") for d in dirs)), None)
         if group is None:
             sys.exit(f"unknown module {spec!r}; choose within {list(GROUPS)}")
         for f in _source_files(spec):
             rel = str(f.relative_to(ROOT))
-            chosen.setdefault(group, [])
-            if rel not in chosen[group]:
-                chosen[group].append(rel)
+            own = next((g for g, dirs in GROUPS.items() if rel in dirs), group)
+            chosen.setdefault(own, [])
+            if rel not in chosen[own]:
+                chosen[own].append(rel)
 
     # mutmut's configuration ([tool.mutmut] in pyproject.toml, if any: do_not_mutate,
     # do_not_mutate_patterns) is honoured; without one, these source paths
