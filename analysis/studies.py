@@ -251,21 +251,57 @@ def sizing_range(row, threshold: float) -> tuple[float, float]:
     return (math.inf if _missing(lo) else float(lo), math.inf if _missing(hi) else float(hi))
 
 
-def policy_comparison(table: pd.DataFrame) -> pd.DataFrame:
+def policy_comparison(table: pd.DataFrame, runs: pd.DataFrame | None = None) -> pd.DataFrame:
     """Per fleet size: g_e of each policy, the one with the lowest g_e (``best``), the policies
     whose min–max range over the replicates overlaps the best one's (``winners``, the best
     included) and the verdict: 'clear' (some policy loses more beyond the replicate spread: its
     best replicate loses more than the best policy's worst), 'within spread' (every range overlaps
-    the best one's: no winner) or 'tie' (the same g_e for all)."""
+    the best one's: no winner) or 'tie' (the same g_e for all).
+
+    With ``runs``, also the comparison paired by seed with the paper's rule (replicate r has the
+    same arrivals and starting positions under every policy): ``less_P``, ``same_P``, ``more_P``,
+    the replicates in which policy P lost a smaller, the same or a larger share than the paper's
+    rule at that fleet size. Pairing removes the run-to-run noise the min–max ranges carry, so a
+    steady small gain shows there even when the ranges overlap."""
     policies = list(dict.fromkeys(table["policy"]))
     rows = []
     for n, part in table.groupby("n_robots", sort=True):
         part = part.set_index("policy")
         best, winners, verdict = best_of(part)
-        rows.append({"n_robots": int(n),
-                     **{f"g_e_{p}": part["g_e"].get(p, math.nan) for p in policies},
-                     "best": best, "winners": ", ".join(winners), "verdict": verdict})
+        row = {"n_robots": int(n), **{f"g_e_{p}": part["g_e"].get(p, math.nan) for p in policies},
+               "best": best, "winners": ", ".join(winners), "verdict": verdict}
+        if runs is not None and "paper" in policies:
+            row.update(paired_with_paper(runs[runs["n_robots"] == n], policies))
+        rows.append(row)
     return pd.DataFrame(rows)
+
+
+def paired_with_paper(runs: pd.DataFrame, policies: list[str]) -> dict:
+    """For each policy but the paper's: in how many replicates it lost less, the same (up to
+    ``EDGE``) or more than the paper's rule (the runs of one fleet size, paired by replicate)."""
+    ratio = runs.pivot_table(index="replicate", columns="policy", values="lost_ratio")
+    out = {}
+    for p in policies:
+        if p == "paper" or p not in ratio or "paper" not in ratio:
+            continue
+        d = (ratio[p] - ratio["paper"]).dropna()
+        out[f"less_{p}"] = int((d < -EDGE).sum())
+        out[f"more_{p}"] = int((d > EDGE).sum())
+        out[f"same_{p}"] = int(len(d) - out[f"less_{p}"] - out[f"more_{p}"])
+    return out
+
+
+def paired_text(comparison: pd.DataFrame) -> str:
+    """The paired comparison with the paper's rule, summed over the fleet sizes."""
+    bits = []
+    for p in [c[5:] for c in comparison.columns if c.startswith("less_")]:
+        less, same, more = (int(comparison[f"{k}_{p}"].sum()) for k in ("less", "same", "more"))
+        bits.append(f"{p} lost less than the paper's rule in {less} of {less + same + more} "
+                    f"runs, the same in {same} and more in {more}")
+    if not bits:
+        return ""
+    return ("Paired by seed (replicate r has the same arrivals and starting positions under every "
+            "policy): " + "; ".join(bits) + ".")
 
 
 def best_of(part: pd.DataFrame) -> tuple[str, list[str], str]:
@@ -343,22 +379,46 @@ def reference_fleet(sizes) -> int:
     return min(sizes, key=lambda n: (abs(n - REFERENCE_FLEET), n))
 
 
-def policies_answer(table: pd.DataFrame, sizing: pd.DataFrame, comparison: pd.DataFrame) -> str:
+def policies_answer(table: pd.DataFrame, sizing: pd.DataFrame, comparison: pd.DataFrame,
+                    runs: pd.DataFrame | None = None) -> str:
     """The smallest fleet under each policy (and its replicate spread), whether a central
-    allocator saves robots beyond the spread, g_e at 16 robots, and which policy is best where."""
+    allocator saves robots beyond the spread, g_e at 16 robots, which policy is best where, the
+    comparison paired by seed and (with ``runs``) policies that gave the same run every time."""
     lines = []
     for t in THRESHOLDS:
         items = [f"{fleet_text(r[f'n_{label(t)}'], r['largest_fleet'])} with {r['policy']}"
                  f"{spread_note(r, t)}" for _, r in sizing.iterrows()]
         lines.append(f"Smallest fleet with g_e ≤ {tpct(t)}: {listing(items)}. "
-                     + saving_text(sizing, t))
+                     + saving_text(sizing, t) + closing_text(sizing, t))
     n = reference_fleet(table["n_robots"])
     at = table[table["n_robots"] == n]
     lines.append(f"At {n} robots g_e is " + listing(
         [f"{pct(r['g_e'])} with {r['policy']} (min–max {range_text(r['min'], r['max'])})"
          for _, r in at.iterrows()]) + ".")
     lines.append(best_where_text(comparison))
+    lines.append(paired_text(comparison) + same_runs_text(runs))
     return _ask("policies", lines)
+
+
+def same_runs_text(runs: pd.DataFrame | None) -> str:
+    """' greedy and assignment gave the same lost ratio in every run.' where two policies did."""
+    if runs is None:
+        return ""
+    ratio = runs.pivot_table(index=["n_robots", "replicate"], columns="policy", values="lost_ratio")
+    policies = [p for p in dict.fromkeys(runs["policy"]) if p in ratio]
+    same = [f"{a} and {b}" for i, a in enumerate(policies) for b in policies[i + 1:]
+            if ((ratio[a] - ratio[b]).abs() <= EDGE).all()]
+    return "".join(f" Policies {pair} gave the same lost ratio in every run." for pair in same)
+
+
+def closing_text(sizing: pd.DataFrame, threshold: float) -> str:
+    """' Larger fleets go over 1 % again (from 32 robots with paper, ...).' where they do."""
+    lab = label(threshold)
+    again = [f"{int(r[f'above_again_{lab}'])} robots with {r['policy']}"
+             for _, r in sizing.iterrows() if not _missing(r[f"above_again_{lab}"])]
+    if not again:
+        return ""
+    return f" Larger fleets go over {tpct(threshold)} again: from {listing(again)}."
 
 
 def saving_text(sizing: pd.DataFrame, threshold: float) -> str:
@@ -510,39 +570,45 @@ def _counts_text(row: pd.Series, mode: str) -> str:
 
 def capacity_answer(sizing: pd.DataFrame) -> str:
     """Per threshold: at each arrival rate and belt speed the robots needed (and the replicate
-    spread); where a window closes again; where belt speeds differ within the spread."""
+    spread); then where larger fleets go over the threshold again, and whether the belt speeds'
+    different fleets differ within or beyond the replicate spread."""
     lines = [f"**{STUDIES['capacity'].question}** With Poisson arrivals, the smallest fleet:"]
     notes = []
     rates = sizing.sort_values("items_per_minute", kind="stable")
     for t in THRESHOLDS:
         lab = label(t)
-        per_rate = []
+        per_rate, again, within, beyond = [], [], [], []
         for gap, part in rates.groupby("arrival_mean", sort=False):
+            rate = f"{num(round(60 / gap, 2))} items/min"
             cells = [f"{fleet_text(r[f'n_{lab}'], r['largest_fleet'])} at {num(r['belt_speed'])} "
                      f"L/s{spread_note(r, t)}" for _, r in part.iterrows()]
-            per_rate.append(f"{num(round(60 / gap, 2))} items/min: " + ", ".join(cells))
-            notes += _capacity_notes(part, t)
+            per_rate.append(f"{rate}: " + ", ".join(cells))
+            closes = [f"{int(r[f'above_again_{lab}'])} robots ({num(r['belt_speed'])} L/s)"
+                      for _, r in part.iterrows() if not _missing(r[f"above_again_{lab}"])]
+            if closes:
+                again.append(f"at {rate} from {listing(closes)}")
+            verdict = speeds_verdict(part, t)
+            (within if verdict == "within" else beyond if verdict == "beyond" else []).append(rate)
         lines.append(f"- g_e ≤ {tpct(t)}: " + "; ".join(per_rate) + ".")
+        if again:
+            notes.append(f"Larger fleets go over {tpct(t)} again: " + "; ".join(again) + ".")
+        for rates_, words in ((within, "within"), (beyond, "beyond")):
+            if rates_:
+                notes.append(f"Where the belt speeds need different fleets for {tpct(t)}, the "
+                             f"difference is {words} the replicate spread ({listing(rates_)}).")
     return "\n".join(lines) + ("\n\n" + " ".join(notes) if notes else "")
 
 
-def _capacity_notes(part: pd.DataFrame, threshold: float) -> list[str]:
-    """Windows that close (g_e over the threshold again at a larger fleet) and belt speeds whose
-    fleets differ within the replicate spread, at one arrival rate."""
-    lab, notes = label(threshold), []
-    rate = num(round(60 / float(part["arrival_mean"].iloc[0]), 2))
-    for _, r in part.iterrows():
-        if not _missing(r[f"above_again_{lab}"]):
-            notes.append(f"At {rate} items/min and {num(r['belt_speed'])} L/s g_e rises over "
-                         f"{tpct(threshold)} again at {int(r[f'above_again_{lab}'])} robots.")
+def speeds_verdict(part: pd.DataFrame, threshold: float) -> str:
+    """At one arrival rate: '' if the belt speeds need the same fleet (or there is one speed),
+    'within' if their fleets differ but the replicate spreads overlap, else 'beyond'."""
+    lab = label(threshold)
     rows = [r for _, r in part.iterrows()]
-    if len(rows) >= 2:
-        needs = {None if _missing(r[f"n_{lab}"]) else int(r[f"n_{lab}"]) for r in rows}
-        spreads = [sizing_range(r, threshold) for r in rows]
-        if len(needs) > 1 and all(ranges_overlap(a, b) for a in spreads for b in spreads):
-            notes.append(f"At {rate} items/min the belt speeds' fleets for {tpct(threshold)} differ "
-                         "within the replicate spread.")
-    return notes
+    needs = {None if _missing(r[f"n_{lab}"]) else int(r[f"n_{lab}"]) for r in rows}
+    if len(rows) < 2 or len(needs) < 2:
+        return ""
+    spreads = [sizing_range(r, threshold) for r in rows]
+    return "within" if all(ranges_overlap(a, b) for a in spreads for b in spreads) else "beyond"
 
 
 # -- markdown ------------------------------------------------------------------------------------------
@@ -600,6 +666,9 @@ def comparison_markdown(comparison: pd.DataFrame) -> str:
     columns = [("robots", "---:", lambda r: int(r["n_robots"]))]
     columns += [(f"{p} g_e (%)", "---:", lambda r, p=p: f"{100 * r[f'g_e_{p}']:.2f}")
                 for p in policies]
+    columns += [(f"{p} vs paper: less/same/more", "---:",
+                 lambda r, p=p: f"{r[f'less_{p}']}/{r[f'same_{p}']}/{r[f'more_{p}']}")
+                for p in policies if f"less_{p}" in comparison.columns]
     columns += [("lowest", ":---", lambda r: r["best"] or "(tie)"),
                 ("verdict", ":---", lambda r: r["verdict"]),
                 ("lose least (beyond the spread of the rest)", ":---",
@@ -636,9 +705,11 @@ def policies_figure(table: pd.DataFrame):
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6.4, 3.8), dpi=150)
-    for policy, part in table.groupby("policy", sort=False):
-        line, = ax.plot(part["n_robots"], 100 * part["g_e"], marker="o", ms=3, lw=1.2,
-                        label=policy)
+    styles = [("-", "o", 3), ("--", "s", 5), (":", "^", 6)]  # lines that coincide still show
+    for k, (policy, part) in enumerate(table.groupby("policy", sort=False)):
+        ls, marker, ms = styles[k % len(styles)]
+        line, = ax.plot(part["n_robots"], 100 * part["g_e"], ls=ls, marker=marker, ms=ms, lw=1.2,
+                        mfc="none" if k else None, label=policy)
         ax.fill_between(part["n_robots"], 100 * part["min"], 100 * part["max"],
                         color=line.get_color(), alpha=0.18, lw=0)
     _percent_axis(ax)
@@ -715,6 +786,10 @@ def _capacity_line(ax, part, threshold, colour, style, marker, offset, largest, 
         ax.errorbar([x[k] for k in ok], [n[k] for k in ok], fmt="none", ecolor=colour, lw=0.8,
                     capsize=2, yerr=[[n[k] - lo[k] for k in ok], [hi[k] - n[k] for k in ok]])
     missing = [k for k in range(len(x)) if math.isnan(n[k])]
+    for k in missing:  # some replicates reach it though the mean curve does not
+        if not math.isnan(lo[k]):
+            ax.plot([x[k], x[k]], [lo[k], largest + 2], ls=":", lw=0.8, color=colour)
+            ax.plot([x[k]], [lo[k]], ls="none", marker="_", ms=5, color=colour)
     if missing:
         ax.plot([x[k] for k in missing], [largest + 2] * len(missing), ls="none", marker="^",
                 ms=5, mfc="none", color=colour)
@@ -757,8 +832,8 @@ def write_study(kind: str, folder: str | Path, command: str | None = None) -> di
         files.append(folder / "fleet_sizing.csv")
         atomic_write(files[-1], lambda tmp: sizing.to_csv(tmp, index=False))
     if kind == "policies":
-        comparison = policy_comparison(table)
-        answer = policies_answer(table, sizing, comparison)
+        comparison = policy_comparison(table, runs)
+        answer = policies_answer(table, sizing, comparison, runs)
     elif kind == "failures":
         answer = failures_answer(table)
     else:

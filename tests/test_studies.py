@@ -121,6 +121,7 @@ def test_policies_answer_in_numbers(policies):
                              "g_e ≤ 1 %: 8 robots with paper (replicates 8–10), 6 robots with "
                              "greedy (replicates 6–10) and none up to 12 with assignment.")
     assert "So greedy saves 2 robots on the paper's rule, but within the replicate spread" in answer
+    assert "overlap). Larger fleets go over 1 % again: from 8 robots with greedy." in answer
     assert "g_e ≤ 5 %: 6 robots with paper (replicates 6–8), 6 robots with greedy (replicates " \
            "6) and none up to 12 with assignment. No saving" in answer
     # 12 robots is the size nearest the paper's 16
@@ -129,8 +130,13 @@ def test_policies_answer_in_numbers(policies):
     assert "greedy loses least at 4 robots, beyond the replicate spread" in answer
     assert "at 6–12 robots paper and greedy lose least (within the replicate spread of each " \
            "other), and assignment more, beyond it." in answer
+    assert answer.endswith("Paired by seed (replicate r has the same arrivals and starting "
+                           "positions under every policy): greedy lost less than the paper's rule "
+                           "in 7 of 15 runs, the same in 5 and more in 3; assignment lost less "
+                           "than the paper's rule in 0 of 15 runs, the same in 0 and more in 15.")
     text = (folder / "summary.md").read_text()
     assert text.startswith("# Study: would smarter allocation save robots? (policies)")
+    assert "| 12 | 1.00 | 0.00 | 50.00 | 1/2/0 | 0/0/3 | greedy | clear | paper, greedy |" in text
     assert answer in text and "| greedy | 8 | 3 | 3.00 | 3.00 | 2.00–4.00 |" in text
     assert "| paper | none up to" not in text and "| assignment | none up to 12 | none up to 12 |" in text
     assert all((folder / f"study_policies.{ext}").stat().st_size > 1000 for ext in ("png", "svg"))
@@ -155,6 +161,15 @@ def test_no_winner_within_the_spread_and_no_policy_losing_an_item():
     assert studies.best_where_text(comparison) == (
         "Best where: at 4 robots the policies differ by less than the replicate spread (their "
         "min–max ranges overlap), so there is no winner; at 6 robots no policy loses an item.")
+
+
+def test_policies_that_gave_the_same_runs_are_named():
+    curve = {4: [0.3, 0.1], 6: [0.0, 0.02]}
+    runs = make_runs({("paper",): {4: [0.3, 0.2], 6: [0.0, 0.0]}, ("greedy",): curve,
+                      ("assignment",): curve}, ("policy",))
+    assert studies.same_runs_text(runs) == (" Policies greedy and assignment gave the same lost "
+                                            "ratio in every run.")
+    assert studies.same_runs_text(runs[runs.policy != "assignment"]) == ""
 
 
 def test_a_paper_rule_that_never_reaches_the_threshold():
@@ -250,9 +265,11 @@ def test_capacity_answer_in_numbers(capacity):
     assert "- g_e ≤ 5 %: 15 items/min: 4 robots at 0.05 L/s (replicates 4), 4 robots at 0.08 L/s " \
            "(replicates 4–8); 30 items/min: 4 robots at 0.05 L/s (replicates 4), none up to 8 " \
            "at 0.08 L/s." in answer
-    assert "At 30 items/min and 0.05 L/s g_e rises over 5 % again at 8 robots." in answer
-    assert "At 15 items/min the belt speeds' fleets for 1 % differ within the replicate spread." \
-        in answer
+    assert answer.endswith("\n\nWhere the belt speeds need different fleets for 1 %, the "
+                           "difference is within the replicate spread (15 items/min). Larger "
+                           "fleets go over 5 % again: at 30 items/min from 8 robots (0.05 L/s). "
+                           "Where the belt speeds need different fleets for 5 %, the difference "
+                           "is beyond the replicate spread (30 items/min).")
     text = (folder / "summary.md").read_text()
     assert "| 2 | 30 | 0.05 | none up to 8 | none up to 8 |  | 4 | 4 | 8 |" in text
 
