@@ -381,6 +381,10 @@ def _human_summary(s: dict, wall: float, trace: Path | None) -> str:
         f"{100 * s['s1_lower_share']:.0f}% of s1 robots in its lower half (uniform: 50%)",
         f"  r_perc (Eq. 10) {s['r_perc']:.4f} L, r_perc_ea {s['r_perc_ea']:.4f} L",
     ]
+    if s["policy"] != "paper" or s["failures"] or s["repairs"]:  # (beyond the paper, issue 15)
+        lines.append(f"  allocation: {s['policy']}; failures {s['failures']}, repairs "
+                     f"{s['repairs']}, robots failed at the end {s['robots_by_state']['failed']}, "
+                     f"carried items dropped by failures {s['items_dropped']}")
     if trace is not None:
         lines.append(f"  trace written to {trace}")
     return "\n".join(lines)

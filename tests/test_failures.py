@@ -211,3 +211,21 @@ def test_bad_values_get_one_clear_line_and_exit_2(assignment, says):
     assert res.stdout == ""
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and says in lines[0] and "Traceback" not in res.stderr
+
+
+def test_fleet_run_reports_failures_and_a_seed_fixes_them_in_any_process():
+    import json
+
+    args = ["--robots", "12", "--seed", "3", "--duration", "60", "--set", "failure_rate=60",
+            "--set", "repair_time=20", "--set", "policy=assignment"]
+    out = subprocess.run([*FLEET, "run", *args, "--json"], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr
+    s = json.loads(out.stdout)
+    here = FleetModel(rng=3, n_robots=12, duration=60, failure_rate=60.0, repair_time=20.0,
+                      policy="assignment").run()
+    assert {k: v for k, v in s.items() if k != "parameters"} == json.loads(json.dumps(here))
+    assert s["failures"] > 0 and s["robots_by_state"]["failed"] == s["failures"] - s["repairs"]
+    text = subprocess.run([*FLEET, "run", *args], capture_output=True, text=True, timeout=120)
+    assert (f"allocation: assignment; failures {s['failures']}, repairs {s['repairs']}"
+            in text.stdout)

@@ -158,9 +158,15 @@ def test_each_greedy_pair_is_the_earliest_among_the_robots_and_items_left(cost):
     assert all(not math.isfinite(cost[i, j]) for i in free_rows for j in free_cols)
 
 
-# -- hand-placed scenes -------------------------------------------------------------------------------
-def scene(policy, robots, items, **params):
-    params = {"arrival_mean": 1e6, "arrival_sd": 0.0, **params}
+# -- hand-placed scenes (on both paths: the reference path's allocator is Python, the fast path's
+# compiled) ------------------------------------------------------------------------------------------
+@pytest.fixture(params=["vectorised", "reference"])
+def path(request):
+    return request.param
+
+
+def scene(policy, robots, items, perception="vectorised", **params):
+    params = {"arrival_mean": 1e6, "arrival_sd": 0.0, "perception": perception, **params}
     m = FleetModel(rng=0, n_robots=len(robots), policy=policy, **params)
     m.place_robots(robots)
     placed = [m.add_item(x, y) for x, y in items]
@@ -187,41 +193,41 @@ def engaged(m):
     return [r.item for r in m.fleet]
 
 
-def test_greedy_gives_the_earliest_pair_first_and_leaves_robot_0_free():
-    m, (i0, i1) = scene("greedy", ROBOTS, ITEMS)
+def test_greedy_gives_the_earliest_pair_first_and_leaves_robot_0_free(path):
+    m, (i0, i1) = scene("greedy", ROBOTS, ITEMS, path)
     m.step()
     assert engaged(m) == [None, i0]
     assert m.fleet[0].state is State.COVER and m.fleet[1].state is State.ENGAGE
 
 
-def test_the_assignment_serves_both_robots():
-    m, (i0, i1) = scene("assignment", ROBOTS, ITEMS)
+def test_the_assignment_serves_both_robots(path):
+    m, (i0, i1) = scene("assignment", ROBOTS, ITEMS, path)
     m.step()
     assert engaged(m) == [i0, i1]
     assert [r.state for r in m.fleet] == [State.ENGAGE, State.ENGAGE]
     assert i0.n_engaged == 1 and i1.n_engaged == 1
 
 
-def test_the_papers_rule_engages_only_within_r_ea():
-    m, (i0, i1) = scene("paper", ROBOTS, ITEMS)  # r_ea = 0.3: only robot 1 - item 0 (0.25 away)
+def test_the_papers_rule_engages_only_within_r_ea(path):
+    m, (i0, i1) = scene("paper", ROBOTS, ITEMS, path)  # r_ea = 0.3: only robot 1 - item 0 (0.25 away)
     m.step()
     assert engaged(m) == [None, i0]
 
 
-def test_central_policies_never_give_an_item_above_a_robot_nor_one_on_another_belt():
+def test_central_policies_never_give_an_item_above_a_robot_nor_one_on_another_belt(path):
     for policy in ("greedy", "assignment"):
-        m, (above,) = scene(policy, [(0.5, 0.5)], [(0.5, 0.7)])
+        m, (above,) = scene(policy, [(0.5, 0.5)], [(0.5, 0.7)], path)
         m.step()
         assert engaged(m) == [None] and above.n_engaged == 0
         # two belts: the robot of belt 1 does not take the item of belt 0, though it is free
-        m, (item,) = scene(policy, [(0.5, 0.9), (1.5 + 0.5, 0.9)], [(0.5, 0.2)], belts=2)
+        m, (item,) = scene(policy, [(0.5, 0.9), (1.5 + 0.5, 0.9)], [(0.5, 0.2)], path, belts=2)
         m.step()
         assert engaged(m) == [item, None]
 
 
-def test_an_engaged_robot_keeps_its_item_and_a_new_item_goes_to_a_free_robot():
+def test_an_engaged_robot_keeps_its_item_and_a_new_item_goes_to_a_free_robot(path):
     for policy in ("greedy", "assignment"):
-        m, (first,) = scene(policy, [(0.5, 0.9), (0.1, 0.9)], [(0.5, 0.1)])
+        m, (first,) = scene(policy, [(0.5, 0.9), (0.1, 0.9)], [(0.5, 0.1)], path)
         m.step()
         assert engaged(m) == [first, None]
         # a new item right under robot 0, in its grasping area soon: robot 0 keeps its first item
