@@ -3,7 +3,8 @@ of one study, a tidy table, figures and a ``summary.md`` that answers the study'
 numbers taken from the table.
 
 * ``policies``: would smarter allocation save robots? g_e against fleet size under the paper's
-  local rule and the central ``greedy`` and ``assignment`` allocators;
+  local rule and the central ``greedy`` and ``assignment`` allocators, at each load (a mean gap
+  between items, ``arrival_mean``, and its standard deviation, ``arrival_sd``);
 * ``failures``: what if robots break? g_e against the failure rate, per fleet size and way of
   failing (``stop``: the robot stays where it broke, an obstacle; ``remove``: it is taken away);
 * ``capacity``: how many robots for my belt? the smallest fleet for g_e <= 1 % and <= 5 % at each
@@ -45,6 +46,8 @@ from model.parameters import Parameters
 THRESHOLDS = (0.01, 0.05)
 #: the paper's fleet: where the policies and failures sentences read g_e (else the nearest size)
 REFERENCE_FLEET = 16
+#: the columns of a load of the policies study: the mean gap between items and its sd
+LOAD = ("arrival_mean", "arrival_sd")
 
 
 class StudyError(ReportError):
@@ -67,7 +70,8 @@ class Study:
 
 
 STUDIES = {
-    "policies": Study("policies", "Would smarter allocation save robots?", ("policy", "n_robots")),
+    "policies": Study("policies", "Would smarter allocation save robots?",
+                      ("arrival_mean", "arrival_sd", "policy", "n_robots")),
     "failures": Study("failures", "What if robots break?",
                       ("failure_mode", "n_robots", "failure_rate"),
                       ("failures", "items_dropped", "robots_failed")),
@@ -78,6 +82,7 @@ STUDIES = {
 #: headers of the markdown tables
 HEADERS = {"policy": "policy", "n_robots": "robots", "failure_mode": "failed robot",
            "failure_rate": "failures per robot-hour", "arrival_mean": "mean gap (s)",
+           "arrival_sd": "gap sd (s)",
            "items_per_minute": "items per minute", "belt_speed": "belt speed (L/s)",
            "failures_mean": "failures per run", "failures_expected": "expected failures",
            "items_dropped_mean": "items dropped per run",
@@ -124,7 +129,7 @@ def summary_table(runs: pd.DataFrame, study: Study, fixed: dict | None = None) -
     """One row per configuration: its parameters, g_e (Eq. 9), the median, min and max lost ratio
     over the replicates, their number, and the means of the study's own run columns. Failures:
     also the failures expected if each robot fails once at most (never repaired)."""
-    columns = list(study.columns)
+    columns = [c for c in study.columns if c in runs.columns]  # (load_study fills them all)
     table = global_evaluation(runs, by=columns)[[*columns, "g_e", "median", "min", "max",
                                                  "replicates"]]
     present = [c for c in study.means if c in runs.columns]
@@ -153,11 +158,16 @@ def expected_failures(n_robots: int, rate: float, duration: float) -> float:
 
 def ordered(table: pd.DataFrame) -> pd.DataFrame:
     """Rows in the order of the study's columns; the choices of a parameter (policy, failure_mode)
-    in the order the model lists them (paper, greedy, assignment) rather than alphabetical."""
-    by = [c for c in ("policy", "failure_mode", "arrival_mean", "belt_speed", "n_robots",
-                      "failure_rate") if c in table.columns]
+    in the order the model lists them (paper, greedy, assignment) rather than alphabetical. The
+    loads of the policies study come first and from the quietest up (the paper's 15 items a
+    minute before 30, as its sentences read them); capacity keeps its tables by mean gap."""
+    by = [c for c in ("arrival_mean", "arrival_sd", "policy", "failure_mode", "belt_speed",
+                      "n_robots", "failure_rate") if c in table.columns]
+    rate_up = "policy" in table.columns
 
     def key(column: pd.Series) -> pd.Series:
+        if column.name == "arrival_mean" and rate_up:
+            return -column
         choices = Parameters.spec(column.name).metadata["choices"]
         if choices:
             return column.map({c: i for i, c in enumerate(choices)}).fillna(len(choices))
@@ -251,12 +261,41 @@ def sizing_range(row, threshold: float) -> tuple[float, float]:
     return (math.inf if _missing(lo) else float(lo), math.inf if _missing(hi) else float(hi))
 
 
+def loads(frame: pd.DataFrame) -> list[dict]:
+    """The loads of a policies table (its values of ``LOAD``, the columns it has), from the fewest
+    items per minute up; [{}] when it has no load column (one unnamed load)."""
+    columns = [c for c in LOAD if c in frame.columns]
+    if not columns:
+        return [{}]
+    keys = frame[columns].drop_duplicates().to_dict("records")
+    return sorted(keys, key=lambda k: (-k.get("arrival_mean", 0.0), k.get("arrival_sd", 0.0)))
+
+
+def load_names(keys: list[dict]) -> list[tuple[str, str]]:
+    """(short, full) names of the loads: '15 items per minute' and '15 items per minute (mean gap
+    4 s, sd 1 s)'; the short name says the sd too when two loads have the same rate."""
+    rates = [num(round(60.0 / k["arrival_mean"], 2)) if "arrival_mean" in k else "" for k in keys]
+    names = []
+    for key, rate in zip(keys, rates):
+        if not key:
+            names.append(("", ""))
+            continue
+        gap = [f"mean gap {num(key['arrival_mean'])} s"] if "arrival_mean" in key else []
+        gap += [f"sd {num(key['arrival_sd'])} s"] if "arrival_sd" in key else []
+        short = f"{rate} items per minute" if rate else ", ".join(gap)
+        if rate and rates.count(rate) > 1 and "arrival_sd" in key:
+            short += f" (sd {num(key['arrival_sd'])} s)"
+        names.append((short, f"{rate} items per minute ({', '.join(gap)})" if rate else short))
+    return names
+
+
 def policy_comparison(table: pd.DataFrame, runs: pd.DataFrame | None = None) -> pd.DataFrame:
-    """Per fleet size: g_e of each policy, the one with the lowest g_e (``best``), the policies
-    whose min–max range over the replicates overlaps the best one's (``winners``, the best
-    included) and the verdict: 'clear' (some policy loses more beyond the replicate spread: its
-    best replicate loses more than the best policy's worst), 'within spread' (every range overlaps
-    the best one's: no winner) or 'tie' (the same g_e for all).
+    """Per load (the ``LOAD`` columns the table has) and fleet size: g_e of each policy, the one
+    with the lowest g_e (``best``), the policies whose min–max range over the replicates overlaps
+    the best one's (``winners``, the best included) and the verdict: 'clear' (some policy loses
+    more beyond the replicate spread: its best replicate loses more than the best policy's worst),
+    'within spread' (every range overlaps the best one's: no winner) or 'tie' (the same g_e for
+    all).
 
     With ``runs``, also the comparison paired by seed with the paper's rule (replicate r has the
     same arrivals and starting positions under every policy): ``less_P``, ``same_P``, ``more_P``,
@@ -265,15 +304,22 @@ def policy_comparison(table: pd.DataFrame, runs: pd.DataFrame | None = None) -> 
     steady small gain shows there even when the ranges overlap."""
     policies = list(dict.fromkeys(table["policy"]))
     rows = []
-    for n, part in table.groupby("n_robots", sort=True):
-        part = part.set_index("policy")
-        best, winners, verdict = best_of(part)
-        row = {"n_robots": int(n), **{f"g_e_{p}": part["g_e"].get(p, math.nan) for p in policies},
-               "best": best, "winners": ", ".join(winners), "verdict": verdict}
-        if runs is not None and "paper" in policies:
-            row.update(paired_with_paper(runs[runs["n_robots"] == n], policies))
-        rows.append(row)
-    return pd.DataFrame(rows)
+    for key in loads(table):
+        load_runs = None if runs is None else _select(runs, key)
+        rate = {"items_per_minute": 60.0 / key["arrival_mean"]} if "arrival_mean" in key else {}
+        for n, part in _select(table, key).groupby("n_robots", sort=True):
+            part = part.set_index("policy")
+            best, winners, verdict = best_of(part)
+            row = {**key, **rate, "n_robots": int(n),
+                   **{f"g_e_{p}": part["g_e"].get(p, math.nan) for p in policies},
+                   "best": best, "winners": ", ".join(winners), "verdict": verdict}
+            if load_runs is not None and "paper" in policies:
+                row.update(paired_with_paper(load_runs[load_runs["n_robots"] == n], policies))
+            rows.append(row)
+    frame = pd.DataFrame(rows)
+    if "items_per_minute" in frame.columns:  # beside the mean gap, as in the other tables
+        frame.insert(1, "items_per_minute", frame.pop("items_per_minute"))
+    return frame
 
 
 def paired_with_paper(runs: pd.DataFrame, policies: list[str]) -> dict:
@@ -291,8 +337,8 @@ def paired_with_paper(runs: pd.DataFrame, policies: list[str]) -> dict:
     return out
 
 
-def paired_text(comparison: pd.DataFrame) -> str:
-    """The paired comparison with the paper's rule, summed over the fleet sizes."""
+def paired_text(comparison: pd.DataFrame, lead: str = "Paired by seed") -> str:
+    """The paired comparison with the paper's rule, summed over the fleet sizes (of one load)."""
     bits = []
     for p in [c[5:] for c in comparison.columns if c.startswith("less_")]:
         less, same, more = (int(comparison[f"{k}_{p}"].sum()) for k in ("less", "same", "more"))
@@ -300,7 +346,7 @@ def paired_text(comparison: pd.DataFrame) -> str:
                     f"runs, the same in {same} and more in {more}")
     if not bits:
         return ""
-    return ("Paired by seed (replicate r has the same arrivals and starting positions under every "
+    return (f"{lead} (replicate r has the same arrivals and starting positions under every "
             "policy): " + "; ".join(bits) + ".")
 
 
@@ -381,34 +427,85 @@ def reference_fleet(sizes) -> int:
 
 def policies_answer(table: pd.DataFrame, sizing: pd.DataFrame, comparison: pd.DataFrame,
                     runs: pd.DataFrame | None = None) -> str:
-    """The smallest fleet under each policy (and its replicate spread), whether a central
-    allocator saves robots beyond the spread, g_e at 16 robots, which policy is best where, the
-    comparison paired by seed and (with ``runs``) policies that gave the same run every time."""
+    """Per load, from the fewest items per minute up: the smallest fleet under each policy (and
+    its replicate spread), whether a central allocator saves robots beyond the spread, g_e at 16
+    robots, which policy is best where, the comparison paired by seed and (with ``runs``) whether
+    the central allocators gave the same runs. With two loads or more, how the smallest fleets
+    change from one load to the next."""
+    keys = loads(sizing)
     lines = []
-    for t in THRESHOLDS:
-        items = [f"{fleet_text(r[f'n_{label(t)}'], r['largest_fleet'])} with {r['policy']}"
-                 f"{spread_note(r, t)}" for _, r in sizing.iterrows()]
-        lines.append(f"Smallest fleet with g_e ≤ {tpct(t)}: {listing(items)}. "
-                     + saving_text(sizing, t) + closing_text(sizing, t))
-    n = reference_fleet(table["n_robots"])
-    at = table[table["n_robots"] == n]
-    lines.append(f"At {n} robots g_e is " + listing(
-        [f"{pct(r['g_e'])} with {r['policy']} (min–max {range_text(r['min'], r['max'])})"
-         for _, r in at.iterrows()]) + ".")
-    lines.append(best_where_text(comparison))
-    lines.append(paired_text(comparison) + same_runs_text(runs))
+    for key, (short, full) in zip(keys, load_names(keys)):
+        lines += load_paragraphs(_select(table, key), _select(sizing, key),
+                                 _select(comparison, key),
+                                 None if runs is None else _select(runs, key), short, full)
+    if len(keys) > 1:
+        lines.append(across_loads_text(sizing))
     return _ask("policies", lines)
 
 
+def load_paragraphs(table, sizing, comparison, runs, short: str, full: str) -> list[str]:
+    """The answer's paragraphs of one load (``short``, ``full``: its names; '' for none)."""
+    lines = []
+    for k, t in enumerate(THRESHOLDS):
+        items = [f"{fleet_text(r[f'n_{label(t)}'], r['largest_fleet'])} with {r['policy']}"
+                 f"{spread_note(r, t)}" for _, r in sizing.iterrows()]
+        head = (f"At {full}, the smallest fleet with g_e ≤ {tpct(t)} is " if full and k == 0
+                else f"The smallest fleet with g_e ≤ {tpct(t)} is ")
+        lines.append(f"{head}{listing(items)}. " + saving_text(sizing, t) + closing_text(sizing, t))
+    lines = [" ".join(lines)]
+    n = reference_fleet(table["n_robots"])
+    at = table[table["n_robots"] == n]
+    where = f"At {short} and {n} robots" if short else f"At {n} robots"
+    lines.append(f"{where} g_e is " + listing(
+        [f"{pct(r['g_e'])} with {r['policy']} (min–max {range_text(r['min'], r['max'])})"
+         for _, r in at.iterrows()]) + ". " + best_where_text(comparison))
+    lead = f"At {short}, paired by seed" if short else "Paired by seed"
+    lines.append((paired_text(comparison, lead) + same_runs_text(runs)).strip())
+    return lines
+
+
+def across_loads_text(sizing: pd.DataFrame) -> str:
+    """How each policy's smallest fleet changes from load to load: 'From 15 to 30 items per
+    minute, the smallest fleet in robots: for g_e ≤ 1 % paper 10 → 14, greedy 10 → 12 ...'."""
+    keys = loads(sizing)
+    shorts = [short for short, _ in load_names(keys)]
+    rates = [s.removesuffix(" items per minute") for s in shorts]
+    span = (f"From {' to '.join(rates)} items per minute" if all(" " not in r for r in rates)
+            else f"From {' to '.join(shorts)}")
+    bits = []
+    for t in THRESHOLDS:
+        lab = label(t)
+        per = []
+        for policy in dict.fromkeys(sizing["policy"]):
+            rows = [_select(sizing, {**key, "policy": policy}) for key in keys]
+            needs = [fleet_text(r.iloc[0][f"n_{lab}"], r.iloc[0]["largest_fleet"], "")
+                     if len(r) else "n/a" for r in rows]
+            per.append(f"{policy} {' → '.join(needs)}")
+        bits.append(f"for g_e ≤ {tpct(t)} {listing(per)}")
+    return f"{span}, the smallest fleet in robots: " + "; ".join(bits) + "."
+
+
 def same_runs_text(runs: pd.DataFrame | None) -> str:
-    """' greedy and assignment gave the same lost ratio in every run.' where two policies did."""
-    if runs is None:
+    """' Policies greedy and assignment gave the same lost ratio in every run.' where two policies
+    did; for two central allocators that did not, in how many runs they differ and which lost less
+    (the runs of one load, paired by fleet size and replicate)."""
+    if runs is None or runs.empty:
         return ""
-    ratio = runs.pivot_table(index=["n_robots", "replicate"], columns="policy", values="lost_ratio")
+    index = [c for c in (*LOAD, "n_robots", "replicate") if c in runs.columns]
+    ratio = runs.pivot_table(index=index, columns="policy", values="lost_ratio")
     policies = [p for p in dict.fromkeys(runs["policy"]) if p in ratio]
-    same = [f"{a} and {b}" for i, a in enumerate(policies) for b in policies[i + 1:]
-            if ((ratio[a] - ratio[b]).abs() <= EDGE).all()]
-    return "".join(f" Policies {pair} gave the same lost ratio in every run." for pair in same)
+    out = []
+    for i, a in enumerate(policies):
+        for b in policies[i + 1:]:
+            d = (ratio[a] - ratio[b]).dropna()
+            if (d.abs() <= EDGE).all():
+                out.append(f" Policies {a} and {b} gave the same lost ratio in every run.")
+            elif "paper" not in (a, b):
+                less_a, less_b = int((d < -EDGE).sum()), int((d > EDGE).sum())
+                out.append(f" Policies {a} and {b} gave different lost ratios in "
+                           f"{less_a + less_b} of {len(d)} runs: {a} lost less in {less_a}, "
+                           f"{b} in {less_b}.")
+    return "".join(out)
 
 
 def closing_text(sizing: pd.DataFrame, threshold: float) -> str:
@@ -631,8 +728,8 @@ def _value_column(name: str):
 
 def summary_markdown(table: pd.DataFrame) -> str:
     """The configurations table: parameters, replicates, g_e, median, min–max, study columns."""
-    keys = [c for c in ("policy", "failure_mode", "arrival_mean", "items_per_minute", "belt_speed",
-                        "n_robots", "failure_rate") if c in table.columns]
+    keys = [c for c in ("arrival_mean", "items_per_minute", "arrival_sd", "policy", "failure_mode",
+                        "belt_speed", "n_robots", "failure_rate") if c in table.columns]
     columns = [_value_column(c) for c in keys]
     columns += [("replicates", "---:", lambda r: int(r["replicates"])),
                 ("g_e (%)", "---:", lambda r: f"{100 * r['g_e']:.2f}"),
@@ -646,7 +743,7 @@ def summary_markdown(table: pd.DataFrame) -> str:
 
 def sizing_markdown(sizing: pd.DataFrame) -> str:
     """The smallest fleets per curve and threshold, their replicate spread and closing windows."""
-    keys = [c for c in ("policy", "arrival_mean", "items_per_minute", "belt_speed")
+    keys = [c for c in ("arrival_mean", "items_per_minute", "arrival_sd", "policy", "belt_speed")
             if c in sizing.columns]
     columns = [_value_column(c) for c in keys]
     for t in THRESHOLDS:
@@ -661,9 +758,11 @@ def sizing_markdown(sizing: pd.DataFrame) -> str:
 
 
 def comparison_markdown(comparison: pd.DataFrame) -> str:
-    """g_e of each policy side by side per fleet size, the lowest and the verdict."""
+    """g_e of each policy side by side per load and fleet size, the lowest and the verdict."""
     policies = [c[4:] for c in comparison.columns if c.startswith("g_e_")]
-    columns = [("robots", "---:", lambda r: int(r["n_robots"]))]
+    columns = [_value_column(c) for c in ("arrival_mean", "items_per_minute", "arrival_sd")
+               if c in comparison.columns]
+    columns += [("robots", "---:", lambda r: int(r["n_robots"]))]
     columns += [(f"{p} g_e (%)", "---:", lambda r, p=p: f"{100 * r[f'g_e_{p}']:.2f}")
                 for p in policies]
     columns += [(f"{p} vs paper: less/same/more", "---:",
@@ -701,22 +800,30 @@ def _percent_axis(ax, thresholds: bool = True) -> None:
 
 
 def policies_figure(table: pd.DataFrame):
-    """g_e against fleet size, one line per policy, the replicates' min–max as a band."""
+    """g_e against fleet size, one line per policy, the replicates' min–max as a band; one panel
+    per load (from the fewest items per minute up), on a common scale."""
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6.4, 3.8), dpi=150)
+    keys = loads(table)
+    fig, axes = plt.subplots(1, len(keys), figsize=(5.6 * len(keys), 3.8), dpi=150, sharey=True,
+                             squeeze=False)
     styles = [("-", "o", 3), ("--", "s", 5), (":", "^", 6)]  # lines that coincide still show
-    for k, (policy, part) in enumerate(table.groupby("policy", sort=False)):
-        ls, marker, ms = styles[k % len(styles)]
-        line, = ax.plot(part["n_robots"], 100 * part["g_e"], ls=ls, marker=marker, ms=ms, lw=1.2,
-                        mfc="none" if k else None, label=policy)
-        ax.fill_between(part["n_robots"], 100 * part["min"], 100 * part["max"],
-                        color=line.get_color(), alpha=0.18, lw=0)
-    _percent_axis(ax)
-    ax.set_xlabel("number of robots")
-    ax.set_title("Allocation policies: lost items vs fleet size (band: replicates' min–max)",
-                 fontsize=9)
-    ax.legend(title="policy", fontsize=7, title_fontsize=7, frameon=False)
+    for ax, key, (_, full) in zip(axes[0], keys, load_names(keys)):
+        part_of_load = _select(table, key)
+        for k, (policy, part) in enumerate(part_of_load.groupby("policy", sort=False)):
+            ls, marker, ms = styles[k % len(styles)]
+            line, = ax.plot(part["n_robots"], 100 * part["g_e"], ls=ls, marker=marker, ms=ms,
+                            lw=1.2, mfc="none" if k else None, label=policy)
+            ax.fill_between(part["n_robots"], 100 * part["min"], 100 * part["max"],
+                            color=line.get_color(), alpha=0.18, lw=0)
+        ax.set_xlabel("number of robots")
+        if full:
+            ax.set_title(full, fontsize=9)
+        ax.legend(title="policy", fontsize=7, title_fontsize=7, frameon=False)
+    for ax in axes[0]:  # after every panel is drawn: set_ylim would freeze the shared scale
+        _percent_axis(ax)
+    fig.suptitle("Allocation policies: lost items vs fleet size (band: replicates' min–max)",
+                 fontsize=10)
     return fig
 
 
@@ -733,10 +840,11 @@ def failures_figure(table: pd.DataFrame):
                             label=f"{int(n)} robots")
             ax.fill_between(part["failure_rate"], 100 * part["min"], 100 * part["max"],
                             color=line.get_color(), alpha=0.15, lw=0)
-        _percent_axis(ax)
         ax.set_xlabel("failures per robot-hour")
         ax.set_title(PANEL_TITLES.get(mode, f"failure_mode {mode}"), fontsize=9)
         ax.legend(fontsize=7, frameon=False)
+    for ax in axes[0]:  # after every panel is drawn: set_ylim would freeze the shared scale
+        _percent_axis(ax)
     fig.suptitle("Robot failures: lost items vs failure rate (band: replicates' min–max)",
                  fontsize=10)
     return fig

@@ -86,60 +86,133 @@ def test_the_replicate_spread_is_the_smallest_fleet_of_each_replicates_curve():
 
 
 # -- policies ---------------------------------------------------------------------------------------
-POLICIES = {  # fleet size: lost ratios of replicates 0, 1, 2
+POLICIES = {  # fleet size: lost ratios of replicates 0, 1, 2 (at 15 items a minute)
     "paper": {4: [0.30, 0.20, 0.25], 6: [0.05, 0.02, 0.08], 8: [0.01, 0.0, 0.02],
               10: [0.0, 0.0, 0.0], 12: [0.0, 0.03, 0.0]},
     "greedy": {4: [0.10, 0.12, 0.08], 6: [0.0, 0.01, 0.02], 8: [0.02, 0.03, 0.04],
                10: [0.0, 0.0, 0.0], 12: [0.0, 0.0, 0.0]},
     "assignment": {n: [0.5, 0.5, 0.5] for n in (4, 6, 8, 10, 12)},
 }
+BUSY = {  # at 30 items a minute: both allocators save robots; assignment beats greedy twice
+    "paper": {4: [0.6, 0.5, 0.55], 6: [0.2, 0.1, 0.15], 8: [0.05, 0.03, 0.04],
+              10: [0.01, 0.0, 0.02], 12: [0.0, 0.0, 0.0]},
+    "greedy": {4: [0.4, 0.35, 0.3], 6: [0.04, 0.03, 0.05], 8: [0.0, 0.01, 0.0],
+               10: [0.0, 0.0, 0.0], 12: [0.0, 0.0, 0.0]},
+    "assignment": {4: [0.38, 0.35, 0.3], 6: [0.04, 0.03, 0.05], 8: [0.0, 0.0, 0.0],
+                   10: [0.0, 0.0, 0.0], 12: [0.0, 0.0, 0.0]},
+}
 
 
 @pytest.fixture
 def policies(tmp_path):
-    runs = make_runs({(k,): v for k, v in POLICIES.items()}, ("policy",))
-    return write_study("policies", folder_of(tmp_path, runs, {"corridor_rule": True})), tmp_path
+    """Two loads as policies.toml runs them: arrival_mean swept (a run column), arrival_sd fixed
+    (only in experiment.json)."""
+    curves = {**{(4.0, k): v for k, v in POLICIES.items()}, **{(2.0, k): v for k, v in BUSY.items()}}
+    runs = make_runs(curves, ("arrival_mean", "policy"))
+    return write_study("policies", folder_of(tmp_path, runs, {"corridor_rule": True,
+                                                              "arrival_sd": 1.0})), tmp_path
 
 
 def test_policies_sizing_table(policies):
     result, folder = policies
     sizing = pd.read_csv(folder / "fleet_sizing.csv")
-    assert sizing["policy"].tolist() == ["paper", "greedy", "assignment"]  # the model's order
-    got = sizing.set_index("policy")
+    assert list(sizing.columns[:4]) == ["arrival_mean", "items_per_minute", "arrival_sd", "policy"]
+    assert sizing[["items_per_minute", "policy"]].values.tolist() == [  # the model's order
+        [15.0, "paper"], [15.0, "greedy"], [15.0, "assignment"],
+        [30.0, "paper"], [30.0, "greedy"], [30.0, "assignment"]]
+    assert (sizing["arrival_sd"] == 1.0).all()
+    got = sizing[sizing.arrival_mean == 4.0].set_index("policy")
     assert got.loc["paper", ["n_1pct", "rep_min_1pct", "rep_max_1pct", "n_5pct"]].tolist() \
         == [8, 8, 10, 6]
     assert got.loc["greedy", ["n_1pct", "above_again_1pct", "rep_min_1pct", "rep_max_1pct"]] \
         .tolist() == [6, 8, 6, 10]
     assert got.loc["assignment", ["n_1pct", "rep_min_1pct", "unreached_1pct"]].isna().tolist() \
         == [True, True, False] and got.loc["assignment", "unreached_1pct"] == 3
+    busy = sizing[sizing.arrival_mean == 2.0].set_index("policy")
+    assert busy[["n_1pct", "rep_min_1pct", "rep_max_1pct", "n_5pct", "rep_min_5pct"]].values \
+        .tolist() == [[10, 10, 12, 8, 8], [8, 8, 8, 6, 6], [8, 8, 8, 6, 6]]
+    table = pd.read_csv(folder / "summary.csv")
+    assert table["arrival_mean"].tolist() == [4.0] * 15 + [2.0] * 15  # 15 items a minute first
+    comparison = result["comparison"]
+    assert comparison[["items_per_minute", "n_robots"]].values.tolist()[4:6] == [[15, 12], [30, 4]]
+    assert comparison.loc[5, ["less_greedy", "same_greedy", "less_assignment"]].tolist() == [3, 0, 3]
 
 
 def test_policies_answer_in_numbers(policies):
     result, folder = policies
     answer = result["answer"]
-    assert answer.startswith("**Would smarter allocation save robots?** Smallest fleet with "
-                             "g_e ≤ 1 %: 8 robots with paper (replicates 8–10), 6 robots with "
-                             "greedy (replicates 6–10) and none up to 12 with assignment.")
-    assert "So greedy saves 2 robots on the paper's rule, but within the replicate spread" in answer
-    assert "overlap). Larger fleets go over 1 % again: from 8 robots with greedy." in answer
-    assert "g_e ≤ 5 %: 6 robots with paper (replicates 6–8), 6 robots with greedy (replicates " \
-           "6) and none up to 12 with assignment. No saving" in answer
+    quiet, quiet_at, quiet_paired, busy, busy_at, busy_paired, across = answer.split("\n\n")
+    assert quiet.startswith("**Would smarter allocation save robots?** At 15 items per minute "
+                            "(mean gap 4 s, sd 1 s), the smallest fleet with g_e ≤ 1 % is 8 robots "
+                            "with paper (replicates 8–10), 6 robots with greedy (replicates 6–10) "
+                            "and none up to 12 with assignment.")
+    assert "So greedy saves 2 robots on the paper's rule, but within the replicate spread" in quiet
+    assert "overlap). Larger fleets go over 1 % again: from 8 robots with greedy." in quiet
+    assert "The smallest fleet with g_e ≤ 5 % is 6 robots with paper (replicates 6–8), 6 robots " \
+           "with greedy (replicates 6) and none up to 12 with assignment. No saving" in quiet
     # 12 robots is the size nearest the paper's 16
-    assert "At 12 robots g_e is 1.00 % with paper (min–max 0.00–3.00 %), 0.00 % with greedy " \
-           "(min–max 0.00–0.00 %) and 50.00 % with assignment" in answer
-    assert "greedy loses least at 4 robots, beyond the replicate spread" in answer
+    assert quiet_at.startswith("At 15 items per minute and 12 robots g_e is 1.00 % with paper "
+                               "(min–max 0.00–3.00 %), 0.00 % with greedy (min–max 0.00–0.00 %) "
+                               "and 50.00 % with assignment")
+    assert "greedy loses least at 4 robots, beyond the replicate spread" in quiet_at
     assert "at 6–12 robots paper and greedy lose least (within the replicate spread of each " \
-           "other), and assignment more, beyond it." in answer
-    assert answer.endswith("Paired by seed (replicate r has the same arrivals and starting "
-                           "positions under every policy): greedy lost less than the paper's rule "
-                           "in 7 of 15 runs, the same in 5 and more in 3; assignment lost less "
-                           "than the paper's rule in 0 of 15 runs, the same in 0 and more in 15.")
+           "other), and assignment more, beyond it." in quiet_at
+    assert quiet_paired == (
+        "At 15 items per minute, paired by seed (replicate r has the same arrivals and starting "
+        "positions under every policy): greedy lost less than the paper's rule in 7 of 15 runs, "
+        "the same in 5 and more in 3; assignment lost less than the paper's rule in 0 of 15 runs, "
+        "the same in 0 and more in 15. Policies greedy and assignment gave different lost ratios "
+        "in 15 of 15 runs: greedy lost less in 15, assignment in 0.")
+    assert busy.startswith("At 30 items per minute (mean gap 2 s, sd 1 s), the smallest fleet with "
+                           "g_e ≤ 1 % is 10 robots with paper (replicates 10–12), 8 robots with "
+                           "greedy (replicates 8) and 8 robots with assignment (replicates 8). So "
+                           "greedy saves 2 robots on the paper's rule, beyond the replicate spread")
+    assert "5 % is 8 robots with paper (replicates 8), 6 robots with greedy (replicates 6) and 6 " \
+           "robots with assignment (replicates 6). So greedy saves 2 robots" in busy
+    assert busy_at.startswith("At 30 items per minute and 12 robots g_e is 0.00 % with paper")
+    assert busy_paired.endswith("greedy lost less than the paper's rule in 11 of 15 runs, the same "
+                                "in 4 and more in 0; assignment lost less than the paper's rule in "
+                                "11 of 15 runs, the same in 4 and more in 0. Policies greedy and "
+                                "assignment gave different lost ratios in 2 of 15 runs: greedy lost "
+                                "less in 0, assignment in 2.")
+    assert across == ("From 15 to 30 items per minute, the smallest fleet in robots: for g_e ≤ 1 % "
+                      "paper 8 → 10, greedy 6 → 8 and assignment none up to 12 → 8; for g_e ≤ 5 % "
+                      "paper 6 → 8, greedy 6 → 6 and assignment none up to 12 → 6.")
     text = (folder / "summary.md").read_text()
     assert text.startswith("# Study: would smarter allocation save robots? (policies)")
-    assert "| 12 | 1.00 | 0.00 | 50.00 | 1/2/0 | 0/0/3 | greedy | clear | paper, greedy |" in text
-    assert answer in text and "| greedy | 8 | 3 | 3.00 | 3.00 | 2.00–4.00 |" in text
+    assert "| 4 | 15 | 1 | 12 | 1.00 | 0.00 | 50.00 | 1/2/0 | 0/0/3 | greedy | clear | paper, " \
+           "greedy |" in text
+    assert answer in text and "| 4 | 15 | 1 | greedy | 8 | 3 | 3.00 | 3.00 | 2.00–4.00 |" in text
+    assert "| 2 | 30 | 1 | paper | 10 | 10–12 |" in text
     assert "| paper | none up to" not in text and "| assignment | none up to 12 | none up to 12 |" in text
     assert all((folder / f"study_policies.{ext}").stat().st_size > 1000 for ext in ("png", "svg"))
+
+
+def test_a_policies_folder_of_the_one_load_design(tmp_path):
+    """Runs without arrival_mean or arrival_sd (the study before it had two loads): one load,
+    Table 1's from the defaults, or experiment.json's fixed values."""
+    runs = make_runs({(k,): v for k, v in POLICIES.items()}, ("policy",))
+    result = write_study("policies", folder_of(tmp_path, runs, {"corridor_rule": True}))
+    assert result["answer"].startswith("**Would smarter allocation save robots?** At 15 items per "
+                                       "minute (mean gap 4 s, sd 2 s), the smallest fleet with "
+                                       "g_e ≤ 1 % is 8 robots with paper")
+    assert "From " not in result["answer"] and len(result["answer"].split("\n\n")) == 3
+    assert result["sizing"][["arrival_mean", "arrival_sd"]].drop_duplicates().values.tolist() \
+        == [[4.0, 2.0]]
+    result = write_study("policies", folder_of(tmp_path, runs, {"arrival_mean": 3.0}))
+    assert "At 20 items per minute (mean gap 3 s, sd 2 s), the smallest" in result["answer"]
+
+
+def test_loads_and_their_names():
+    keys = studies.loads(pd.DataFrame({"arrival_mean": [2.0, 4.0, 2.0, 4.0],
+                                       "arrival_sd": [1.0, 1.0, 2.0, 1.0]}))
+    assert keys == [{"arrival_mean": 4.0, "arrival_sd": 1.0}, {"arrival_mean": 2.0, "arrival_sd": 1.0},
+                    {"arrival_mean": 2.0, "arrival_sd": 2.0}]
+    assert studies.load_names(keys) == [
+        ("15 items per minute", "15 items per minute (mean gap 4 s, sd 1 s)"),
+        ("30 items per minute (sd 1 s)", "30 items per minute (mean gap 2 s, sd 1 s)"),
+        ("30 items per minute (sd 2 s)", "30 items per minute (mean gap 2 s, sd 2 s)")]
+    assert studies.loads(pd.DataFrame({"policy": ["paper"]})) == [{}]
 
 
 def test_policy_verdicts():
@@ -293,8 +366,8 @@ def test_the_shipped_study_files():
             assert exp.name == f"study_{name}{suffix}"
             assert set(studies.STUDIES[name].columns) <= {*exp.sweep, *exp.fixed}
             sizes[name + suffix] = (len(exp.runs()), exp.duration)
-    assert sizes == {"policies": (336, 600), "failures": (200, 600), "capacity": (680, 600),
-                     "policies_quick": (12, 120), "failures_quick": (8, 120),
+    assert sizes == {"policies": (672, 600), "failures": (200, 600), "capacity": (680, 600),
+                     "policies_quick": (24, 120), "failures_quick": (8, 120),
                      "capacity_quick": (16, 120)}
 
 
@@ -324,7 +397,7 @@ def test_a_quick_study_end_to_end(quick):
         assert (out / f).exists(), f
     runs = pd.read_parquet(out / "runs.parquet")
     table = pd.read_csv(out / "summary.csv")
-    columns = list(study.columns)
+    columns = [c for c in study.columns if c in runs]  # (policies: arrival_sd is fixed)
     expect = runs.groupby(columns)["lost_ratio"].agg(mean_="mean", min_="min", max_="max",
                                                       size_="size").reset_index()
     got = table.merge(expect, on=columns)
@@ -342,9 +415,17 @@ def test_a_quick_study_end_to_end(quick):
 def _numbers_said(name: str, runs: pd.DataFrame) -> list[str]:
     """Numbers the answer must say, recomputed here from runs.parquet."""
     ge = lambda part: f"{100 * part['lost_ratio'].mean():.2f} %"  # noqa: E731
-    if name == "policies":
-        return [f"{ge(runs[(runs.policy == p) & (runs.n_robots == 16)])} with {p}"
-                for p in ("paper", "greedy", "assignment")]
+    if name == "policies":  # per load: g_e of each policy at 16 robots
+        said = []
+        for gap, rate in ((4.0, "15"), (2.0, "30")):
+            at = runs[(runs.arrival_mean == gap) & (runs.n_robots == 16)]
+            said.append(f"At {rate} items per minute and 16 robots g_e is "
+                        + ", ".join(f"{ge(at[at.policy == p])} with {p} (min–max "
+                                    f"{100 * at[at.policy == p]['lost_ratio'].min():.2f}–"
+                                    f"{100 * at[at.policy == p]['lost_ratio'].max():.2f} %)"
+                                    for p in ("paper", "greedy")) + " and "
+                        + f"{ge(at[at.policy == 'assignment'])} with assignment")
+        return said
     if name == "failures":
         at16 = runs[runs.n_robots == 16]
         said = [f"from {ge(at16[at16.failure_rate == 0])} with no failures",
