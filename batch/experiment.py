@@ -27,6 +27,16 @@ of ``[sweep]`` (if any)::
     seed = 3                # of the sample (default: the experiment's seed)
     k_a = [30.0, 200.0]     # parameter = [low, high]; whole-number parameters get whole numbers
     arrival_mean = [2.0, 6.0]
+
+Configurations that vary several parameters together (not a grid), each crossed with the grid of
+``[sweep]``: one ``[[design]]`` table per configuration, each naming the same parameters::
+
+    [[design]]
+    arrival_mean = 4.0      # Table 1: 4 +- 2 s
+    arrival_sd = 2.0
+    [[design]]
+    arrival_mean = 2.0      # twice as busy, the same coefficient of variation
+    arrival_sd = 1.0
 """
 
 from __future__ import annotations
@@ -45,7 +55,7 @@ from model.parameters import ParameterError, Parameters, unknown_name_message
 from model.recording import MODEL_REPORTERS
 
 TOP_KEYS = {"name", "replicates", "seed", "seeds", "duration", "series", "out", "fixed", "sweep",
-            "lhs"}
+            "lhs", "design"}
 LHS_KEYS = {"points", "seed"}
 #: most runs one experiment may hold (a typo like 4:100000000 should not hang the check)
 MAX_RUNS = 1_000_000
@@ -120,6 +130,8 @@ class Experiment:
                   seeds=list(seeds) if seeds is not None else None, out=out)
         for name, value in data.get("sweep", {}).items():
             exp.sweep[name] = parse_values(name, value, source)
+        if "design" in data:
+            exp.design = parse_design(data["design"], source)
         if "lhs" in data:
             exp.lhs = parse_lhs(data["lhs"], source)
             if exp.lhs["seed"] is None:
@@ -158,8 +170,8 @@ class Experiment:
         for a, b, what in ((self.fixed, self.sweep, "both fixed and swept"),
                            (self.fixed, ranges, "both fixed and sampled ([lhs])"),
                            (self.sweep, ranges, "both swept and sampled ([lhs])"),
-                           (self.fixed, designed, "both fixed and sampled"),
-                           (self.sweep, designed, "both swept and sampled")):
+                           (self.fixed, designed, "both fixed and in the design"),
+                           (self.sweep, designed, "both swept and in the design")):
             both = set(a) & set(b)
             if both:
                 raise ConfigError(f"{source}: '{sorted(both)[0]}' is {what}")
@@ -237,6 +249,27 @@ class Experiment:
 
 def _whole(value) -> bool:
     return isinstance(value, int) and not isinstance(value, bool)
+
+
+def parse_design(tables, source: str) -> list[dict[str, Any]]:
+    """``[[design]]``: a list of configurations, each a table of parameter = one value, all
+    naming the same parameters (values are checked with the rest of the experiment)."""
+    where = f"{source}: [[design]]"
+    if not isinstance(tables, list) or not tables or not all(isinstance(t, dict) for t in tables):
+        raise ConfigError(f"{where}: expected one or more [[design]] tables of parameter = value")
+    names = list(tables[0])
+    for k, table in enumerate(tables):
+        if not table:
+            raise ConfigError(f"{where}: configuration {k + 1} is empty")
+        if sorted(table) != sorted(names):
+            raise ConfigError(f"{where}: configuration {k + 1} names {sorted(table)}, the first "
+                              f"{sorted(names)}; every configuration must name the same parameters")
+        for name, value in table.items():
+            if isinstance(value, (dict, list)):
+                raise ConfigError(f"{where}: {name} = {value!r}: one value per configuration")
+    if len({json.dumps(t, sort_keys=True) for t in tables}) != len(tables):
+        raise ConfigError(f"{where}: two configurations are the same")
+    return [dict(t) for t in tables]
 
 
 def parse_lhs(table: dict, source: str) -> dict:

@@ -167,7 +167,29 @@ BAD = [
     ('seeds = [1, -2]\n', "-2 is not a whole number >= 0"),
     ('out = 3\n', "out must be a folder name"),
     ('lhs = 3\n', "'lhs' must be a table"),
+    ('design = 3\n', "expected one or more [[design]] tables"),
+    ('[[design]]\nk_a = 5.0\n[[design]]\nc_ua = 5.0\n', "must name the same parameters"),
+    ('[[design]]\nk_a = 5.0\n[[design]]\nk_a = 5.0\n', "two configurations are the same"),
+    ('[[design]]\nk_a = [5.0]\n', "one value per configuration"),
+    ('[[design]]\nk_aa = 5.0\n', "did you mean 'k_a'"),
+    ('[[design]]\nk_a = -5.0\n', "k_a = -5.0: must be > 0"),
+    ('[fixed]\nk_a = 5.0\n[[design]]\nk_a = 6.0\n', "both fixed and in the design"),
+    ('[sweep]\nk_a = [1.0]\n[[design]]\nk_a = 6.0\n', "both swept and in the design"),
+    ('[[design]]\nk_a = 6.0\n[lhs]\npoints = 4\nc_ua = [1.0, 2.0]\n', "cannot be combined"),
 ]
+
+
+def test_design_tables_are_configurations_crossed_with_the_sweep(tmp_path):
+    path = write(tmp_path, 'seeds = [3, 4]\nduration = 1\n[sweep]\nn_robots = [4, 6]\n'
+                 '[[design]]\narrival_mean = 4.0\narrival_sd = 2.0\n'
+                 '[[design]]\narrival_mean = 2.0\narrival_sd = 1.0\n')
+    runs = Experiment.from_toml(path).runs()
+    got = [(r.params["n_robots"], r.params["arrival_mean"], r.params["arrival_sd"], r.seed, r.point)
+           for r in runs]
+    assert got == [(4, 4.0, 2.0, 3, 0), (4, 4.0, 2.0, 4, 0), (4, 2.0, 1.0, 3, 1),
+                   (4, 2.0, 1.0, 4, 1), (6, 4.0, 2.0, 3, 0), (6, 4.0, 2.0, 4, 0),
+                   (6, 2.0, 1.0, 3, 1), (6, 2.0, 1.0, 4, 1)]
+    assert runs[0].swept == ("n_robots", "arrival_mean", "arrival_sd")
 
 
 @pytest.mark.parametrize("text, message", BAD)
