@@ -105,8 +105,8 @@ BUSY = {  # at 30 items a minute: both allocators save robots; assignment beats 
 
 @pytest.fixture
 def policies(tmp_path):
-    """Two loads as policies.toml runs them: arrival_mean swept (a run column), arrival_sd fixed
-    (only in experiment.json)."""
+    """Two loads with arrival_mean a run column and arrival_sd fixed (only in experiment.json);
+    the shipped policies.toml gives both per load ([[design]]): the quick study end to end."""
     curves = {**{(4.0, k): v for k, v in POLICIES.items()}, **{(2.0, k): v for k, v in BUSY.items()}}
     runs = make_runs(curves, ("arrival_mean", "policy"))
     return write_study("policies", folder_of(tmp_path, runs, {"corridor_rule": True,
@@ -397,7 +397,7 @@ def test_a_quick_study_end_to_end(quick):
         assert (out / f).exists(), f
     runs = pd.read_parquet(out / "runs.parquet")
     table = pd.read_csv(out / "summary.csv")
-    columns = [c for c in study.columns if c in runs]  # (policies: arrival_sd is fixed)
+    columns = [c for c in study.columns if c in runs]  # (the columns the runs vary)
     expect = runs.groupby(columns)["lost_ratio"].agg(mean_="mean", min_="min", max_="max",
                                                       size_="size").reset_index()
     got = table.merge(expect, on=columns)
