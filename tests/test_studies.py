@@ -364,8 +364,11 @@ def test_the_shipped_study_files():
             path = files("batch") / "experiments" / "studies" / f"{name}{suffix}.toml"
             exp = Experiment.from_toml(path)
             assert exp.name == f"study_{name}{suffix}"
-            assert set(studies.STUDIES[name].columns) <= {*exp.sweep, *exp.fixed}
+            assert set(studies.STUDIES[name].columns) <= {*exp.varied, *exp.fixed}
             sizes[name + suffix] = (len(exp.runs()), exp.duration)
+    # the policies study's two loads: Table 1's arrivals and twice as busy at the same CV
+    loads = Experiment.from_toml(files("batch") / "experiments" / "studies" / "policies.toml").design
+    assert loads == [{"arrival_mean": 4.0, "arrival_sd": 2.0}, {"arrival_mean": 2.0, "arrival_sd": 1.0}]
     assert sizes == {"policies": (672, 600), "failures": (200, 600), "capacity": (680, 600),
                      "policies_quick": (24, 120), "failures_quick": (8, 120),
                      "capacity_quick": (16, 120)}
