@@ -63,6 +63,7 @@ GROUPS = {
     "analysis/report.py": ["analysis/report.py"],
     "sensitivity": ["batch/sensitivity.py", "analysis/sensitivity.py"],
     "beyond": ["agents/allocation.py", "model/failures.py"],  # issue 15
+    "studies": ["analysis/studies.py"],  # issue 15: fleet study's tables and answers
 }
 _MODEL_TESTS = ["tests/test_forces.py", "tests/test_parameters.py", "tests/test_world.py",
                 "tests/test_fsm.py", "tests/test_compiled_equations.py", "tests/test_model.py",
@@ -73,7 +74,9 @@ TESTS = {"agents": _MODEL_TESTS, "model": _MODEL_TESTS,
          "analysis/metrics.py": _ANALYSIS_TESTS, "analysis/report.py": _ANALYSIS_TESTS,
          # (the command end to end, tests/test_sensitivity.py, takes minutes: not per mutant)
          "sensitivity": ["tests/test_sensitivity_indices.py"],
-         "beyond": ["tests/test_policies.py", "tests/test_failures.py"]}
+         "beyond": ["tests/test_policies.py", "tests/test_failures.py"],
+         # (hand-made tables first; the quick studies end to end run only for a mutant they pass)
+         "studies": ["tests/test_studies.py"]}
 
 IGNORE = shutil.ignore_patterns(".git", ".venv", "venv", "mutants", "__pycache__", ".pytest_cache",
                                 ".hypothesis", "*.egg-info", "node_modules", "runs", "results")
