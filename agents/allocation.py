@@ -143,11 +143,12 @@ def assignment_pairs(cost: np.ndarray) -> np.ndarray:
     return item_of
 
 
-def choose(policy: str, cost: np.ndarray) -> np.ndarray:
-    """The column (item) each row (free robot) of ``cost`` engages under ``policy`` (-1: none)."""
+def choose(policy: str, cost: np.ndarray, greedy=greedy_pairs) -> np.ndarray:
+    """The column (item) each row (free robot) of ``cost`` engages under ``policy`` (-1: none);
+    ``greedy``: the greedy matcher (the fast path passes its compiled ``greedy_pairs``)."""
     if policy == "greedy":
         item_of = np.empty(cost.shape[0], dtype=np.int64)
-        greedy_pairs(cost, np.empty(cost.shape[1], dtype=np.int64), item_of)
+        greedy(cost, np.empty(cost.shape[1], dtype=np.int64), item_of)
         return item_of
     if policy == "assignment":
         return assignment_pairs(cost)

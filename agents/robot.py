@@ -21,7 +21,7 @@ import numpy as np
 from agents.base import PlacedAgent
 from agents.forces import add_repulsion, add_robot_limit, footprint_inside, motion
 from agents.item import Item, ItemStatus
-from agents.state import FAILURE_TRANSITIONS, TRANSITIONS, Area, State, has_decision
+from agents.state import ALLOWED_TRANSITIONS, Area, State, has_decision
 
 
 class Robot(PlacedAgent):
@@ -68,7 +68,7 @@ class Robot(PlacedAgent):
 
     def _go(self, new: State) -> None:
         old = self.state
-        if (old, new) not in TRANSITIONS and (old, new) not in FAILURE_TRANSITIONS:
+        if (old, new) not in ALLOWED_TRANSITIONS:
             raise AssertionError(f"robot {self.unique_id}: transition {old.label}->{new.label} "
                                  "is not in the paper's state machine")
         self.state = new

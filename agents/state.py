@@ -56,6 +56,8 @@ TRANSITIONS = frozenset({
 #: is in the working area, else in s4 (back to the working area through the corridor).
 FAILURE_TRANSITIONS = frozenset({(s, State.FAILED) for s in FSM_STATES}
                                 | {(State.FAILED, State.COVER), (State.FAILED, State.RETURN)})
+#: every change of state a robot may make: the paper's and the failures'
+ALLOWED_TRANSITIONS = TRANSITIONS | FAILURE_TRANSITIONS
 
 
 @compilable

@@ -812,10 +812,8 @@ def policies_figure(table: pd.DataFrame):
         part_of_load = _select(table, key)
         for k, (policy, part) in enumerate(part_of_load.groupby("policy", sort=False)):
             ls, marker, ms = styles[k % len(styles)]
-            line, = ax.plot(part["n_robots"], 100 * part["g_e"], ls=ls, marker=marker, ms=ms,
-                            lw=1.2, mfc="none" if k else None, label=policy)
-            ax.fill_between(part["n_robots"], 100 * part["min"], 100 * part["max"],
-                            color=line.get_color(), alpha=0.18, lw=0)
+            _line_with_band(ax, part, "n_robots", 0.18, ls=ls, marker=marker, ms=ms,
+                            mfc="none" if k else None, label=policy)
         ax.set_xlabel("number of robots")
         if full:
             ax.set_title(full, fontsize=9)
@@ -827,6 +825,13 @@ def policies_figure(table: pd.DataFrame):
     return fig
 
 
+def _line_with_band(ax, part: pd.DataFrame, x: str, alpha: float, **style) -> None:
+    """g_e (%) of ``part`` against column ``x``, with the replicates' min–max as a band."""
+    line, = ax.plot(part[x], 100 * part["g_e"], lw=1.2, **style)
+    ax.fill_between(part[x], 100 * part["min"], 100 * part["max"], color=line.get_color(),
+                    alpha=alpha, lw=0)
+
+
 def failures_figure(table: pd.DataFrame):
     """g_e against the failure rate, one line per fleet size, one panel per way of failing."""
     import matplotlib.pyplot as plt
@@ -836,10 +841,8 @@ def failures_figure(table: pd.DataFrame):
                              sharey=True, squeeze=False)
     for ax, mode in zip(axes[0], modes):
         for n, part in table[table["failure_mode"] == mode].groupby("n_robots", sort=True):
-            line, = ax.plot(part["failure_rate"], 100 * part["g_e"], marker="o", ms=3, lw=1.2,
+            _line_with_band(ax, part, "failure_rate", 0.15, marker="o", ms=3,
                             label=f"{int(n)} robots")
-            ax.fill_between(part["failure_rate"], 100 * part["min"], 100 * part["max"],
-                            color=line.get_color(), alpha=0.15, lw=0)
         ax.set_xlabel("failures per robot-hour")
         ax.set_title(PANEL_TITLES.get(mode, f"failure_mode {mode}"), fontsize=9)
         ax.legend(fontsize=7, frameon=False)

@@ -14,7 +14,7 @@ from collections import Counter
 import numpy as np
 
 from agents.item import ItemStatus
-from agents.state import FAILURE_TRANSITIONS, TRANSITIONS, State
+from agents.state import ALLOWED_TRANSITIONS, State
 
 
 class InvariantViolation(AssertionError):
@@ -72,7 +72,7 @@ class InvariantChecker:
             before = self._robot_state.get(robot.unique_id, State.COVER)
             if before is not robot.state:
                 self.transitions_seen[before, robot.state] += 1
-                if (before, robot.state) not in TRANSITIONS | FAILURE_TRANSITIONS:
+                if (before, robot.state) not in ALLOWED_TRANSITIONS:
                     out.append(f"robot {robot.unique_id} went {before.label} -> {robot.state.label}")
             if robot.state is State.FAILED:  # beyond the paper: it never moves, never engages
                 if before is State.FAILED and self._failed_at.get(robot.unique_id) != (x, y):

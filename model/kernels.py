@@ -452,8 +452,4 @@ class Kernel:
     def allocate(self, policy, robot_xy, robot_belt, item_xy, item_belt, v_c, v_b, grasp):
         """``allocation.allocate`` with the cost matrix (and the greedy matching) compiled."""
         cost = central_costs(robot_xy, robot_belt, item_xy, item_belt, v_c, v_b, grasp)
-        if policy != "greedy":
-            return choose(policy, cost)
-        item_of = np.empty(cost.shape[0], dtype=np.int64)
-        greedy(cost, np.empty(cost.shape[1], dtype=np.int64), item_of)
-        return item_of
+        return choose(policy, cost, greedy)
