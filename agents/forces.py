@@ -238,15 +238,15 @@ def motion(state, x, y, push_x, push_y, walls, r_edge, target_x, goals, k, obsta
     ry = push_y + ey
     ox, oy = own_force(state, x, y, target_x, goals, k)
     vx, vy = velocity(rx + ox, ry + oy, k.v_c)
-    ux = vx * k.dt
-    uy = vy * k.dt
     commanded = k.v_c if (vx != 0.0 or vy != 0.0) else 0.0
     if k.footprint > 0.0:
         reach = k.v_c * k.dt
         for wall in obstacles:
             m = add_wall_limit(limits, m, x, y, wall, k.footprint / 2.0, reach)
-        ux, uy = closest_feasible(ux, uy, limits, m, CONTACT_SLACK * k.footprint)
-    return x + ux, y + uy, commanded
+        ux, uy = closest_feasible(vx * k.dt, vy * k.dt, limits, m, CONTACT_SLACK * k.footprint)
+        vx = ux / k.dt
+        vy = uy / k.dt
+    return vx, vy, commanded
 
 
 @compilable

@@ -250,10 +250,11 @@ def shuffled_awake(words, at, awake, order):
 
 @compiled
 def move(P, states, areas, belts, target_x, walls, wall_start, obstacles, obstacle_start, bounds,
-         goals, radii, consts, ints, new, commanded, outside):
-    """Each robot's next position (``forces.motion`` after Eq. 1 summed over the robots it
-    perceives, in ascending order, and under rigid contact the limits the robots within reach
-    set, in the same order) into ``new``, its commanded speed into ``commanded``, and the rows
+         goals, radii, consts, ints, new, vel, commanded, outside):
+    """Each robot's velocity (``forces.motion`` after Eq. 1 summed over the robots it perceives,
+    in ascending order, and under rigid contact the limits the robots within reach set, in the
+    same order) into ``vel``, its next position (one step at that velocity) into ``new``, its
+    commanded speed into ``commanded``, and the rows
     whose new position leaves their area into ``outside``; returns how many rows left. (Output
     arrays given, not returned: numba boxes each returned array through a Python call.)
 
@@ -272,6 +273,8 @@ def move(P, states, areas, belts, target_x, walls, wall_start, obstacles, obstac
         if s == FAILED:
             new[i, 0] = x
             new[i, 1] = y
+            vel[i, 0] = 0.0
+            vel[i, 1] = 0.0
             commanded[i] = 0.0
             continue
         r = radii[s, 0]
@@ -291,9 +294,13 @@ def move(P, states, areas, belts, target_x, walls, wall_start, obstacles, obstac
         c = combo_index(b, s, a)
         g = (goals[b, 0], goals[b, 1], goals[b, 2], goals[b, 3])  # (a tuple: no array view)
         o = b * N_STATES + s - 1
-        nx, ny, speed = motion(s, x, y, push_x, push_y, walls[wall_start[c]:wall_start[c + 1]],
+        vx, vy, speed = motion(s, x, y, push_x, push_y, walls[wall_start[c]:wall_start[c + 1]],
                                radii[s, 1], target_x[i], g, k,
                                obstacles[obstacle_start[o]:obstacle_start[o + 1]], limits, n_limits)
+        nx = x + vx * k.dt
+        ny = y + vy * k.dt
+        vel[i, 0] = vx
+        vel[i, 1] = vy
         new[i, 0] = nx
         new[i, 1] = ny
         commanded[i] = speed
@@ -399,7 +406,7 @@ class Kernel:
         self._words = np.zeros(0, dtype=np.uint32)  # model.random's next 32-bit words
         self._at = 0
         self._order = self._outside = np.empty(0, dtype=np.int64)  # outputs, reused step by step
-        self._new = self._commanded = np.empty((0, 2))
+        self._new = self._vel = self._commanded = np.empty((0, 2))
 
     def perceive(self, robot_xy, robot_belt, item_xy, item_belt, r_ea, states, areas):
         return perceive(robot_xy, robot_belt, item_xy, item_belt, self.n_belts, r_ea, states,
@@ -428,14 +435,20 @@ class Kernel:
 
     def move(self, P, states, areas, belts, target_x):
         """(new, commanded, outside): the fleet's next positions, commanded speeds and the rows
-        leaving their area, valid until the next call (the arrays are reused)."""
+        leaving their area, valid until the next call (the arrays are reused; the velocities
+        are ``velocities``)."""
         if len(self._new) != len(P):
             self._new, self._outside = np.empty((len(P), 2)), np.empty(len(P), dtype=np.int64)
-            self._commanded = np.empty(len(P))
+            self._vel, self._commanded = np.empty((len(P), 2)), np.empty(len(P))
         n_out = move(P, states, areas, belts, target_x, self.walls, self.wall_start, self.obstacles,
                      self.obstacle_start, self.bounds, self.goals, self.radii, self.consts, self.ints,
-                     self._new, self._commanded, self._outside)
+                     self._new, self._vel, self._commanded, self._outside)
         return self._new, self._commanded, self._outside[:n_out]
+
+    @property
+    def velocities(self) -> np.ndarray:
+        """The (n, 2) velocities of the last ``move``, in model units per second."""
+        return self._vel
 
     def pairs(self, P, states=None) -> tuple[int, int]:
         """(overlapping, touching) robot pairs (``states``: the robots' states, to leave out the

@@ -87,15 +87,16 @@ def test_motion_under_contact_slides_a_robot_along_a_wall():
     right = [[1.0, 1.0, 0.0, 2.5, -1.0, 0.0]]
     x, y = 0.95, 1.0
     goals = (x + 1.0, y + 1.0, 0.0, 0.0)
-    nx, ny, commanded = forces.motion(State.UNLOAD, x, y, 0.0, 0.0, right, 1e-6, 0.0, goals,
+    vx, vy, commanded = forces.motion(State.UNLOAD, x, y, 0.0, 0.0, right, 1e-6, 0.0, goals,
                                       RIGID, right, np.empty((4, 3)), 0)
     assert commanded == 0.1
+    nx, ny = x + vx * RIGID.dt, y + vy * RIGID.dt
     assert nx == pytest.approx(x, abs=1e-12) and ny == pytest.approx(y + STEP / math.sqrt(2))
     # the same robot with soft footprints goes through the wall's line (confine stops it later)
     soft = RIGID._replace(footprint=0.0)
-    nx, ny, _ = forces.motion(State.UNLOAD, x, y, 0.0, 0.0, right, 1e-6, 0.0, goals, soft, right,
-                              np.empty((4, 3)), 0)
-    assert nx == pytest.approx(x + STEP / math.sqrt(2))
+    vx, _, _ = forces.motion(State.UNLOAD, x, y, 0.0, 0.0, right, 1e-6, 0.0, goals, soft, right,
+                             np.empty((4, 3)), 0)
+    assert x + vx * soft.dt == pytest.approx(x + STEP / math.sqrt(2))
 
 
 # -- hand-placed scenes in the model -----------------------------------------------------------------

@@ -145,15 +145,16 @@ def test_motion_sums_repulsions_walls_and_the_state_force_then_moves_at_v_c(worl
     # an s2 robot at (0.05, 1.0) near the left wall (r_edge 0.1: force (20, 0)), pushed down by a
     # robot (0, -10), its item at x = 0.2 (spring 100 * 0.15 = 15): R = (35, -10)
     walls = world.walls_for(State.ENGAGE, Area.WA)
-    nx, ny, speed = forces.motion(State.ENGAGE, 0.05, 1.0, 0.0, -10.0, walls, 0.1, 0.2, GOALS, K,
+    vx, vy, speed = forces.motion(State.ENGAGE, 0.05, 1.0, 0.0, -10.0, walls, 0.1, 0.2, GOALS, K,
                                   [], NO_LIMITS, 0)
     assert speed == 0.1
-    step = 0.1 * 0.05 / math.hypot(35.0, -10.0)
-    assert (nx, ny) == approx((0.05 + 35.0 * step, 1.0 - 10.0 * step), abs=1e-12)
+    # the velocity: v_c = 0.1 along R (the step of dt = 0.05 s goes 0.1 * 0.05 along it)
+    unit = 0.1 / math.hypot(35.0, -10.0)
+    assert (vx, vy) == approx((35.0 * unit, -10.0 * unit), abs=1e-12)
     # nothing acts on an s1 robot in the open: it stays
     walls = world.walls_for(State.COVER, Area.WA)
     assert forces.motion(State.COVER, 0.5, 1.0, 0.0, 0.0, walls, 0.2, 0.0, GOALS, K, [],
-                         NO_LIMITS, 0) == (0.5, 1.0, 0.0)
+                         NO_LIMITS, 0) == (0.0, 0.0, 0.0)
 
 
 def test_perception_radii_by_state():
