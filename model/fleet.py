@@ -22,20 +22,21 @@ import numpy as np
 from mesa import DataCollector, Model
 from mesa.experimental.continuous_space import ContinuousSpace
 
-from agents import allocation
-from agents.forces import Motion, perception_radius, radii_by_state
+from agents.forces import distance
 from agents.item import Item, ItemStatus
 from agents.robot import Robot
 from agents.state import Area, State
 from model import mesa_adapter
+from model.camera import Camera
+from model.controller import FleetController
 from model.coverage import Coverage
 from model.failures import Failures
 from model.kernels import Kernel
 from model.parameters import Parameters
 from model.perception import Perception, ReferencePerception
 from model.recording import AGENT_REPORTERS, MODEL_REPORTERS
+from model.rules import allocate_free, configure, decide
 from model.spawning import interarrival, place_fleet, poisson_gap
-from model.world import Floor
 
 
 class FleetModel(Model):
@@ -50,31 +51,9 @@ class FleetModel(Model):
         base = parameters if parameters is not None else Parameters()
         p = base.replace(**overrides) if overrides else base
         super().__init__(rng=rng)
-        self.p = p
         self.seed = mesa_adapter.seed(self)
-        self.floor = Floor(p)  # `belts` copies of Fig. 2a side by side (one: the paper's world)
-        self.world = self.floor.cells[0]  # the (first) belt's geometry
-        self.dt = 1.0 / p.steps_per_second
+        configure(self, p)  # the floor of Fig. 2a and the constants (model/rules.py)
         self.n_steps = max(1, round(p.duration * p.steps_per_second))
-        L = p.L
-        self.r_perc = perception_radius(self.floor.working_area, p.n_robots)  # Eq. 10
-        r_ea_reduced = p.r_perc_ea * L
-        if p.r_perc_ea_mode == "capped":
-            r_ea_reduced = min(r_ea_reduced, p.r_perc_ea_cap * self.r_perc)
-        self.r_perc_ea = r_ea_reduced
-        self.r_ea = p.r_ea * L
-        self.grasp_radius = p.grasp_radius * L
-        self.footprint = p.footprint_diameter * L
-        self.belt_speed = p.belt_speed * L
-        self.r_edge_nav = p.r_edge_nav * L
-        #: (robots, edges) perception radius of each state (Eq. 1, Eq. 2, Eq. 6)
-        self.radii = radii_by_state(self.r_perc, self.r_perc_ea, self.r_edge_nav, p.cover_factor)
-        # constants per L (the model is scale-free in L): k_a, c_ua, c_ic, v_c, dt
-        rigid = p.contact == "rigid"
-        #: the footprint's radius where it counts for walls and arrivals (0: soft footprints)
-        self.contact_radius = self.footprint / 2 if rigid else 0.0
-        self.motion = Motion(p.k_a / (L * L), p.c_ua / L, p.c_ic / L, p.v_max * L, self.dt,
-                             self.footprint if rigid else 0.0)
 
         self.space = ContinuousSpace(self.floor.dimensions, torus=False, random=self.random,
                                      n_agents=p.n_robots + 64 * p.belts)
@@ -125,6 +104,15 @@ class FleetModel(Model):
         #: failure and repair times (None without failures: nothing is drawn, the run is unchanged)
         self.failure_times = Failures(self) if p.failure_rate > 0 else None
         self.kernel = Kernel(self)  # (the reference path uses it only to count overlaps)
+        #: the closed loop (issue 16): a controller fed by a camera decides for the robots
+        self.controller = self.camera = None
+        self.grip_misses = 0  # closed loop: grips commanded with the item out of reach
+        self.untracked = 0  # closed loop: robots the controller lost track of (now)
+        self.tracks_lost = 0
+        if p.closed_loop:
+            self.controller = FleetController(p, seed=self.seed)
+            self.camera = Camera(self)
+            self._row_of = {r.unique_id: r.row for r in self.fleet}
         self._update_pairs()
         self._coverage = Coverage(self)  # §2.1, measured once per simulated second
         self._coverage.measure(self)
@@ -260,22 +248,17 @@ class FleetModel(Model):
         if self.p.perception == "reference":
             self.perception = ReferencePerception(self, self.belt)
             if self.p.policy != "paper":
-                self._allocate()
+                allocate_free(self)
             self.robots.shuffle_do("step")
             before = self.space.agent_positions[:self.p.n_robots].copy()
             self.robots.do("plan_move")  # every robot plans from the same positions ...
             self.robots.do("advance")  # ... then all move
             self._carry()
             self._tally(before, self.space.agent_positions[:self.p.n_robots])
+        elif self.controller is not None:
+            self._closed_loop()
         else:
-            self.perception = self._perceive()
-            if self.p.policy != "paper":
-                self._allocate()
-            # in the order Mesa's shuffle_do would use; robots with nothing to decide this step
-            # are skipped: their step would do nothing
-            fleet = self.fleet
-            for i in self.kernel.awake_in_order(self.random, self.perception.awake):
-                fleet[i].step()
+            decide(self, *self._frame(), self.random)  # (model/rules.py)
             self._move_fleet()
         if self.failure_times is not None:
             self.failure_times.repair_due(self)
@@ -337,9 +320,10 @@ class FleetModel(Model):
             self.belt.append(Item(self.space, self, x, y, t, belt=b))
             self.items_total += 1
 
-    def _perceive(self) -> Perception:
+    def _frame(self):
+        """(robot_xy, items, item_xy, item_belt): where the vision system sees the fleet and the
+        items on the belts now (``rules.decide``)."""
         pos = self.space.agent_positions
-        n = self.p.n_robots
         items = self.belt
         if items:
             item_xy = pos[mesa_adapter.rows(self.space, items)]
@@ -349,39 +333,91 @@ class FleetModel(Model):
                 item_belt = np.array([it.belt for it in items], dtype=np.int64)
         else:
             item_xy, item_belt = np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
-        robot_xy = pos[:n].copy()
-        frame = self.kernel.perceive(robot_xy, self.belt_codes, item_xy, item_belt, self.r_ea,
-                                     self.state_codes, self.area_codes)
-        return Perception(robot_xy, items, item_xy, *frame)
-
-    def _allocate(self) -> None:
-        """Under a central policy: the item each free (s1) robot engages this step, chosen from
-        this frame's positions among the items no robot engages (``agents/allocation.py``; the
-        fast path computes the same with its compiled kernels)."""
-        free = np.flatnonzero(self.state_codes == State.COVER)
-        items = [it for it in self.perception.items if it.n_engaged == 0]
-        assigned = {}
-        if len(free) and items:
-            pos = self.space.agent_positions
-            robot_xy = pos[free]
-            item_xy = pos[mesa_adapter.rows(self.space, items)]
-            item_belt = np.array([it.belt for it in items], dtype=np.int64)
-            args = (robot_xy, self.belt_codes[free], item_xy, item_belt, self.motion.v_c,
-                    self.belt_speed, self.grasp_radius)
-            if self.p.perception == "reference":
-                item_of = allocation.allocate(self.p.policy, *args)
-            else:
-                item_of = self.kernel.allocate(self.p.policy, *args)
-            assigned = {int(free[i]): items[j] for i, j in enumerate(item_of.tolist()) if j >= 0}
-        self.perception.assign(assigned, free)
+        return pos[:self.p.n_robots].copy(), items, item_xy, item_belt
 
     def _move_fleet(self) -> None:
         """All robots move at once under the forces of their states (Eq. 3, 6, 7, 8 -> Eq. 4)."""
-        n = self.p.n_robots
-        pos = self.space.agent_positions
         P = self.perception.robot_xy  # the frame's copy: no robot has moved since it was taken
         new, self.commanded, outside = self.kernel.move(P, self.state_codes, self.area_codes,
                                                         self.belt_codes, self.target_x)
+        self._apply(P, new, outside)
+
+    def _closed_loop(self) -> None:
+        """Phases 2-4 in the closed loop (issue 16): the camera's frame goes to the controller,
+        whose events the world mirrors (``_mirror``) and whose velocities move the robots: one
+        step at the commanded velocity (under rigid contact the closest that keeps the footprints
+        clear, ``Kernel.contact_filter``), kept in their areas by ``World.confine``."""
+        n = self.p.n_robots
+        P = self.space.agent_positions[:n].copy()
+        V, commanded = np.zeros((n, 2)), np.zeros(n)
+        frame = self.camera.frame(self)
+        if frame is not None:
+            commands = self.controller.tick(frame)
+            self._mirror(commands.events)
+            rows = [self._row_of[i] for i in commands.ids]
+            V[rows], commanded[rows] = commands.velocity, commands.commanded
+        if self.motion.footprint > 0.0:
+            V = self.kernel.contact_filter(P, V, self.state_codes, self.area_codes,
+                                           self.belt_codes)
+        new = P + V * self.dt
+        b = self.kernel.bounds[self.belt_codes, self.area_codes]  # (n, 4): each robot's area
+        inside = (b[:, 0] <= new[:, 0]) & (new[:, 0] <= b[:, 1]) & (b[:, 2] <= new[:, 1]) & (
+            new[:, 1] <= b[:, 3])
+        self.commanded = commanded
+        self._apply(P, new, np.flatnonzero(~inside))
+
+    def _mirror(self, events) -> None:
+        """What the controller's events do in the world: a robot engages, grips (the item comes
+        only if it really is in the grasping area: else the grip misses and the robot goes on
+        empty), releases, unloads what it carries; a robot the controller lost stops where it is
+        (shown as failed; the item it carried falls) until it is tracked again."""
+        items = {it.unique_id: it for it in self.belt} if events else {}
+        for event in events:
+            robot = self.fleet[self._row_of[event.robot]]
+            kind, item = event.kind, robot.item
+            if kind == "engage":
+                robot.item = item = items.get(event.item)  # (None: the world lost it already)
+                robot._go(State.ENGAGE)
+                if item is not None:
+                    item.n_engaged += 1
+                    robot.target_x = item.x
+            elif kind == "release":
+                robot._go(State.COVER)
+                if item is not None:
+                    item.n_engaged -= 1
+                robot.item = None
+            elif kind == "grip":
+                robot._go(State.UNLOAD)
+                if item is not None:
+                    item.n_engaged -= 1
+                if item is not None and item.on_belt and distance(
+                        robot.x, robot.y, item.x, item.y) <= self.grasp_radius:
+                    self.pick(item, robot)
+                else:
+                    robot.item = None
+                    self.grip_misses += 1
+            elif kind == "unload":
+                robot._go(State.RETURN)
+                if item is not None:
+                    self.collect(item)
+                robot.item = None
+            elif kind == "rejoin":
+                robot._go(State.COVER)
+            elif kind == "lost":
+                if item is None:  # (it engaged an item the world no longer has, or a grip missed)
+                    robot._go(State.FAILED)
+                else:
+                    robot.fail()  # (an engaged item is free again, a carried one falls)
+                self.untracked += 1
+                self.tracks_lost += 1
+            elif kind == "track" and robot.state is State.FAILED:
+                robot._go(event.state)
+                self.untracked -= 1
+
+    def _apply(self, P, new, outside) -> None:
+        """Move the fleet from ``P`` to ``new``; the rows ``outside`` leave their area there."""
+        n = self.p.n_robots
+        pos = self.space.agent_positions
         fleet = self.fleet
         for i in outside.tolist():  # rows whose move would leave their area
             robot = fleet[i]

@@ -16,6 +16,11 @@ import numpy as np
 from agents.item import ItemStatus
 from agents.state import ALLOWED_TRANSITIONS, State
 
+#: closed loop: a robot tracked again (failed -> s1 or s4) may make its next transition in the
+#: same step (the controller's tick)
+_AFTER_TRACK = {new for first in (State.COVER, State.RETURN) for old, new in ALLOWED_TRANSITIONS
+                if old is first}
+
 
 class InvariantViolation(AssertionError):
     pass
@@ -61,18 +66,22 @@ class InvariantChecker:
             if not model.floor.cells[item.belt].belt.contains(*item.position):
                 out.append(f"item {item.unique_id} at {item.position} is off the belt")
         engaged: dict = {}
+        # in the closed loop (issue 16) a camera's error may leave a robot, for a while, in an
+        # area its state does not allow, and a grip may miss (the robot goes on in s3, empty)
+        ideal = not p.closed_loop
         for robot in model.fleet:
             x, y = robot.position
             if not robot.cell.rects[robot.area].contains(x, y):
                 out.append(f"robot {robot.unique_id} at ({x}, {y}) is not in its area "
                            f"{robot.area.name}")
-            if robot.area not in world.allowed_areas(robot.state):
+            if ideal and robot.area not in world.allowed_areas(robot.state):
                 out.append(f"robot {robot.unique_id} in {robot.state.label} is in "
                            f"{robot.area.name}, not allowed")
             before = self._robot_state.get(robot.unique_id, State.COVER)
             if before is not robot.state:
                 self.transitions_seen[before, robot.state] += 1
-                if (before, robot.state) not in ALLOWED_TRANSITIONS:
+                if (before, robot.state) not in ALLOWED_TRANSITIONS and not (
+                        p.closed_loop and before is State.FAILED and robot.state in _AFTER_TRACK):
                     out.append(f"robot {robot.unique_id} went {before.label} -> {robot.state.label}")
             if robot.state is State.FAILED:  # beyond the paper: it never moves, never engages
                 if before is State.FAILED and self._failed_at.get(robot.unique_id) != (x, y):
@@ -83,9 +92,10 @@ class InvariantChecker:
                     out.append(f"failed robot {robot.unique_id} holds item {robot.item.unique_id}")
             self.states_seen.add(robot.state)
             self._robot_state[robot.unique_id] = robot.state
-            if robot.state is State.ENGAGE:
+            if robot.state is State.ENGAGE and (ideal or robot.item is not None):
                 engaged[robot.item] = engaged.get(robot.item, 0) + 1
-            if robot.state is State.UNLOAD and (robot.item is None or robot.item.carrier is not robot):
+            if robot.state is State.UNLOAD and (robot.item is None and ideal or robot.item
+                                                is not None and robot.item.carrier is not robot):
                 out.append(f"robot {robot.unique_id} in s3 carries no item")
         for item, count in engaged.items():
             if count > p.n_eng_max:
@@ -112,9 +122,9 @@ class InvariantChecker:
             counts[robot.state] += 1
         if counts != model.state_counts:
             out.append(f"state counts {model.state_counts} != robots' states {counts}")
-        if counts[State.FAILED] != model.failures - model.repairs:
-            out.append(f"{counts[State.FAILED]} robots failed, but {model.failures} failures and "
-                       f"{model.repairs} repairs")
+        if counts[State.FAILED] != model.failures - model.repairs + model.untracked:
+            out.append(f"{counts[State.FAILED]} robots failed, but {model.failures} failures, "
+                       f"{model.repairs} repairs and {model.untracked} robots untracked")
         return out
 
     #: how far a footprint may reach into another or past a wall by rounding, in L
@@ -141,7 +151,11 @@ class InvariantChecker:
         for robot in model.fleet:
             if self._off(model, robot):
                 continue
-            rects = [robot.cell.rects[a] for a in robot.cell.allowed_areas(robot.state)]
+            # (in the closed loop a state may change where it does not allow the footprint, by a
+            # camera's error, see ``problems``: there the walls are those of the navigation area)
+            state = State.RETURN if model.p.closed_loop else robot.state
+            areas = robot.cell.allowed_areas(state)
+            rects = [robot.cell.rects[a] for a in areas]
             for z in robot.x + 1j * robot.y + radius * self.RIM:
                 if not any(r.contains(z.real, z.imag) for r in rects):
                     out.append(f"robot {robot.unique_id} in {robot.state.label} at "

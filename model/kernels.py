@@ -10,7 +10,9 @@ Each step the model asks the fleet four questions, each answered by one compiled
 * ``pairs``: how many robot pairs' footprints intersect, and how many touch;
 * ``crowding``: how fast the fleet moved against what Eq. 4 commanded (stalls);
 * ``allocate``: under a central policy (issue 15), the item each free robot engages
-  (``agents/allocation.py``).
+  (``agents/allocation.py``);
+* ``contact_filter``: in the closed loop (issue 16), under rigid contact, what the robots achieve
+  of the velocities a controller commanded.
 
 No equation and no guard is written here. The loops call the very functions of ``agents/`` that
 the reference path calls (``@compilable``), which numba compiles into them, so both paths give
@@ -35,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 import agents
+from agents import forces
 from agents.allocation import choose, greedy_pairs, intercept_costs
 from agents.forces import Motion, add_repulsion, add_robot_limit, distance, footprint_inside, motion
 from agents.state import FSM_STATES, ROBOT_AREAS, State, has_decision, may_engage
@@ -312,6 +315,44 @@ def move(P, states, areas, belts, target_x, walls, wall_start, obstacles, obstac
 
 
 @compiled
+def contact_filter(P, V, region_state, belts, obstacles, obstacle_start, consts, ints, out):
+    """Under rigid contact, the velocities robots at ``P`` achieve when commanded ``V`` from
+    outside (the closed loop: a controller's commands, computed from a camera's frame) into
+    ``out``: each the closest to its command that keeps its footprint clear of the others and of
+    the walls of the region of ``region_state`` (the limits of ``forces.motion``, from the true
+    positions). A command that keeps clear is achieved as it is, bit for bit."""
+    k = Motion(consts[0], consts[1], consts[2], consts[3], consts[4], consts[5])
+    reach = k.v_c * k.dt
+    slack = forces.CONTACT_SLACK * k.footprint
+    limits = np.empty((P.shape[0] + obstacles.shape[0], 3))
+    grid, cid, start, members, buf = neighbour_search(P, consts, ints)
+    m = P.shape[0]
+    for i in range(P.shape[0]):
+        vx, vy = V[i, 0], V[i, 1]
+        out[i, 0] = vx
+        out[i, 1] = vy
+        if vx == 0.0 and vy == 0.0:  # standing still always keeps clear
+            continue
+        if grid:
+            m = candidates(i, cid, start, members, ints[1], ints[2], buf)
+        n_limits = 0
+        for q in range(m):
+            j = buf[q]
+            n_limits = add_robot_limit(limits, n_limits, P[j, 0] - P[i, 0], P[j, 1] - P[i, 1],
+                                       k.footprint, reach)
+        o = belts[i] * N_STATES + region_state[i] - 1
+        for wall in obstacles[obstacle_start[o]:obstacle_start[o + 1]]:
+            n_limits = forces.add_wall_limit(limits, n_limits, P[i, 0], P[i, 1], wall,
+                                             k.footprint / 2.0, reach)
+        ux = vx * k.dt
+        uy = vy * k.dt
+        if not forces.within_limits(ux, uy, limits, n_limits, slack):
+            ux, uy = forces.closest_feasible(ux, uy, limits, n_limits, slack)
+            out[i, 0] = ux / k.dt
+            out[i, 1] = uy / k.dt
+
+
+@compiled
 def pairs(P, states, footprint, touch, consts, ints):
     """(overlapping, touching): how many robot pairs are closer than one footprint diameter, and
     closer than ``touch`` (a diameter and a little: footprints in contact); robots taken off the
@@ -403,6 +444,12 @@ class Kernel:
         # (ints[3]: failed robots are taken off the ceiling, failure_mode "remove")
         self.ints = np.array([self.grid, gnx, gny, model.p.failure_mode == "remove"],
                              dtype=np.int64)
+        #: allowed[s, a]: a robot in state s may be in area a (``World.allowed_areas``)
+        self.allowed = np.zeros((len(State) + 1, len(ROBOT_AREAS)), dtype=np.bool_)
+        for s in State:
+            for a in model.world.allowed_areas(s):
+                if a in ROBOT_AREAS:
+                    self.allowed[s, a] = True
         self._words = np.zeros(0, dtype=np.uint32)  # model.random's next 32-bit words
         self._at = 0
         self._order = self._outside = np.empty(0, dtype=np.int64)  # outputs, reused step by step
@@ -449,6 +496,17 @@ class Kernel:
     def velocities(self) -> np.ndarray:
         """The (n, 2) velocities of the last ``move``, in model units per second."""
         return self._vel
+
+    def contact_filter(self, P, V, states, areas, belts) -> np.ndarray:
+        """``contact_filter``: the velocities achieved under rigid contact when the robots are
+        commanded ``V`` (a robot in an area its state does not allow, or failed, kept within the
+        whole navigation area)."""
+        region = np.where(self.allowed[states, areas] & (states != FAILED), states,
+                          int(State.RETURN))
+        out = np.empty_like(V)
+        contact_filter(P, V, region, belts, self.obstacles, self.obstacle_start, self.consts,
+                       self.ints, out)
+        return out
 
     def pairs(self, P, states=None) -> tuple[int, int]:
         """(overlapping, touching) robot pairs (``states``: the robots' states, to leave out the

@@ -138,6 +138,33 @@ class Parameters:
     repair_time: float = _p(0.0, "s", "how long a failed robot is out before it works again (0: "
                             "never repaired)", "beyond the paper (issue 15)", lo=0)
 
+    # --- Beyond the paper: the controller and its camera (issue 16; docs/controller.md) ----------
+    closed_loop: bool = _p(False, "", "run the fleet as a real one is run: each step the simulator "
+                           "gives a camera frame of its true positions to a FleetController "
+                           "(model/controller.py), which answers each robot's velocity and state; "
+                           "with an ideal camera the same run bit for bit", "beyond the paper "
+                           "(issue 16)")
+    camera_noise: float = _p(0.0, "L", "tracking noise: each position in a frame is off by a "
+                             "normal error of this standard deviation in x and in y (closed loop "
+                             "only)", "beyond the paper (issue 16)", lo=0, hi=1)
+    camera_latency: int = _p(0, "steps", "a frame reaches the controller this many steps after "
+                             "it was taken (closed loop only)", "beyond the paper (issue 16)",
+                             lo=0, hi=10_000)
+    camera_drop: float = _p(0.0, "", "probability that a robot or an item is missing from a frame "
+                            "(each independently; closed loop only)", "beyond the paper (issue 16)",
+                            lo=0, hi=1, hi_open=True)
+    camera_every: int = _p(1, "steps", "the camera takes a frame every this many steps (1: at the "
+                           "control rate, steps_per_second); between frames the controller "
+                           "predicts (closed loop only)", "beyond the paper (issue 16)",
+                           lo=1, hi=10_000)
+    grip_margin: float = _p(0.0, "L", "the controller grips (s2 -> s3) once it sees the item within "
+                            "grasp_radius - grip_margin; the gripper reaches grasp_radius (a margin "
+                            "for the camera's error: with noise, a grip fired at the edge of the "
+                            "grasping area misses about half the time)", "open (issue 16)", lo=0)
+    track_timeout: float = _p(1.0, "s", "how long the controller keeps predicting a robot or an "
+                              "item the camera no longer sees before it forgets it",
+                              "open (issue 16)", lo=0, lo_open=True)
+
     # --- The scaled world (beyond the paper, issue 5) -----------------------------------------------
     belts: int = _p(1, "", "copies of the Fig. 2a world side by side, each with its own belt, arrivals "
                     "(mu, sigma each), unload area and corridor; n_robots is the whole fleet, spread "
@@ -207,6 +234,21 @@ class Parameters:
                                  f"corridor's width (k4 = {self.k4} L) in one step, so v_max must "
                                  f"be < k4 * steps_per_second = {self.k4 * self.steps_per_second:g} "
                                  "L/s")
+        if self.grip_margin >= self.grasp_radius:
+            raise ParameterError(f"grip_margin = {self.grip_margin}: must be smaller than "
+                                 f"grasp_radius = {self.grasp_radius}")
+        camera = {"camera_noise": 0.0, "camera_latency": 0, "camera_drop": 0.0, "camera_every": 1}
+        if not self.closed_loop:
+            for name, ideal in camera.items():
+                if getattr(self, name) != ideal:
+                    raise ParameterError(f"{name} = {getattr(self, name)}: the camera only "
+                                         "exists in the closed loop; set closed_loop = true")
+        elif self.failure_rate > 0:
+            raise ParameterError(f"failure_rate = {self.failure_rate}: failures are not "
+                                 "simulated in the closed loop (closed_loop = true); use 0")
+        elif self.perception != "vectorised":
+            raise ParameterError(f"perception = {self.perception!r}: the closed loop's controller "
+                                 "runs the compiled path; use 'vectorised'")
         # Densest packing of equal discs (hexagonal, pi / sqrt(12)) is a hard limit; random
         # placement (model.spawning) may give up earlier and says so.
         capacity = fleet_capacity(self.k1, self.footprint_diameter) * self.belts

@@ -57,6 +57,9 @@ class Perception:
     def item_x(self, item) -> float:
         return float(self.item_xy[self._col[item], 0])
 
+    def item_xy_of(self, item) -> np.ndarray:
+        return self.item_xy[self._col[item]]
+
     def robot_y(self, row: int) -> float:
         return float(self.robot_xy[row, 1])
 
@@ -100,6 +103,13 @@ class ReferencePerception:
 
     def item_x(self, item) -> float:
         return float(item.position[0])
+
+    def item_xy_of(self, item) -> np.ndarray:
+        return item.position
+
+    @property
+    def robot_xy(self) -> np.ndarray:
+        return self.model.space.agent_positions[:self.model.p.n_robots]
 
     def robot_y(self, row: int) -> float:
         return float(self.model.fleet[row].position[1])

@@ -231,6 +231,8 @@ class World:
 
         It stays in ``area`` if the target is inside; it passes into the next area if the move leaves
         through a portal open to its state; otherwise it stops at the wall (sliding along it).
+        A robot in an area its state does not allow (only in a closed loop, where a camera's error
+        can make the controller change its state there) may pass any opening into one it allows.
         """
         rect = self.rects[area]
         if rect.contains(x1, y1):
@@ -248,8 +250,10 @@ class World:
             exits.append(((rect.y1 - y0) / dy, "top"))
         t, side = min(exits)
         along = y0 + t * dy if side in ("left", "right") else x0 + t * dx
+        misplaced = area not in self.allowed_areas(state)
         for p in self.portals:
-            if p.src is area and p.side == side and state in p.states and p.lo <= along <= p.hi:
+            if p.src is area and p.side == side and p.lo <= along <= p.hi and (
+                    state in p.states or misplaced and p.dst in self.allowed_areas(state)):
                 cx, cy = self.rects[p.dst].clip(x1, y1)
                 return p.dst, cx, cy
         cx, cy = rect.clip(x1, y1)
