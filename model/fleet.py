@@ -109,6 +109,11 @@ class FleetModel(Model):
         self.grip_misses = 0  # closed loop: grips commanded with the item out of reach
         self.untracked = 0  # closed loop: robots the controller lost track of (now)
         self.tracks_lost = 0
+        self.frame_log: list | None = None  # closed loop: set to a list to record every frame
+        #: closed loop: {robot id: (vx, vy)} to use instead of the controller's velocity for
+        #: the next step (``model/env.py``), each kept to at most v_c; None: the controller's
+        self.actions: dict | None = None
+        self.commands = None  # closed loop: the controller's last Commands
         if p.closed_loop:
             self.controller = FleetController(p, seed=self.seed)
             self.camera = Camera(self)
@@ -352,10 +357,25 @@ class FleetModel(Model):
         V, commanded = np.zeros((n, 2)), np.zeros(n)
         frame = self.camera.frame(self)
         if frame is not None:
-            commands = self.controller.tick(frame)
+            if self.frame_log is not None:
+                self.frame_log.append(frame)
+            self.commands = commands = self.controller.tick(frame)
             self._mirror(commands.events)
             rows = [self._row_of[i] for i in commands.ids]
             V[rows], commanded[rows] = commands.velocity, commands.commanded
+        if self.actions:
+            v_c = self.motion.v_c
+            for rid, (vx, vy) in self.actions.items():
+                speed = float(np.hypot(vx, vy))
+                if not np.isfinite(speed):
+                    raise ValueError(f"action of robot {rid!r}: ({vx}, {vy}) is not a finite "
+                                     "velocity")
+                row = self._row_of[rid]
+                if self.fleet[row].state is State.FAILED:  # (untracked: it has no command)
+                    continue
+                scale = v_c / speed if speed > v_c else 1.0
+                V[row] = (vx * scale, vy * scale)
+                commanded[row] = v_c if speed > 0 else 0.0
         if self.motion.footprint > 0.0:
             V = self.kernel.contact_filter(P, V, self.state_codes, self.area_codes,
                                            self.belt_codes)
