@@ -8,7 +8,10 @@ numbers taken from the table.
 * ``failures``: what if robots break? g_e against the failure rate, per fleet size and way of
   failing (``stop``: the robot stays where it broke, an obstacle; ``remove``: it is taken away);
 * ``capacity``: how many robots for my belt? the smallest fleet for g_e <= 1 % and <= 5 % at each
-  arrival rate (a Poisson stream) and belt speed.
+  arrival rate (a Poisson stream) and belt speed;
+* ``camera`` (issue 16): what does a real camera cost? g_e of the closed loop (the controller fed
+  by a camera, ``model/camera.py``) as the camera gets worse one way at a time: tracking noise
+  (with and without the controller's grip margin), latency, detection drops, a slower camera.
 
 Definitions, the same in every table and sentence:
 
@@ -77,6 +80,9 @@ STUDIES = {
                       ("failures", "items_dropped", "robots_failed")),
     "capacity": Study("capacity", "How many robots for my belt?",
                       ("arrival_mean", "belt_speed", "n_robots")),
+    "camera": Study("camera", "What does a real camera cost?",
+                    ("camera_noise", "grip_margin", "camera_latency", "camera_drop", "camera_every",
+                     "n_robots"), ("grip_misses", "tracks_lost")),
 }
 
 #: headers of the markdown tables
@@ -147,7 +153,181 @@ def summary_table(runs: pd.DataFrame, study: Study, fixed: dict | None = None) -
     if "arrival_mean" in table.columns:
         table.insert(table.columns.get_loc("arrival_mean") + 1, "items_per_minute",
                      60.0 / table["arrival_mean"])
+    if study.name == "camera":
+        return camera_factors(table)
     return ordered(table)
+
+
+# -- the camera study ---------------------------------------------------------------------------------
+#: the camera's imperfections, each made worse alone: (factor, its column, its ideal value)
+CAMERA_FACTORS = (("noise", "camera_noise", 0.0), ("noise, grip margin 2σ", "camera_noise", 0.0),
+                  ("latency", "camera_latency", 0), ("drops", "camera_drop", 0.0),
+                  ("camera rate", "camera_every", 1))
+CAMERA_COLUMNS = ("camera_noise", "camera_latency", "camera_drop", "camera_every")
+CAMERA_UNITS = {"noise": "σ (L)", "noise, grip margin 2σ": "σ (L)", "latency": "steps late",
+                "drops": "share missing", "camera rate": "steps between frames"}
+
+
+def camera_factor(row) -> str:
+    """Which imperfection a configuration of the camera study has ('ideal': none)."""
+    worse = [c for c in CAMERA_COLUMNS if row[c] != {"camera_every": 1}.get(c, 0)]
+    if not worse:
+        return "ideal"
+    if len(worse) > 1:
+        return "mixed"
+    name = {"camera_noise": "noise", "camera_latency": "latency", "camera_drop": "drops",
+            "camera_every": "camera rate"}[worse[0]]
+    if name == "noise" and row["grip_margin"] > 0:
+        return "noise, grip margin 2σ"
+    return name
+
+
+def camera_factors(table: pd.DataFrame) -> pd.DataFrame:
+    """The camera study's table with each configuration's ``factor`` (``camera_factor``) and
+    ``level`` (the value of that factor's parameter; 0 or 1 step for the ideal camera), by fleet
+    size, factor and level."""
+    table = table.copy()
+    table["factor"] = [camera_factor(r) for _, r in table.iterrows()]
+    column = {name: col for name, col, _ in CAMERA_FACTORS}
+    table["level"] = [float(r[column[f]]) if f in column else math.nan
+                      for f, (_, r) in zip(table["factor"], table.iterrows())]
+    order = {name: k for k, (name, _, _) in enumerate(CAMERA_FACTORS)}
+    table["_order"] = table["factor"].map(lambda f: -1 if f == "ideal" else order.get(f, 99))
+    table = table.sort_values(["n_robots", "_order", "level"], kind="stable")
+    return table.drop(columns="_order").reset_index(drop=True)
+
+
+def camera_curve(table: pd.DataFrame, n: int, factor: str) -> pd.DataFrame:
+    """One factor's rows at fleet size n, from the ideal camera (its level 0, or 1 step) up."""
+    part = table[table["n_robots"] == n]
+    ideal = part[part["factor"] == "ideal"].copy()
+    ideal["level"] = 1.0 if factor == "camera rate" else 0.0
+    return pd.concat([ideal, part[part["factor"] == factor]]).sort_values("level")
+
+
+def camera_level_text(factor: str, level: float) -> str:
+    if factor.startswith("noise"):
+        return f"σ = {num(level)} L"
+    if factor == "latency":
+        return f"{int(level)} steps"
+    if factor == "drops":
+        return f"{100 * level:g} %"
+    return f"every {int(level)} steps"
+
+
+def camera_tolerance(table: pd.DataFrame, threshold: float = 0.01) -> pd.DataFrame:
+    """Per fleet size and imperfection: the worst level tried up to which g_e stays at or below
+    ``threshold`` (every level up to it too; NaN if even the mildest level is over it), and the
+    first level over it."""
+    rows = []
+    for n in sorted(table["n_robots"].unique()):
+        for factor, _, _ in CAMERA_FACTORS:
+            curve = camera_curve(table, n, factor)
+            if len(curve) < 2:
+                continue
+            ok, first_over = math.nan, math.nan
+            for _, r in curve.iterrows():
+                if r["g_e"] <= threshold + EDGE:
+                    ok = r["level"]
+                else:
+                    first_over = r["level"]
+                    break
+            rows.append({"n_robots": int(n), "factor": factor, "tolerated": ok,
+                         "first_over": first_over})
+    return pd.DataFrame(rows)
+
+
+def camera_answer(table: pd.DataFrame) -> str:
+    """g_e of the ideal camera and of every level of each imperfection, per fleet size; whether
+    the worst level differs from the ideal beyond the replicate spread; what each tolerates for
+    g_e <= 1 %."""
+    lines = []
+    sizes = sorted(int(n) for n in table["n_robots"].unique())
+    for n in sizes:
+        part = table[table["n_robots"] == n]
+        ideal = part[part["factor"] == "ideal"]
+        if ideal.empty:
+            continue
+        base = ideal.iloc[0]
+        words = []
+        for factor, _, _ in CAMERA_FACTORS:
+            curve = camera_curve(table, n, factor)
+            curve = curve[curve["factor"] != "ideal"]
+            if curve.empty:
+                continue
+            worst = curve.iloc[-1]
+            beyond = not ranges_overlap((base["min"], base["max"]), (worst["min"], worst["max"]))
+            words.append(f"{factor}: " + ", ".join(
+                f"{pct(r['g_e'])} at {camera_level_text(factor, r['level'])}"
+                for _, r in curve.iterrows()) + (" (the worst beyond the replicate spread of the "
+                                                 "ideal camera)" if beyond else
+                                                 " (all within the ideal camera's spread)"))
+        lines.append(f"At {n} robots the ideal camera loses {pct(base['g_e'])} (the run of "
+                     "`fleet run`). " + "; ".join(words) + ".")
+    tolerance = camera_tolerance(table)
+    if not tolerance.empty:
+        parts = []
+        for n, rows in tolerance.groupby("n_robots"):
+            said = []
+            for _, r in rows.iterrows():
+                if _missing(r["tolerated"]) or r["tolerated"] in (0.0, 1.0) and not _missing(
+                        r["first_over"]):
+                    said.append(f"{r['factor']}: not even "
+                                f"{camera_level_text(r['factor'], r['first_over'])}")
+                elif _missing(r["first_over"]):
+                    said.append(f"{r['factor']}: all tried (up to "
+                                f"{camera_level_text(r['factor'], r['tolerated'])})")
+                else:
+                    said.append(f"{r['factor']}: up to "
+                                f"{camera_level_text(r['factor'], r['tolerated'])}")
+            parts.append(f"at {n} robots " + "; ".join(said))
+        lines.append("For g_e ≤ 1 % the camera may have, " + " — ".join(parts) + ".")
+    return _ask("camera", lines) if lines else _ask("camera", ["No ideal-camera runs found."])
+
+
+def camera_markdown(table: pd.DataFrame) -> str:
+    columns = [("robots", "---:", lambda r: int(r["n_robots"])),
+               ("camera", ":---", lambda r: "ideal" if r["factor"] == "ideal" else
+                f"{r['factor']} {camera_level_text(r['factor'], r['level'])}"
+                if r["factor"] != "mixed" else "mixed"),
+               ("replicates", "---:", lambda r: int(r["replicates"])),
+               ("g_e (%)", "---:", lambda r: f"{100 * r['g_e']:.2f}"),
+               ("median (%)", "---:", lambda r: f"{100 * r['median']:.2f}"),
+               ("min–max (%)", "---:", lambda r: f"{100 * r['min']:.2f}–{100 * r['max']:.2f}")]
+    for c, head in (("grip_misses_mean", "grips missed per run"),
+                    ("tracks_lost_mean", "robots lost from view per run")):
+        if c in table.columns:
+            columns.append((head, "---:", lambda r, c=c: f"{r[c]:.1f}"))
+    return markdown_table(table, columns)
+
+
+def camera_figure(table: pd.DataFrame):
+    """g_e against each imperfection's level (one panel each; noise with and without the grip
+    margin), one line per fleet size, the replicates' min–max as a band."""
+    import matplotlib.pyplot as plt
+
+    panels = (("noise", ("noise", "noise, grip margin 2σ")), ("latency", ("latency",)),
+              ("drops", ("drops",)), ("camera rate", ("camera rate",)))
+    fig, axes = plt.subplots(1, 4, figsize=(16, 3.8), dpi=150, sharey=True, squeeze=False)
+    sizes = sorted(int(n) for n in table["n_robots"].unique())
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for ax, (title, factors) in zip(axes[0], panels):
+        for i, n in enumerate(sizes):
+            for k, factor in enumerate(factors):
+                curve = camera_curve(table, n, factor)
+                if len(curve) < 2:
+                    continue
+                _line_with_band(ax, curve, "level", 0.12, marker="os"[k], ms=3,
+                                ls=("-", "--")[k], color=colours[i % len(colours)],
+                                label=f"{n} robots" + (", grip margin 2σ" if k else ""))
+        ax.set_xlabel(CAMERA_UNITS[factors[0]])
+        ax.set_title(title, fontsize=9)
+        ax.legend(fontsize=7, frameon=False)
+    for ax in axes[0]:
+        _percent_axis(ax)
+    fig.suptitle("The closed loop through a real camera: lost items vs each imperfection "
+                 "(band: replicates' min–max)", fontsize=10)
+    return fig
 
 
 def expected_failures(n_robots: int, rate: float, duration: float) -> float:
@@ -907,7 +1087,7 @@ def _capacity_line(ax, part, threshold, colour, style, marker, offset, largest, 
 
 
 FIGURES = {"policies": lambda t, s: policies_figure(t), "failures": lambda t, s: failures_figure(t),
-           "capacity": lambda t, s: capacity_figure(s)}
+           "capacity": lambda t, s: capacity_figure(s), "camera": lambda t, s: camera_figure(t)}
 
 
 def save_figure(fig, base: Path) -> list[Path]:
@@ -947,6 +1127,8 @@ def write_study(kind: str, folder: str | Path, command: str | None = None) -> di
         answer = policies_answer(table, sizing, comparison, runs)
     elif kind == "failures":
         answer = failures_answer(table)
+    elif kind == "camera":
+        answer = camera_answer(table)
     else:
         answer = capacity_answer(sizing)
     figures = save_figure(FIGURES[kind](table, sizing), folder / f"study_{kind}")
@@ -974,7 +1156,8 @@ def summary_text(study, runs, folder, answer, table, sizing, comparison, figures
         lines += ["## Smallest fleets", "", sizing_markdown(sizing)]
     if comparison is not None:
         lines += ["## Policies side by side", "", comparison_markdown(comparison)]
-    lines += ["## g_e per configuration", "", summary_markdown(table), "## Figures", ""]
+    configurations = camera_markdown(table) if study.name == "camera" else summary_markdown(table)
+    lines += ["## g_e per configuration", "", configurations, "## Figures", ""]
     lines += [f"![{study.name}]({figures[0].name})", "",
               "Files: " + ", ".join(f"`{p.name}`" for p in figures) + ".", "",
               "## Definitions", "", DEFINITIONS, ""]

@@ -251,14 +251,15 @@ def cmd_sensitivity(args) -> int:
 
 #: the studies of ``fleet study`` (analysis.studies.STUDIES; a test checks they agree), here so that
 #: the options are built without importing the analysis
-STUDY_NAMES = ("policies", "failures", "capacity")
+STUDY_NAMES = ("policies", "failures", "capacity", "camera")
 
 
 def cmd_study(args) -> int:
     """Run a study beyond the paper and answer its question (docs/studies.md).
 
     policies: would smarter allocation save robots? failures: what if robots break? capacity: how
-    many robots for my belt? Runs the shipped experiment file (experiments/studies/NAME.toml, or
+    many robots for my belt? camera: what does a real camera cost (docs/controller.md)? Runs the
+    shipped experiment file (experiments/studies/NAME.toml, or
     NAME_quick.toml with --quick) through the sweep machinery (resumable: the same command
     resumes; local processes or Dask) and writes summary.csv, fleet_sizing.csv (policies,
     capacity), the figure and summary.md beside runs.parquet."""

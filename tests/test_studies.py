@@ -370,8 +370,9 @@ def test_the_shipped_study_files():
     loads = Experiment.from_toml(files("batch") / "experiments" / "studies" / "policies.toml").design
     assert loads == [{"arrival_mean": 4.0, "arrival_sd": 2.0}, {"arrival_mean": 2.0, "arrival_sd": 1.0}]
     assert sizes == {"policies": (672, 600), "failures": (200, 600), "capacity": (680, 600),
+                     "camera": (200, 600),
                      "policies_quick": (24, 120), "failures_quick": (8, 120),
-                     "capacity_quick": (16, 120)}
+                     "capacity_quick": (16, 120), "camera_quick": (12, 120)}
 
 
 # -- the command end to end -------------------------------------------------------------------------
@@ -436,6 +437,13 @@ def _numbers_said(name: str, runs: pd.DataFrame) -> list[str]:
         if "failures" in runs:
             said.append(f"{at16[at16.failure_rate == 8]['failures'].mean():.1f} failures per run")
         return said
+    if name == "camera":  # at 16 robots: the ideal camera, and noise of 0.01 L without margin
+        at16 = runs[runs.n_robots == 16]
+        ideal = at16[(at16.camera_noise == 0) & (at16.camera_latency == 0)
+                     & (at16.camera_drop == 0) & (at16.camera_every == 1)]
+        noisy = at16[(at16.camera_noise == 0.01) & (at16.grip_margin == 0)]
+        return [f"At 16 robots the ideal camera loses {ge(ideal)}",
+                f"noise: {ge(noisy)} at σ = 0.01 L"]
     said = []
     for gap, rate in ((4.0, "15"), (2.0, "30")):
         curve = runs[runs.arrival_mean == gap].groupby("n_robots")["lost_ratio"].mean()
