@@ -21,11 +21,11 @@ zero actions is the closed-loop run (with an ideal camera ``fleet run``'s), bit 
   the same for every agent, so a run's rewards add up to collected - lost.
 * **end**: no terminations; every agent is truncated at the model's end (``duration``).
 
-``model.actions`` holds velocities, and the controller's command of a step is computed inside
-``FleetModel.step``, so the env applies its corrections from within the step: it wraps the
-model's ``controller.tick`` so that, once the controller has answered, ``model.actions`` is set
-to the corrected velocities of that same step (``_corrected``). A robot with a zero correction is
-left out of them (it keeps the controller's velocity untouched). ``docs/learning.md`` has the
+The controller's command of a step is computed inside ``FleetModel.step``, so the env applies its
+corrections from within the step: ``model.actions`` is ``_corrected``, which the model calls with
+the step's Commands once the controller has answered and which returns the corrected velocities
+of that same step. A robot with a zero correction is left out of them (it keeps the
+controller's velocity untouched). ``docs/learning.md`` has the
 rest.
 """
 
@@ -128,15 +128,7 @@ class FleetEnv(ParallelEnv):
             run_seed = int(self._run_seeds.integers(2**31))
         model = FleetModel(self.parameters, rng=run_seed)
         assert [r.unique_id for r in model.fleet] == self._ids
-        tick = model.controller.tick
-
-        def tick_and_correct(frame):
-            """The controller's tick, then this step's corrected velocities (``_corrected``)."""
-            commands = tick(frame)
-            model.actions = self._corrected(commands)
-            return commands
-
-        model.controller.tick = tick_and_correct
+        model.actions = self._corrected  # (called inside each step with its Commands)
         self.model = model
         self._corrections = {}
         self.agents = list(self.possible_agents)
@@ -165,11 +157,9 @@ class FleetEnv(ParallelEnv):
                 corrections[self._id_of[agent]] = (float(a[0]) * self.v_c, float(a[1]) * self.v_c)
         score = model.items_collected - model.items_lost
         self._corrections = corrections
-        model.actions = None  # (set by tick_and_correct once the controller has answered)
         try:
             model.step()
         finally:
-            model.actions = None
             self._corrections = {}
         reward = float(model.items_collected - model.items_lost - score)
         agents = self.agents
@@ -195,7 +185,7 @@ class FleetEnv(ParallelEnv):
         """``model.actions`` for this step: for each robot with a non-zero correction that the
         controller commands, its command plus the correction (FleetModel keeps it to v_c)."""
         corrections = self._corrections
-        if not corrections:
+        if not corrections or commands is None:
             return None
         actions = {}
         for rid, (vx, vy) in zip(commands.ids, commands.velocity.tolist()):

@@ -110,9 +110,11 @@ class FleetModel(Model):
         self.untracked = 0  # closed loop: robots the controller lost track of (now)
         self.tracks_lost = 0
         self.frame_log: list | None = None  # closed loop: set to a list to record every frame
-        #: closed loop: {robot id: (vx, vy)} to use instead of the controller's velocity for
-        #: the next step (``model/env.py``), each kept to at most v_c; None: the controller's
-        self.actions: dict | None = None
+        #: closed loop: {robot id: (vx, vy)} to use instead of the controller's velocities (at
+        #: every step until changed), each kept to at most v_c; or a function of the step's
+        #: Commands (None when no frame arrived) returning such a dict (``model/env.py``); None:
+        #: the controller's velocities
+        self.actions = None
         self.commands = None  # closed loop: the controller's last Commands
         if p.closed_loop:
             self.controller = FleetController(p, seed=self.seed)
@@ -359,6 +361,7 @@ class FleetModel(Model):
         P = self.space.agent_positions[:n].copy()
         V, commanded = np.zeros((n, 2)), np.zeros(n)
         frame = self.camera.frame(self)
+        commands = None
         if frame is not None:
             if self.frame_log is not None:
                 self.frame_log.append(frame)
@@ -366,9 +369,10 @@ class FleetModel(Model):
             self._mirror(commands.events)
             rows = [self._row_of[i] for i in commands.ids]
             V[rows], commanded[rows] = commands.velocity, commands.commanded
-        if self.actions:
+        actions = self.actions(commands) if callable(self.actions) else self.actions
+        if actions:
             v_c = self.motion.v_c
-            for rid, (vx, vy) in self.actions.items():
+            for rid, (vx, vy) in actions.items():
                 speed = float(np.hypot(vx, vy))
                 if not np.isfinite(speed):
                     raise ValueError(f"action of robot {rid!r}: ({vx}, {vy}) is not a finite "

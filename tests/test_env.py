@@ -92,7 +92,12 @@ def test_a_correction_moves_the_robot_in_the_step_it_is_given():
     np.testing.assert_allclose((after[1] - before[1]) / model.dt, want, rtol=1e-9)
     for row, rid in ((0, 1), (2, 3)):  # the others follow their commands exactly
         np.testing.assert_array_equal(after[row], before[row] + v[rid] * model.dt)
-    assert model.actions is None  # nothing is left over for a step run outside the env
+    # nothing is left over: a step run outside the env follows the controller exactly
+    before = model.space.agent_positions[:3].copy()
+    model.step()
+    v = dict(zip(model.commands.ids, model.commands.velocity))
+    for row, rid in ((0, 1), (1, 2), (2, 3)):
+        np.testing.assert_array_equal(model.space.agent_positions[row], before[row] + v[rid] * model.dt)
 
 
 def test_observations_lie_in_their_spaces_and_the_spaces_are_cached():
