@@ -206,6 +206,8 @@ def camera_curve(table: pd.DataFrame, n: int, factor: str) -> pd.DataFrame:
 
 
 def camera_level_text(factor: str, level: float) -> str:
+    if factor == "noise, grip margin 2σ":
+        return f"σ = {num(level)} L (margin {num(2 * level)} L)"
     if factor.startswith("noise"):
         return f"σ = {num(level)} L"
     if factor == "latency":
@@ -216,34 +218,33 @@ def camera_level_text(factor: str, level: float) -> str:
 
 
 def camera_tolerance(table: pd.DataFrame, threshold: float = 0.01) -> pd.DataFrame:
-    """Per fleet size and imperfection: the worst level tried up to which g_e stays at or below
-    ``threshold`` (every level up to it too; NaN if even the mildest level is over it), and the
-    first level over it."""
+    """Per fleet size and imperfection: the levels tried whose g_e is at or below ``threshold``
+    and those over it (the curves need not rise steadily: 5 replicates of a few hundred items)."""
     rows = []
     for n in sorted(table["n_robots"].unique()):
         for factor, _, _ in CAMERA_FACTORS:
             curve = camera_curve(table, n, factor)
-            if len(curve) < 2:
+            curve = curve[curve["factor"] != "ideal"]
+            if curve.empty:
                 continue
-            ok, first_over = math.nan, math.nan
-            for _, r in curve.iterrows():
-                if r["g_e"] <= threshold + EDGE:
-                    ok = r["level"]
-                else:
-                    first_over = r["level"]
-                    break
-            rows.append({"n_robots": int(n), "factor": factor, "tolerated": ok,
-                         "first_over": first_over})
+            ok = curve["g_e"] <= threshold + EDGE
+            rows.append({"n_robots": int(n), "factor": factor,
+                         "within": curve.loc[ok, "level"].tolist(),
+                         "over": curve.loc[~ok, "level"].tolist()})
     return pd.DataFrame(rows)
+
+
+def _levels_text(factor: str, levels: list) -> str:
+    return listing([camera_level_text(factor, v) for v in levels])
 
 
 def camera_answer(table: pd.DataFrame) -> str:
     """g_e of the ideal camera and of every level of each imperfection, per fleet size; whether
-    the worst level differs from the ideal beyond the replicate spread; what each tolerates for
-    g_e <= 1 %."""
+    the worst level differs from the ideal beyond the replicate spread; at which levels g_e stays
+    at or below 1 %."""
     lines = []
-    sizes = sorted(int(n) for n in table["n_robots"].unique())
-    for n in sizes:
+    tolerance = camera_tolerance(table)
+    for n in sorted(int(n) for n in table["n_robots"].unique()):
         part = table[table["n_robots"] == n]
         ideal = part[part["factor"] == "ideal"]
         if ideal.empty:
@@ -257,38 +258,35 @@ def camera_answer(table: pd.DataFrame) -> str:
                 continue
             worst = curve.iloc[-1]
             beyond = not ranges_overlap((base["min"], base["max"]), (worst["min"], worst["max"]))
-            words.append(f"{factor}: " + ", ".join(
+            words.append(f"{factor.capitalize()}: " + ", ".join(
                 f"{pct(r['g_e'])} at {camera_level_text(factor, r['level'])}"
-                for _, r in curve.iterrows()) + (" (the worst beyond the replicate spread of the "
-                                                 "ideal camera)" if beyond else
-                                                 " (all within the ideal camera's spread)"))
-        lines.append(f"At {n} robots the ideal camera loses {pct(base['g_e'])} (the run of "
-                     "`fleet run`). " + "; ".join(words) + ".")
-    tolerance = camera_tolerance(table)
-    if not tolerance.empty:
-        parts = []
-        for n, rows in tolerance.groupby("n_robots"):
+                for _, r in curve.iterrows()) + (" (the worst level beyond the replicate spread "
+                                                 "of the ideal camera)." if beyond else " (all "
+                                                 "within the ideal camera's spread)."))
+        head = (f"At {n} robots the ideal camera loses {pct(base['g_e'])} (min–max "
+                f"{range_text(base['min'], base['max'])}; the run of `fleet run`).")
+        if base["g_e"] > 0.01 + EDGE:
+            head += (" That is over 1 % already, so no level of an imperfection can be said to "
+                     "keep it there.")
+        elif not tolerance.empty:
             said = []
-            for _, r in rows.iterrows():
-                if _missing(r["tolerated"]) or r["tolerated"] in (0.0, 1.0) and not _missing(
-                        r["first_over"]):
-                    said.append(f"{r['factor']}: not even "
-                                f"{camera_level_text(r['factor'], r['first_over'])}")
-                elif _missing(r["first_over"]):
-                    said.append(f"{r['factor']}: all tried (up to "
-                                f"{camera_level_text(r['factor'], r['tolerated'])})")
+            for _, r in tolerance[tolerance["n_robots"] == n].iterrows():
+                if r["within"] and not r["over"]:
+                    said.append(f"{r['factor']} at every level tried")
+                elif r["within"]:
+                    said.append(f"{r['factor']} at {_levels_text(r['factor'], r['within'])} "
+                                f"(not at {_levels_text(r['factor'], r['over'])})")
                 else:
-                    said.append(f"{r['factor']}: up to "
-                                f"{camera_level_text(r['factor'], r['tolerated'])}")
-            parts.append(f"at {n} robots " + "; ".join(said))
-        lines.append("For g_e ≤ 1 % the camera may have, " + " — ".join(parts) + ".")
-    return _ask("camera", lines) if lines else _ask("camera", ["No ideal-camera runs found."])
+                    said.append(f"{r['factor']} at no level tried")
+            head += " It stays at or below 1 % with " + "; ".join(said) + "."
+        lines.append(" ".join([head, *words]))
+    return _ask("camera", lines or ["No ideal-camera runs found."])
 
 
 def camera_markdown(table: pd.DataFrame) -> str:
     columns = [("robots", "---:", lambda r: int(r["n_robots"])),
                ("camera", ":---", lambda r: "ideal" if r["factor"] == "ideal" else
-                f"{r['factor']} {camera_level_text(r['factor'], r['level'])}"
+                f"{r['factor'].split(',')[0]} {camera_level_text(r['factor'], r['level'])}"
                 if r["factor"] != "mixed" else "mixed"),
                ("replicates", "---:", lambda r: int(r["replicates"])),
                ("g_e (%)", "---:", lambda r: f"{100 * r['g_e']:.2f}"),

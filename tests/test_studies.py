@@ -443,7 +443,7 @@ def _numbers_said(name: str, runs: pd.DataFrame) -> list[str]:
                      & (at16.camera_drop == 0) & (at16.camera_every == 1)]
         noisy = at16[(at16.camera_noise == 0.01) & (at16.grip_margin == 0)]
         return [f"At 16 robots the ideal camera loses {ge(ideal)}",
-                f"noise: {ge(noisy)} at σ = 0.01 L"]
+                f"Noise: {ge(noisy)} at σ = 0.01 L"]
     said = []
     for gap, rate in ((4.0, "15"), (2.0, "30")):
         curve = runs[runs.arrival_mean == gap].groupby("n_robots")["lost_ratio"].mean()
