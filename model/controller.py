@@ -214,6 +214,10 @@ class FleetController:
         if self.t is not None and not t > self.t:
             raise FrameError(f"frame at t = {t!r} s is not after the last frame's t = {self.t!r} "
                              "s: out of order or repeated; skipped")
+        if self.t is not None and not math.isfinite((t - self.t) / self.dt):
+            # (the ticks since the last frame must be a number: tick() counts them)
+            raise FrameError(f"frame at t = {t!r} s is too far after the last frame's t = "
+                             f"{self.t!r} s: the time between them overflows; skipped")
         for what, ids, xy in (("robot", frame.robot_ids, frame.robot_xy),
                               ("item", frame.item_ids, frame.item_xy)):
             if len(ids) != len(xy):
