@@ -60,11 +60,21 @@ def cmd_run(args) -> int:
     trace = _check_output(args.trace) if args.trace else None
     p = resolve_parameters(args.config, args.set, n_robots=args.robots, duration=args.duration,
                            corridor_rule=args.corridor_rule)
+    frames = None
+    if args.frames:
+        from cli.control import check_frames_output, write_frames
+
+        if not p.closed_loop:
+            raise UsageError(f"--frames {args.frames}: only a closed loop has a controller to "
+                             "record the frames of; add --set closed_loop=true")
+        frames = check_frames_output(args.frames)
     if trace is not None:
         p = p.replace(trace=True, record_every=1)
     seed = args.seed if args.seed is not None else secrets.randbelow(2**32)
     started = time.perf_counter()
     model = FleetModel(p, rng=seed)
+    if frames is not None:
+        model.frame_log = []
     summary = model.run()
     wall = time.perf_counter() - started
     if trace is not None:
@@ -72,10 +82,14 @@ def cmd_run(args) -> int:
             _write_trace(trace_frame(model), trace)
         except OSError as err:
             raise UsageError(f"--trace {trace}: could not write it ({err.strerror or err})") from None
+    if frames is not None:
+        n_frames = write_frames(frames, model)
     if args.json:
         print(json.dumps({**summary, "parameters": p.to_dict()}, sort_keys=False))
     else:
         print(_human_summary(summary, wall, trace))
+        if frames is not None:
+            print(f"  {n_frames} frames written to {frames} (fleet control --replay {frames})")
     return 0
 
 

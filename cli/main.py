@@ -6,7 +6,7 @@ import argparse
 import inspect
 import sys
 
-from cli import commands
+from cli import commands, control
 from cli.commands import DEFAULT_SERIES, UsageError
 from model.errors import InputError, MesaVersionError
 
@@ -60,6 +60,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--json", action="store_true", help="print one JSON object")
     run.add_argument("--trace", metavar="FILE", help="write the per-step agent table "
                      "(.parquet or .csv)")
+    run.add_argument("--frames", metavar="FILE", help="closed loop: write the frames the "
+                     "controller got as JSON lines, for fleet control --replay (docs/bridge.md)")
 
     sweep = _command(sub, "sweep", commands.cmd_sweep)
     sweep.add_argument("--config", metavar="FILE.toml", help="experiment file (see "
@@ -112,6 +114,19 @@ def build_parser() -> argparse.ArgumentParser:
     app.add_argument("--host", default="127.0.0.1", help="interface to listen on (default "
                      "127.0.0.1: this machine only)")
     app.add_argument("--port", type=int, default=8765, help="port (default 8765)")
+
+    ctl = _command(sub, "control", control.cmd_control)
+    ctl.add_argument("--replay", metavar="TRACE", help="read the frame lines from this file "
+                     "(e.g. from fleet run --frames) instead of stdin")
+    ctl.add_argument("--seed", type=int, metavar="S", help="seed of the order robots decide in, "
+                     "an integer >= 0 (default: the trace's setup line, else 1)")
+    ctl.add_argument("--robots", type=int, metavar="N", help="fleet size n_robots (Eq. 10)")
+    ctl.add_argument("--corridor-rule", action=argparse.BooleanOptionalAction, default=None,
+                     help="forbid s3 robots the inlet corridor (default: on, as in §4)")
+    ctl.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                     help="set any parameter (repeatable; over the setup line's); see "
+                     "docs/parameters.md")
+    ctl.add_argument("--config", metavar="FILE.toml", help="parameter file (TOML)")
 
     _command(sub, "params", commands.cmd_params)
     return parser
