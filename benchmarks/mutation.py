@@ -64,6 +64,8 @@ GROUPS = {
     "sensitivity": ["batch/sensitivity.py", "analysis/sensitivity.py"],
     "beyond": ["agents/allocation.py", "model/failures.py"],  # issue 15
     "studies": ["analysis/studies.py"],  # issue 15: fleet study's tables and answers
+    # issue 16: the controller of a real fleet, its camera, the state machine they share
+    "controller": ["model/controller.py", "model/camera.py", "agents/machine.py"],
 }
 _MODEL_TESTS = ["tests/test_forces.py", "tests/test_parameters.py", "tests/test_world.py",
                 "tests/test_fsm.py", "tests/test_compiled_equations.py", "tests/test_model.py",
@@ -76,7 +78,8 @@ TESTS = {"agents": _MODEL_TESTS, "model": _MODEL_TESTS,
          "sensitivity": ["tests/test_sensitivity_indices.py"],
          "beyond": ["tests/test_policies.py", "tests/test_failures.py"],
          # (hand-made tables first; the quick studies end to end run only for a mutant they pass)
-         "studies": ["tests/test_studies.py"]}
+         "studies": ["tests/test_studies.py"],
+         "controller": ["tests/test_controller.py", "tests/test_fsm.py"]}
 
 IGNORE = shutil.ignore_patterns(".git", ".venv", "venv", "mutants", "__pycache__", ".pytest_cache",
                                 ".hypothesis", "*.egg-info", "node_modules", "runs", "results")

@@ -209,7 +209,8 @@ class FleetController:
 
     def _check(self, frame: Frame) -> None:
         t = frame.t
-        if not isinstance(t, (int, float)) or not math.isfinite(t):
+        if isinstance(t, bool) or not isinstance(t, (int, float, np.integer, np.floating)) or \
+                not math.isfinite(t):
             raise FrameError(f"frame time t = {t!r}: must be a finite number of seconds")
         if self.t is not None and not t > self.t:
             raise FrameError(f"frame at t = {t!r} s is not after the last frame's t = {self.t!r} "
@@ -222,7 +223,13 @@ class FleetController:
                               ("item", frame.item_ids, frame.item_xy)):
             if len(ids) != len(xy):
                 raise FrameError(f"{len(ids)} {what} ids but {len(xy)} positions")
-            if len(set(ids)) != len(ids):
+            if np.ndim(xy) != 2 or np.shape(xy)[1] != 2:
+                raise FrameError(f"{what} positions of shape {np.shape(xy)}: must be (n, 2)")
+            try:
+                distinct = len(set(ids))
+            except TypeError:
+                raise FrameError(f"{what} ids {ids!r}: each must be a number or a string") from None
+            if distinct != len(ids):
                 twice = next(i for i in ids if ids.count(i) > 1)
                 raise FrameError(f"{what} id {twice!r} appears twice in the frame")
             if len(xy) and not np.isfinite(xy).all():
@@ -285,6 +292,7 @@ class FleetController:
         if robot.state is State.ENGAGE:
             robot.item.n_engaged -= 1
         elif robot.state is State.UNLOAD and robot.item is not None:
+            robot.item.status = ItemStatus.LOST  # (it is carried out of sight: given up)
             self.items.pop(robot.item.unique_id, None)
         self._events.append(Event("lost", robot.unique_id))
         keep = [k for k, r in enumerate(self.fleet) if r is not robot]
@@ -306,8 +314,8 @@ class FleetController:
                     item = TrackedItem(iid, cell.index, x, y, frame.t)
                     self.items[iid] = item
                     self.belt.append(item)
-            elif item.on_belt:
-                item.x, item.y, item.seen = x, y, frame.t
+            elif item.on_belt and self.floor.cells[item.belt].belt.contains(x, y):
+                item.x, item.y, item.seen = x, y, frame.t  # (seen off its belt: predicted)
         gone = []
         ticks = round(elapsed / self.dt)  # (a whole number of ticks: the simulator's own step)
         step = (self.belt_speed * self.dt * ticks if abs(elapsed - ticks * self.dt) < 1e-9

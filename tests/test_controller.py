@@ -157,6 +157,9 @@ def test_the_grip_margin_holds_the_grip_until_the_item_is_well_inside():
     (Frame.of(0.2, robots=[(1, 0.5, 1.0), (1, 0.6, 1.0)]), "robot id 1 appears twice"),
     (Frame.of(0.2, items=[("a", math.nan, 1.0)]), "item 'a': its position is not a finite"),
     (Frame.of(math.inf), "must be a finite number"),
+    (Frame(True), "must be a finite number"),
+    (Frame(0.2, [[1]], np.array([[0.5, 1.0]])), "each must be a number or a string"),
+    (Frame(0.2, [1], np.array([[0.5, 1.0, 0.0]])), r"shape \(1, 3\): must be \(n, 2\)"),
 ])
 def test_a_frame_it_cannot_use_is_refused_and_changes_nothing(frame, message):
     c = controller()
