@@ -400,6 +400,9 @@ def _human_summary(s: dict, wall: float, trace: Path | None) -> str:
         lines.append(f"  allocation: {s['policy']}; failures {s['failures']}, repairs "
                      f"{s['repairs']}, robots failed at the end {s['robots_by_state']['failed']}, "
                      f"carried items dropped by failures {s['items_dropped']}")
+    if s["closed_loop"]:  # (issue 16: the controller fed by a camera, docs/controller.md)
+        lines.append(f"  closed loop: grips missed {s['grip_misses']}, robots lost from view "
+                     f"{s['tracks_lost']}")
     if trace is not None:
         lines.append(f"  trace written to {trace}")
     return "\n".join(lines)

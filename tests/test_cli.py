@@ -182,3 +182,21 @@ def test_app_refuses_a_port_in_use_with_one_line():
     assert len(out.stderr.strip().splitlines()) == 1 and "Traceback" not in out.stderr
     out = fleet("app", "--port", "70000")
     assert out.returncode == 2 and "must be between 1 and 65535" in out.stderr
+
+
+def test_run_in_the_closed_loop_says_what_the_camera_cost():
+    """``fleet run --set closed_loop=true`` prints the closed loop's counts, and a camera setting
+    without the closed loop is one clear line and status 2."""
+    res = fleet("run", "--robots", "8", "--duration", "20", "--seed", "2", "--set", "closed_loop=true",
+                "--set", "camera_noise=0.01", "--json")
+    assert res.returncode == 0, res.stderr
+    s = json.loads(res.stdout)
+    assert s["closed_loop"] is True and s["grip_misses"] >= 0 and s["tracks_lost"] == 0
+    text = fleet("run", "--robots", "8", "--duration", "20", "--seed", "2", "--set",
+                 "closed_loop=true")
+    assert "closed loop: grips missed 0, robots lost from view 0" in text.stdout
+    bad = fleet("run", "--set", "camera_latency=3")
+    assert bad.returncode == 2 and "Traceback" not in bad.stderr
+    assert bad.stderr.strip().splitlines() == [
+        "fleet: error: camera_latency = 3: the camera only exists in the closed loop; set "
+        "closed_loop = true"]
