@@ -346,14 +346,20 @@ def cmd_params(args) -> int:
 
 
 def _check_output(name: str) -> Path:
-    path = Path(name)
-    if path.suffix.lower() not in (".parquet", ".csv"):
+    if Path(name).suffix.lower() not in (".parquet", ".csv"):
         raise UsageError(f"--trace {name}: the file name must end in .parquet or .csv")
+    return writable_file("--trace", name)
+
+
+def writable_file(option: str, name: str) -> Path:
+    """The output file ``name`` of ``option``, checked before the run: not a folder, in a folder
+    that exists and can be written in."""
+    path = Path(name)
     if path.is_dir():
-        raise UsageError(f"--trace {name}: is a folder; give a file name")
+        raise UsageError(f"{option} {name}: is a folder; give a file name")
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():
-        raise UsageError(f"--trace {name}: folder {parent} does not exist")
+        raise UsageError(f"{option} {name}: folder {parent} does not exist")
     try:  # try for real (permissions alone do not tell, e.g. for root or a read-only mount)
         import tempfile
 
@@ -361,7 +367,7 @@ def _check_output(name: str) -> Path:
         os.close(fd)
         os.unlink(probe)
     except OSError as err:
-        raise UsageError(f"--trace {name}: cannot write in folder {parent} "
+        raise UsageError(f"{option} {name}: cannot write in folder {parent} "
                          f"({err.strerror or err})") from None
     return path
 

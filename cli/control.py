@@ -21,14 +21,13 @@ import json
 import math
 import os
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from agents.state import State
 from batch.config import parse_assignments, read_parameter_file
-from cli.commands import UsageError, given_once
+from cli.commands import UsageError, given_once, writable_file
 from model.errors import InputError
 
 #: the schema's major version: a line with another ``v`` is refused (docs/bridge.md)
@@ -240,20 +239,7 @@ def command_line(controller, commands) -> tuple[str, list[str]]:
 def check_frames_output(name: str) -> Path:
     """The file of ``fleet run --frames``, checked before the run (a folder that exists and can be
     written in)."""
-    path = Path(name)
-    if path.is_dir():
-        raise UsageError(f"--frames {name}: is a folder; give a file name")
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise UsageError(f"--frames {name}: folder {parent} does not exist")
-    try:
-        fd, probe = tempfile.mkstemp(dir=parent, prefix=".fleet-probe-", suffix=".tmp")
-        os.close(fd)
-        os.unlink(probe)
-    except OSError as err:
-        raise UsageError(f"--frames {name}: cannot write in folder {parent} "
-                         f"({err.strerror or err})") from None
-    return path
+    return writable_file("--frames", name)
 
 
 def write_frames(path: Path, model) -> int:

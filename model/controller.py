@@ -42,7 +42,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from agents.item import ItemStatus
+from agents.item import ItemRecord, ItemStatus
 from agents.machine import StateMachine
 from agents.state import ROBOT_AREAS, Area, State
 from model.errors import InputError
@@ -129,22 +129,15 @@ class TrackedRobot(StateMachine):
         self.velocity = (0.0, 0.0)  # its last command
 
 
-class TrackedItem:
+class TrackedItem(ItemRecord):
     """An item as the controller knows it: on the belt (``status``) and how many robots engage it
     (condition 2 of §2.2), where it was last seen or should be since."""
 
     def __init__(self, track_id, belt: int, x: float, y: float, t: float):
         self.unique_id = track_id
-        self.belt = belt
         self.x, self.y = x, y
         self.seen = t
-        self.status = ItemStatus.ON_BELT
-        self.n_engaged = 0
-        self.carrier = None
-
-    @property
-    def on_belt(self) -> bool:
-        return self.status is ItemStatus.ON_BELT
+        self._start(belt)
 
 
 # -- the controller ---------------------------------------------------------------------------------
