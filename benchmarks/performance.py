@@ -127,18 +127,23 @@ def policy_table(sizes, repeats):
 
 
 def allocator_us(n, steps, seed, policy) -> float:
-    """µs per step spent choosing the items (``FleetModel._allocate``) under a central policy."""
+    """µs per step spent choosing the items (``rules.allocate_free``) under a central policy."""
+    from model import rules
+
     m = _model(n, 1, steps, seed, policy=policy)
     spent = [0.0]
-    allocate = m._allocate
+    allocate = rules.allocate_free
 
-    def timed():
+    def timed(*args):
         t = time.perf_counter()
-        allocate()
+        allocate(*args)
         spent[0] += time.perf_counter() - t
 
-    m._allocate = timed
-    m.run()
+    rules.allocate_free = timed
+    try:
+        m.run()
+    finally:
+        rules.allocate_free = allocate
     return spent[0] / m.steps * 1e6
 
 
@@ -157,7 +162,8 @@ def phases(n=34, steps=6000, seed=1):
         return wrapper
 
     m._run_belt = timed("belt: move items, arrivals, losses", m._run_belt)
-    m._perceive = timed("perception frame (kernel)", m._perceive)
+    m._frame = timed("frame: robots' and items' positions", m._frame)
+    m.kernel.perceive = timed("perception frame (kernel)", m.kernel.perceive)
     m.kernel.awake_in_order = timed("robot order (as shuffle_do)", m.kernel.awake_in_order)
     m._move_fleet = timed("motion: Eq. 1-8, Eq. 4, confinement, carried items", m._move_fleet)
     m._update_pairs = timed("overlap count", m._update_pairs)
@@ -349,7 +355,7 @@ def render(args, table, contact, policies, total, split, cross, mem, repro, elap
     L += [f"| {n} | {_fmt(r['paper'], 1)} | {_fmt(r['greedy'], 1)} | {_fmt(r['assignment'], 1)} | "
           f"{r['paper'] / r['greedy']:.2f}× | {r['paper'] / r['assignment']:.2f}× | "
           f"{a['greedy']:.1f} | {a['assignment']:.1f} |" for n, r, a in policies]
-    L += ["", "The allocator's own time (a timer around `FleetModel._allocate`, the same seeds) is "
+    L += ["", "The allocator's own time (a timer around `rules.allocate_free`, the same seeds) is "
           "what a central policy adds to a step; the rest of the difference is the fleet doing "
           "other things."]
     L += ["", "## Where a step's time goes (fast path, 34 robots, paper world)", "",
