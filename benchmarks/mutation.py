@@ -79,7 +79,7 @@ TESTS = {"agents": _MODEL_TESTS, "model": _MODEL_TESTS,
          "beyond": ["tests/test_policies.py", "tests/test_failures.py"],
          # (hand-made tables first; the quick studies end to end run only for a mutant they pass)
          "studies": ["tests/test_studies.py"],
-         "controller": ["tests/test_controller.py", "tests/test_fsm.py"]}
+         "controller": ["tests/test_controller.py", "tests/test_fsm.py", "tests/test_failures.py"]}
 
 IGNORE = shutil.ignore_patterns(".git", ".venv", "venv", "mutants", "__pycache__", ".pytest_cache",
                                 ".hypothesis", "*.egg-info", "node_modules", "runs", "results")

@@ -17,6 +17,7 @@ from conftest import HAND_WORLD
 from hypothesis import given
 from hypothesis import strategies as st
 
+from agents.item import ItemStatus
 from agents.state import State
 from model.controller import FleetController, Frame, FrameError
 from model.fleet import FleetModel
@@ -134,9 +135,11 @@ def test_grip_unload_and_rejoin_on_hand_made_frames():
     out = c.tick(Frame.of(0.15, robots=[(7, 0.56, 1.0)], items=[("a", 0.56, 1.0)]))
     assert out.states == [State.UNLOAD] and c.items["a"].carrier is c.robots[7]
     ux, uy = c.world.U
+    item = c.items["a"]
     out = c.tick(Frame.of(0.20, robots=[(7, ux, uy)]))
     assert out.states == [State.RETURN]
     assert [(e.kind, e.item) for e in out.events] == [("unload", "a")]
+    assert item.status is ItemStatus.COLLECTED and "a" not in c.items
     ix, iy = c.world.I
     out = c.tick(Frame.of(0.25, robots=[(7, ix - 0.1, iy)]))
     assert out.states == [State.COVER] and [e.kind for e in out.events] == ["rejoin"]
@@ -238,6 +241,20 @@ def test_an_ideal_camera_draws_nothing_and_a_noisy_one_changes_the_run():
     noisy = FleetModel(rng=2, closed_loop=True, n_robots=8, duration=30, camera_noise=0.005)
     noisy.run()
     assert not np.array_equal(noisy.space.agent_positions[:8], ideal.space.agent_positions[:8])
+
+
+def test_the_camera_s_errors_are_independent_normal_errors_of_sigma_on_each_coordinate():
+    m = FleetModel(rng=3, closed_loop=True, n_robots=16, camera_noise=0.01, arrival_mean=1e6,
+                   arrival_sd=0.0)
+    for k in range(200):
+        m.add_item(0.004 * k, 0.004 * k)
+    truth = np.vstack([m.space.agent_positions[:16], [it.position for it in m.belt]])
+    frame = m.camera.take(m, 1)
+    error = np.vstack([frame.robot_xy, frame.item_xy]) - truth
+    assert error.shape == (216, 2)
+    assert 0.008 < error.std() < 0.012 and abs(error.mean()) < 0.002
+    assert len(np.unique(error)) == error.size  # one draw per coordinate of each object
+    assert abs(np.corrcoef(error[:, 0], error[:, 1])[0, 1]) < 0.2
 
 
 def test_latency_delivers_each_frame_k_steps_late_with_its_own_time():
