@@ -144,7 +144,9 @@ class StateMachine:
     def fail(self) -> None:
         """-> failed. An engaged item stays on the belt for another robot; a carried one falls
         and is lost (``model.drop``)."""
-        if self.state is State.ENGAGE:
+        if self.item is None:  # (closed loop: it engaged an item the world had lost, or its
+            pass  # grip missed, ``FleetModel._mirror``)
+        elif self.state is State.ENGAGE:
             self.item.n_engaged -= 1
         elif self.state is State.UNLOAD:
             self.model.drop(self.item)

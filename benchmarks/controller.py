@@ -14,6 +14,9 @@
 (c) paced: the trace at 100 frames/s (one line every 10 ms on a fixed schedule, after one warm-up
     frame) into one ``fleet control``: the time from writing a frame to reading its answer, and how
     many answers came later than the next frame was due;
+(d) the closed loop's cost: µs per step of ``fleet run``'s model and of the closed loop at 16 and 34
+    robots, 300 simulated s each (``--quick``: 60 s), seeds 1..5, the two alternating in this
+    process; medians, and their ratio;
 
 and prints a markdown table. Times are wall clock on whatever else the machine is doing.
 """
@@ -152,6 +155,18 @@ def paced(lines: list[str], rate: float) -> tuple[np.ndarray, int]:
     return rtt, late
 
 
+def closed_loop_cost(robots: int, seconds: float, seeds: int = 5) -> tuple[float, float]:
+    """Median µs per step of ``fleet run``'s model and of the closed loop (same seeds)."""
+    spent = {False: [], True: []}
+    for seed in range(1, seeds + 1):
+        for loop in (False, True):
+            model = FleetModel(rng=seed, n_robots=robots, duration=seconds, closed_loop=loop)
+            start = time.perf_counter()
+            model.run()
+            spent[loop].append((time.perf_counter() - start) / model.steps * 1e6)
+    return statistics.median(spent[False]), statistics.median(spent[True])
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="60 simulated s, 1 pass, 300 paced frames")
@@ -181,6 +196,7 @@ def main() -> None:
     print(f"throughput: {rate:,.0f} frames/s ({', '.join(f'{r[0]:,.0f}' for r in runs)})",
           flush=True)
     rtt, late = paced(lines[: paced_frames + 2], 100.0)
+    cost = {n: closed_loop_cost(n, seconds) for n in (16, 34)}
 
     n = frames * passes
     print()
@@ -201,6 +217,13 @@ def main() -> None:
     print("|---|---:|")
     print(f"| median of 3 runs of {frames} frames ({wall:.2f} s wall each; startup alone "
           f"{start_s:.2f} s) | {rate:,.0f} |")
+    print()
+    print(f"The closed loop's cost ({seconds:g} simulated s per run, seeds 1..5, medians):")
+    print()
+    print("| robots | `fleet run` µs/step | closed loop µs/step | ratio |")
+    print("|---:|---:|---:|---:|")
+    for n, (plain, loop) in cost.items():
+        print(f"| {n} | {plain:.0f} | {loop:.0f} | {loop / plain:.2f} |")
 
 
 if __name__ == "__main__":

@@ -42,12 +42,17 @@ def given_once(assigned: dict, options: dict[str, str] = OWN_OPTIONS, **flags) -
 
 def resolve_parameters(config: str | None, assignments: list[str], **flags) -> Parameters:
     """Defaults, then the config file, then the dedicated flags or ``--set`` (not both)."""
+    return Parameters.from_dict(parameter_values(config, assignments, **flags))
+
+
+def parameter_values(config: str | None, assignments: list[str], **flags) -> dict:
+    """The values ``resolve_parameters`` puts over the defaults, unchecked."""
     values = read_parameter_file(config) if config else {}
     assigned = parse_assignments(assignments)
     given_once(assigned, **flags)
     values.update({k: v for k, v in flags.items() if v is not None})
     values.update(assigned)
-    return Parameters.from_dict(values)
+    return values
 
 
 def cmd_run(args) -> int:

@@ -26,8 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from agents.state import State
-from batch.config import parse_assignments, read_parameter_file
-from cli.commands import UsageError, given_once, writable_file
+from cli.commands import UsageError, parameter_values, writable_file
 from model.errors import InputError
 
 #: the schema's major version: a line with another ``v`` is refused (docs/bridge.md)
@@ -353,12 +352,8 @@ def command_line_values(args) -> dict:
     --set (not both), checked now (bad values exit 2 before any line is read)."""
     from model.parameters import Parameters
 
-    values = read_parameter_file(args.config) if args.config else {}
-    assigned = parse_assignments(args.set)
-    flags = {"n_robots": args.robots, "corridor_rule": args.corridor_rule}
-    given_once(assigned, **flags)
-    values.update({k: v for k, v in flags.items() if v is not None})
-    values.update(assigned)
+    values = parameter_values(args.config, args.set, n_robots=args.robots,
+                              corridor_rule=args.corridor_rule)
     Parameters.from_dict(values)  # raises ParameterError (exit 2) on a bad value
     return values
 

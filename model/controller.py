@@ -232,14 +232,13 @@ class FleetController:
     def _see_robots(self, frame: Frame, elapsed: float, warnings: list) -> None:
         seen = set()
         for rid, (x, y) in zip(frame.robot_ids, frame.robot_xy.tolist()):
+            seen.add(rid)
             robot = self.robots.get(rid)
             if robot is None:
                 self._new_robot(rid, x, y, warnings)
-                seen.add(rid)
-                continue
-            seen.add(rid)
-            robot.seen = frame.t
-            self._place(robot, x, y)
+            else:
+                robot.seen = frame.t
+                self._place(robot, x, y)
         lost = []
         for robot in self.fleet:
             if robot.unique_id in seen:
@@ -268,7 +267,7 @@ class FleetController:
 
     def _new_robot(self, rid, x: float, y: float, warnings: list) -> None:
         cell = self._cell_at(x)
-        if cell is None or cell.area_of(x, y) not in (Area.WA, Area.UA, Area.IC):
+        if cell is None or cell.area_of(x, y) not in ROBOT_AREAS:
             warnings.append(f"robot {rid!r} at ({x:g}, {y:g}) is outside the navigation area: "
                             "not tracked")
             return
@@ -285,8 +284,7 @@ class FleetController:
         if robot.state is State.ENGAGE:
             robot.item.n_engaged -= 1
         elif robot.state is State.UNLOAD and robot.item is not None:
-            robot.item.status = ItemStatus.LOST  # (it is carried out of sight: given up)
-            self.items.pop(robot.item.unique_id, None)
+            self.drop(robot.item)  # (it is carried out of sight: given up)
         self._events.append(Event("lost", robot.unique_id))
         keep = [k for k, r in enumerate(self.fleet) if r is not robot]
         self.fleet = [self.fleet[k] for k in keep]
@@ -340,7 +338,7 @@ class FleetController:
         item.status = ItemStatus.COLLECTED
         self.items.pop(item.unique_id, None)
 
-    def drop(self, item: TrackedItem) -> None:  # (a robot never fails under the controller)
+    def drop(self, item: TrackedItem) -> None:  # (a carried item given up with its robot)
         item.status = ItemStatus.LOST
         self.items.pop(item.unique_id, None)
 

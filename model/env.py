@@ -48,8 +48,8 @@ from model import mesa_adapter
 from model.fleet import FleetModel
 from model.parameters import Parameters
 
-#: the states of the one-hot, in order
-STATES = (State.COVER, State.ENGAGE, State.UNLOAD, State.RETURN, State.FAILED)
+#: the states of the one-hot, in order (s1..s4, failed)
+STATES = tuple(State)
 
 
 class FleetEnv(ParallelEnv):

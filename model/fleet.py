@@ -431,10 +431,7 @@ class FleetModel(Model):
             elif kind == "rejoin":
                 robot._go(State.COVER)
             elif kind == "lost":
-                if item is None:  # (it engaged an item the world no longer has, or a grip missed)
-                    robot._go(State.FAILED)
-                else:
-                    robot.fail()  # (an engaged item is free again, a carried one falls)
+                robot.fail()  # (an engaged item is free again, a carried one falls)
                 self.untracked += 1
                 self.tracks_lost += 1
             elif kind == "track" and robot.state is State.FAILED:

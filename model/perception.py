@@ -57,8 +57,9 @@ class Perception:
     def item_x(self, item) -> float:
         return float(self.item_xy[self._col[item], 0])
 
-    def item_xy_of(self, item) -> np.ndarray:
-        return self.item_xy[self._col[item]]
+    def items_xy(self, items: list) -> np.ndarray:
+        """(k, 2): where the frame saw ``items``."""
+        return self.item_xy[[self._col[item] for item in items]]
 
     def robot_y(self, row: int) -> float:
         return float(self.robot_xy[row, 1])
@@ -104,8 +105,8 @@ class ReferencePerception:
     def item_x(self, item) -> float:
         return float(item.position[0])
 
-    def item_xy_of(self, item) -> np.ndarray:
-        return item.position
+    def items_xy(self, items: list) -> np.ndarray:
+        return np.array([item.position for item in items], dtype=float).reshape(-1, 2)
 
     @property
     def robot_xy(self) -> np.ndarray:

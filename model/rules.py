@@ -87,7 +87,7 @@ def allocate_free(host, allocator=allocation.allocate) -> None:
     assigned = {}
     if len(free) and items:
         robot_xy = perception.robot_xy[free]
-        item_xy = np.array([perception.item_xy_of(it) for it in items]).reshape(-1, 2)
+        item_xy = perception.items_xy(items)
         item_belt = np.array([it.belt for it in items], dtype=np.int64)
         item_of = allocator(host.p.policy, robot_xy, host.belt_codes[free], item_xy, item_belt,
                             host.motion.v_c, host.belt_speed, host.grasp_radius)

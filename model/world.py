@@ -150,6 +150,7 @@ class World:
             Portal(Area.IC, ic_to_ua, X1, X1 + k4, Area.UA, corridor_users),
             Portal(Area.UA, ua_to_ic, X1, X1 + k4, Area.IC, corridor_users),
         )
+        self._allowed = {state: self._allowed_areas(state) for state in State}
         self._build_walls()
 
     # -- questions about places ----------------------------------------------------------------------
@@ -167,6 +168,9 @@ class World:
 
     def allowed_areas(self, state: State) -> frozenset[Area]:
         """The areas a robot in ``state`` may occupy."""
+        return self._allowed[state]
+
+    def _allowed_areas(self, state: State) -> frozenset[Area]:
         if state in (State.COVER, State.ENGAGE):
             return frozenset({Area.WA})
         if state is State.UNLOAD:
@@ -250,10 +254,11 @@ class World:
             exits.append(((rect.y1 - y0) / dy, "top"))
         t, side = min(exits)
         along = y0 + t * dy if side in ("left", "right") else x0 + t * dx
-        misplaced = area not in self.allowed_areas(state)
+        allowed = self._allowed[state]
+        misplaced = area not in allowed
         for p in self.portals:
             if p.src is area and p.side == side and p.lo <= along <= p.hi and (
-                    state in p.states or misplaced and p.dst in self.allowed_areas(state)):
+                    state in p.states or misplaced and p.dst in allowed):
                 cx, cy = self.rects[p.dst].clip(x1, y1)
                 return p.dst, cx, cy
         cx, cy = rect.clip(x1, y1)
