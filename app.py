@@ -1,55 +1,84 @@
 """The fleet in the browser (Fig. 2b, live): ``fleet app`` or ``solara run app.py``.
 
-Mesa's SolaraViz with our own components: the world drawn each render by ``analysis.snapshot``
-(areas, robots at their footprint coloured by state, items, engagement lines, optional perception
-circles), text read-outs, and plots of the lost ratio and of the robots per state over time.
-Beyond the paper (issue 15), controls and a read-out line for the allocation policy, the arrival
-process and robot failures (rate, mode, repair time); failed robots are drawn in grey.
+Mesa's SolaraViz with our own components: the world drawn by ``analysis.live`` (areas, robots at
+their footprint coloured by state, items, engagement lines, optional perception circles), text
+read-outs, and plots of the lost ratio and of the robots per state over time. Beyond the paper
+(issue 15), controls and a read-out line for the allocation policy, the arrival process and robot
+failures (rate, mode, repair time); failed robots are drawn in grey.
 
-Play steps the model in a thread of its own while the page draws it. Two ways that froze a page,
-and what prevents them (``Turns``):
+Each browser session has its own model, and a lab may open many at once on one server (issue 17;
+docs/app.md). Play steps a session's model in a thread of its own and asks the page for a frame
+after every Render Interval of steps; the page draws it in the same thread, or in the session's
+websocket thread when that one is drawing already. Four rules keep that safe and fair:
 
-* a drawing that read the model halfway through a step (a DataCollector row half added: "Length of
-  values (582) does not match length of index (581)") raised inside the render: steps and drawings
-  take turns, every component reads the model in its own turn;
-* Play ran ahead of the page: when the Play click's own render was still going on the session's
-  websocket thread, reacton left each new frame to that thread, which kept rendering frame after
-  frame and never got back to sending them (the page stayed at 0 s while the model ran on unseen;
-  py-spy showed it). Play now steps on only when the page has drawn the last frame and no render
-  pass is going on (``Turns.wait_for_page``), so every render pass ends and sends its frame.
+* **A page draws a copy, never the live model.** After each step the model keeps a ``Frame``:
+  the world's positions and states (``WorldFrame``), the read-out's lines and how many rows of
+  collected data are complete. A drawing reads only that, so it never sees a step half done (a plot
+  reading the DataCollector mid-row raised "Length of values (582) does not match length of index
+  (581)"), and neither waits for the other.
+* **Play does not step while the page draws.** When a render pass was going on in the websocket
+  thread, reacton handed it every new frame; with Play asking for frames faster than they were
+  drawn, that pass never ended, the page never got its frames and the thread never got back to
+  the Pause click (a session stayed at "Simulated time: 0.00" while its model ran on). Under load
+  a time-out that let Play step on anyway brought that back; there is none now: a step waits
+  until no render pass of its page is going on (``Session.may_step``).
+* **Drawing is cheap:** only what moves is drawn again for each frame (``analysis.live``), about
+  25 ms for the world and 10 ms for each plot instead of 160 and 70, so Play runs at about ten
+  times real time and six sessions share the machine without one starving.
+* **A closed session lets go.** Solara keeps a disconnected session for ``cull_timeout`` (24 h by
+  default) so that a page can reconnect; here 30 s (``CULL_TIMEOUT``; the environment variable
+  ``SOLARA_KERNEL_CULL_TIMEOUT`` overrides it). When it closes, its model stops stepping, and the
+  memory is collected and given back to the system (``release_memory``).
+
+An error while stepping shows in the page's controls (Mesa's); one while drawing shows in the card
+that failed, and the rest of the page goes on.
 """
 
 from __future__ import annotations
 
+import ctypes
+import gc
+import json
+import logging
+import os
 import threading
 import time
-from contextlib import contextmanager
+import weakref
+from dataclasses import dataclass
 
 import reacton.core
 import solara
-from matplotlib.figure import Figure
+import solara.server.settings
 from mesa.visualization import Slider, SolaraViz
 from mesa.visualization.utils import update_counter
 
 from agents.state import State
-from analysis.snapshot import STATE_COLOURS, draw_world
+from analysis.live import LiveSeries, LiveWorld
+from analysis.snapshot import STATE_COLOURS, WorldFrame
 from model import mesa_adapter
+from model.files import atomic_write_text
 from model.fleet import FleetModel
 from model.parameters import ParameterError, Parameters
 
-#: steps per render (and per Step click): 21 steps = 1.05 simulated s per frame, so that Play
-#: runs faster than real time although each frame (matplotlib) takes a few hundred ms. Odd, as
+#: steps per render (and per Step click): 21 steps = 1.05 simulated s per frame. Odd, as
 #: SolaraViz's "Render Interval" slider takes odd values only (from 1 by 2): it showed 20 as 21.
 RENDER_INTERVAL = 21
 #: a row of the plots' data every 20 steps (1 simulated s)
 RECORD_EVERY = 20
 PLAY_INTERVAL_MS = 20
-#: longest wait of Play for the page to draw a frame before it steps on anyway
-FRAME_TIMEOUT_S = 2.0
-#: how often Play looks whether a render pass has ended
-RENDER_POLL_S = 0.005
+#: how often a step waiting for its page's render pass to end looks again
+RENDER_POLL_S = 0.002
+#: how long Solara keeps a session whose page went away (it may reconnect within this time)
+CULL_TIMEOUT = "30s"
 
+if "SOLARA_KERNEL_CULL_TIMEOUT" not in os.environ:
+    solara.server.settings.kernel.cull_timeout = CULL_TIMEOUT
+
+log = logging.getLogger("fleet.app")
 show_perception = solara.reactive(False)
+#: every model and session alive in this server (weak references: they do not keep one alive)
+LIVE_MODELS: weakref.WeakSet = weakref.WeakSet()
+LIVE_SESSIONS: weakref.WeakSet = weakref.WeakSet()
 
 
 def parse_seed(text) -> tuple[int, str | None]:
@@ -60,62 +89,52 @@ def parse_seed(text) -> tuple[int, str | None]:
     return 1, f"seed {str(text)!r} is not allowed: type a whole number >= 0 (running seed 1)"
 
 
-class Turns:
-    """Steps and drawings of one model, one at a time; a drawing that waits goes before the next
-    step (a plain lock let the stepping thread, which takes it again within microseconds, starve
-    the drawing); and a new frame waits until the page has drawn the last one."""
+def release_memory() -> None:
+    """Collect what closed sessions left (their models sit in reference cycles) and hand the freed
+    memory back to the system (glibc keeps freed memory for reuse unless trimmed)."""
+    gc.collect()
+    try:
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):  # not glibc: the memory is reused, not returned
+        pass
+
+
+class Session:
+    """One browser session's side of the app: the lock its page holds while it renders, and
+    whether the session has closed."""
 
     def __init__(self):
-        self._cond = threading.Condition()
-        self._busy = False
-        self._drawings_waiting = 0
-        self._drawn = -1  # the last frame the page has drawn
-        self._render_lock = None  # the page's render lock (reacton's), held during a render pass
+        self.render_lock = None
+        self.closed = threading.Event()
+        LIVE_SESSIONS.add(self)
 
-    def frame_drawn(self, frame: int, render_lock) -> None:
-        """The page drew ``frame`` in a render pass that holds ``render_lock``."""
-        with self._cond:
-            self._drawn = max(self._drawn, frame)
-            self._render_lock = render_lock
-            self._cond.notify_all()
+    def may_step(self) -> bool:
+        """Wait until no render pass of this page is going on (only looks at the render lock,
+        never takes it: a render that found it taken would be left to us); False once closed."""
+        lock = self.render_lock
+        while lock is not None and lock.locked() and not self.closed.is_set():
+            self.closed.wait(RENDER_POLL_S)
+        return not self.closed.is_set()
 
-    def wait_for_page(self, frame: int, timeout: float) -> None:
-        """Until the page has drawn ``frame`` and its render pass has ended, or ``timeout`` s (a
-        page that stopped drawing does not stop the model for good). Only looks at the render
-        lock, never takes it: a render that found it taken would be left to us."""
-        deadline = time.monotonic() + timeout
-        with self._cond:
-            self._cond.wait_for(lambda: self._drawn >= frame, timeout)
-            lock = self._render_lock
-        while lock is not None and lock.locked() and time.monotonic() < deadline:
-            time.sleep(RENDER_POLL_S)
+    def close(self) -> None:
+        """The session ended: its model stops, and the memory is given back shortly after (once
+        Solara has let go of the page's widgets)."""
+        self.closed.set()
+        threading.Timer(1.0, release_memory).start()
 
-    @contextmanager
-    def step(self):
-        with self._cond:
-            self._cond.wait_for(lambda: not self._busy and self._drawings_waiting == 0)
-            self._busy = True
-        try:
-            yield
-        finally:
-            self._release()
 
-    @contextmanager
-    def drawing(self):
-        with self._cond:
-            self._drawings_waiting += 1
-            self._cond.wait_for(lambda: not self._busy)
-            self._drawings_waiting -= 1
-            self._busy = True
-        try:
-            yield
-        finally:
-            self._release()
+@dataclass(frozen=True)
+class Frame:
+    """What a page draws of a model: a copy taken between two steps."""
 
-    def _release(self) -> None:
-        with self._cond:
-            self._busy = False
-            self._cond.notify_all()
+    world: WorldFrame
+    readout: tuple[str, ...]
+    rows: int  # rows of collected data complete at this instant
+
+    @classmethod
+    def of(cls, model) -> Frame:
+        return cls(WorldFrame.of(model), readout_lines(model),
+                   len(model.datacollector.model_vars["time_s"]))
 
 
 class AppModel(FleetModel):
@@ -135,28 +154,49 @@ class AppModel(FleetModel):
             params = {k: v for k, v in params.items() if k in ("duration", "record_every")}
         super().__init__(rng=value, **params)
         self.input_error = error
-        self.turns = Turns()
+        self.session = None  # the Session showing it (set when its page first draws it)
+        self.frame = Frame.of(self)
+        LIVE_MODELS.add(self)
 
     def step(self) -> None:
-        # a frame is asked for by counting up update_counter (SolaraViz does it after each
-        # "Render Interval" of steps, which the page can change): the page draws it first
-        self.turns.wait_for_page(update_counter.value, FRAME_TIMEOUT_S)
-        with self.turns.step():
-            super().step()
+        session = self.session
+        if session is not None and not session.may_step():
+            self.running = False  # the session closed: Play's loop ends
+            return
+        super().step()
+        self.frame = Frame.of(self)
+
+
+session_context = solara.create_context(None)
+
+
+def guarded(what: str, draw) -> None:
+    """Draw a card's content; an error shows in the card (and the server's log), not silently,
+    and the rest of the page goes on."""
+    try:
+        draw()
+    except Exception as err:  # noqa: BLE001 (any failure of a drawing is shown, not raised)
+        log.exception("the %s could not be drawn", what)
+        solara.Error(f"The {what} could not be drawn: {type(err).__name__}: {err}. The model goes "
+                     "on; press Step or Play to draw it again.")
+
+
+def shown(model):
+    """The frame of ``model`` to draw, and the model tied to this page's session."""
+    session = solara.use_context(session_context)
+    if session is not None and model.session is not session:
+        model.session = session
+    return model.frame
 
 
 @solara.component
 def WorldView(model):
-    frame = update_counter.get()
+    update_counter.get()
+    frame = shown(model)
+    world = solara.use_memo(LiveWorld, [])  # one per page, kept across frames and Resets
     solara.Checkbox(label="Show perception circles (r_perc in s1, r_perc_ea otherwise)",
                     value=show_perception)
-    fig = Figure(figsize=(5.4, 7.0), dpi=90)
-    ax = fig.subplots()
-    with model.turns.drawing():
-        draw_world(model, ax, perception=show_perception.value)
-        model.turns.frame_drawn(frame, reacton.core.get_render_context().thread_lock)
-    fig.tight_layout()
-    solara.FigureMatplotlib(fig, format="png")
+    guarded("world view", lambda: solara.Image(world.png(frame.world, show_perception.value)))
 
 
 def failures_line(model) -> str:
@@ -170,47 +210,51 @@ def failures_line(model) -> str:
             f"{model.items_dropped}")
 
 
+def readout_lines(model) -> tuple[str, ...]:
+    """The read-out's lines for ``model`` now."""
+    counts = ", ".join(f"{s.label} {model.state_counts[s]}" for s in State)
+    return (
+        f"Simulated time: {model.sim_time:.2f} s (step {model.steps})",
+        f"Robots: {model.p.n_robots} ({counts})",
+        f"Corridor rule: {'on' if model.p.corridor_rule else 'off'}",
+        f"Items: total {model.items_total}, collected {model.items_collected}, "
+        f"lost {model.items_lost}, in flight {model.items_in_flight}",
+        f"Lost ratio: {model.lost_ratio:.3f}",
+        f"Overlapping robot pairs: {model.overlap_pairs} (contact: {model.p.contact})",
+        f"Crowding: {model.contacts} pairs in contact, {model.stalled} robots stalled; "
+        f"speed achieved / commanded {model.speed_ratio_mean:.3f}, longest stall "
+        f"{model.longest_stall_s:.1f} s",
+        f"Idle fleet covers {100 * model.coverage:.0f}% of the working area",
+        failures_line(model),
+    )
+
+
 @solara.component
 def Readout(model):
     update_counter.get()
-    with model.turns.drawing():
-        counts = ", ".join(f"{s.label} {model.state_counts[s]}" for s in State)
-        lines = [
-            f"Simulated time: {model.sim_time:.2f} s (step {model.steps})",
-            f"Robots: {model.p.n_robots} ({counts})",
-            f"Corridor rule: {'on' if model.p.corridor_rule else 'off'}",
-            f"Items: total {model.items_total}, collected {model.items_collected}, "
-            f"lost {model.items_lost}, in flight {model.items_in_flight}",
-            f"Lost ratio: {model.lost_ratio:.3f}",
-            f"Overlapping robot pairs: {model.overlap_pairs} (contact: {model.p.contact})",
-            f"Crowding: {model.contacts} pairs in contact, {model.stalled} robots stalled; "
-            f"speed achieved / commanded {model.speed_ratio_mean:.3f}, longest stall "
-            f"{model.longest_stall_s:.1f} s",
-            f"Idle fleet covers {100 * model.coverage:.0f}% of the working area",
-            failures_line(model),
-        ]
+    frame = shown(model)
     with solara.Column(gap="2px", classes=["fleet-readout"]):
         if getattr(model, "input_error", None):
             solara.Text(f"Input error: {model.input_error}",
                         style={"color": "#b00020", "font-weight": "bold"})
-        for line in lines:
+        for line in frame.readout:
             solara.Text(line)
 
 
 @solara.component
-def SeriesPlot(model, measure: dict[str, str]):
-    """Model variables (name -> colour) against simulated time, from a copy of the collected
-    data taken in a drawing's turn (Mesa's own plot component reads it unguarded)."""
+def SeriesPlot(model, measure: dict[str, str], top=None):
+    """Model variables (name -> colour) against simulated time: the rows of collected data that
+    were complete when the frame was taken (the DataCollector only appends)."""
     update_counter.get()
-    with model.turns.drawing():
-        df = model.datacollector.get_model_vars_dataframe()
-    fig = Figure()
-    ax = fig.subplots()
-    for name, colour in measure.items():
-        ax.plot(df["time_s"], df[name], label=name, color=colour)
-    ax.legend(loc="best")
-    ax.set_xlabel("simulated time (s)")
-    solara.FigureMatplotlib(fig, format="png", bbox_inches="tight")
+    frame = shown(model)
+    plot = solara.use_memo(lambda: LiveSeries(measure), [])
+
+    def draw():
+        data = model.datacollector.model_vars
+        values = {name: data[name][:frame.rows] for name in measure}
+        solara.Image(plot.png(data["time_s"][:frame.rows], values, top))
+
+    guarded("plot", draw)
 
 
 @solara.component
@@ -220,7 +264,7 @@ def LostPlot(model):
 
 @solara.component
 def StatePlot(model):
-    SeriesPlot(model, {f"robots_{s.label}": STATE_COLOURS[s] for s in State})
+    SeriesPlot(model, {f"robots_{s.label}": STATE_COLOURS[s] for s in State}, model.p.n_robots)
 
 
 DEFAULTS = Parameters()  # the sliders start at the model's defaults
@@ -270,6 +314,42 @@ def Page():
     """One model per browser session (a model made at import would be shared by every visitor)."""
     model = solara.use_memo(lambda: AppModel(seed="1", duration=3600.0,
                                              record_every=RECORD_EVERY), [])
+    session = solara.use_memo(Session, [])
+    session.render_lock = reacton.core.get_render_context().thread_lock
+    solara.use_effect(lambda: session.close, [])  # (runs when the session's page is closed)
+    session_context.provide(session)
     return SolaraViz(model, components=[WorldView, Readout, LostPlot, StatePlot],
                      model_params=model_params, name="Upside-down robot fleet",
                      play_interval=PLAY_INTERVAL_MS, render_interval=RENDER_INTERVAL)
+
+
+def rss_mb() -> float:
+    """This process's resident memory now, in MB (0 where /proc is missing)."""
+    try:
+        with open("/proc/self/status") as f:
+            return next(int(line.split()[1]) for line in f if line.startswith("VmRSS:")) / 1024
+    except (OSError, StopIteration):
+        return 0.0
+
+
+def status() -> dict:
+    """What this server holds: live sessions and models, each model's steps, the memory."""
+    models = list(LIVE_MODELS)
+    return {"time": time.time(),
+            "rss_mb": rss_mb(),
+            "sessions": sum(not s.closed.is_set() for s in list(LIVE_SESSIONS)),
+            "models": [{"id": id(m), "steps": m.steps,
+                        "closed": m.session is not None and m.session.closed.is_set()}
+                       for m in models]}
+
+
+def write_status(path: str, every: float = 0.5) -> None:
+    """Write ``status()`` as JSON to ``path`` every ``every`` s (``fleet app --status FILE``)."""
+    while True:
+        atomic_write_text(path, json.dumps(status()))
+        time.sleep(every)
+
+
+if os.environ.get("FLEET_APP_STATUS"):
+    threading.Thread(target=write_status, args=(os.environ["FLEET_APP_STATUS"],), daemon=True,
+                     name="fleet-app-status").start()

@@ -304,7 +304,7 @@ def cmd_study(args) -> int:
     return 0
 
 
-def app_command(host: str, port: int) -> tuple[list[str], dict[str, str]]:
+def app_command(host: str, port: int, status: str | None = None) -> tuple[list[str], dict[str, str]]:
     """The ``solara run`` command line and environment of ``fleet app`` (offline, no telemetry)."""
     import importlib.util
 
@@ -315,6 +315,8 @@ def app_command(host: str, port: int) -> tuple[list[str], dict[str, str]]:
     cmd = [str(solara), "run", spec.origin, "--host", host, "--port", str(port), "--no-open",
            "--production", "--no-check-version"]
     env = {**os.environ, "SOLARA_TELEMETRY_MIXPANEL_ENABLE": "False", "MPLBACKEND": "Agg"}
+    if status:
+        env["FLEET_APP_STATUS"] = str(Path(status).resolve())
     return cmd, env
 
 
@@ -331,7 +333,12 @@ def cmd_app(args) -> int:
     except OSError as err:
         raise UsageError(f"--host {args.host} --port {args.port}: cannot listen there "
                          f"({err.strerror or err}); choose another port or host") from None
-    cmd, env = app_command(args.host, args.port)
+    if args.status:
+        folder = Path(args.status).resolve().parent
+        if not folder.is_dir() or not os.access(folder, os.W_OK):
+            raise UsageError(f"--status {args.status}: cannot write there ({folder} is not a "
+                             "writable folder)")
+    cmd, env = app_command(args.host, args.port, args.status)
     print(f"fleet app: serving on http://{args.host}:{args.port}/ (Ctrl-C to stop)", flush=True)
     try:
         return subprocess.call(cmd, env=env)

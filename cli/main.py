@@ -114,6 +114,8 @@ def build_parser() -> argparse.ArgumentParser:
     app.add_argument("--host", default="127.0.0.1", help="interface to listen on (default "
                      "127.0.0.1: this machine only)")
     app.add_argument("--port", type=int, default=8765, help="port (default 8765)")
+    app.add_argument("--status", metavar="FILE", help="write the server's sessions, models "
+                     "(steps) and memory to FILE as JSON every 0.5 s (docs/app.md)")
 
     ctl = _command(sub, "control", control.cmd_control)
     ctl.add_argument("--replay", metavar="TRACE", help="read the frame lines from this file "

@@ -1,0 +1,170 @@
+"""The browser app under a lab's load (run by hand; the figures of docs/app.md come from it).
+
+``python benchmarks/app_load.py [--robots 16] [--seconds 20] [--sessions 6] [--cycles 20]``
+starts ``fleet app`` on a free 127.0.0.1 port and drives it with headless Chromium
+(/usr/bin/chromium), each session in a browser context of its own (its own Solara kernel):
+
+1. **Play, one session:** press Play, and read the simulated time on the page 3 s later and
+   ``--seconds`` after that: simulated seconds per wall second, as the page shows them.
+2. **Play, several sessions at once:** ``--sessions`` pages press Play together; each one's rate
+   over the same window, then Pause on every page and the time read again 2 s later (it must not
+   move).
+3. **Memory:** ``--cycles`` sessions opened one after another, each pressing Step and closed
+   again; the server's resident memory (RSS, from /proc) after the first, after the last, and
+   every 5 s for 60 s after the last closed.
+
+Nothing is asserted here (the tests in tests/test_app_load.py check the behaviour); the machine is
+noisy, so run it on a quiet one and quote medians.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import signal
+import socket
+import statistics
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+from playwright.sync_api import sync_playwright
+
+CHROMIUM = os.environ.get("FLEET_CHROMIUM", "/usr/bin/chromium")
+
+
+def rss_mb(pid: int) -> float:
+    """Resident memory of ``pid`` and its descendants (``fleet app`` runs Solara as a child), MB."""
+    total, todo = 0.0, [pid]
+    while todo:
+        p = todo.pop()
+        try:
+            status = Path(f"/proc/{p}/status").read_text()
+            total += int(re.search(r"^VmRSS:\s+(\d+) kB", status, re.M)[1]) / 1024
+            for task in Path(f"/proc/{p}/task").iterdir():
+                todo += [int(c) for c in (task / "children").read_text().split()]
+        except (OSError, TypeError):
+            pass
+    return total
+
+
+def sim_time(page) -> float:
+    text = page.get_by_text(re.compile("^Simulated time:")).first.inner_text()
+    return float(text.split(":")[1].split()[0])
+
+
+def open_session(browser, url, robots: int):
+    context = browser.new_context(viewport={"width": 1400, "height": 1000})
+    page = context.new_page()
+    page.goto(url)
+    page.get_by_role("button", name="Step").wait_for(timeout=120_000)
+    page.get_by_text("Simulated time:").first.wait_for(timeout=120_000)
+    if robots != 16:
+        slider = page.get_by_role("slider", name=re.compile("^Number of robots"))
+        slider.focus()
+        key = "ArrowRight" if robots > 16 else "ArrowLeft"
+        for _ in range(abs(robots - 16)):
+            page.keyboard.press(key)
+        page.wait_for_timeout(800)
+        page.get_by_role("button", name="Reset").click()
+        page.get_by_text(re.compile(rf"^Robots: {robots} ")).first.wait_for(timeout=30_000)
+    return context, page
+
+
+def play_rates(pages, seconds: float) -> list[float]:
+    """Press Play on every page, then each page's simulated seconds per wall second over the same
+    ``seconds`` (from 3 s after the last Play)."""
+    for page in pages:
+        page.get_by_role("button", name="▶").click()
+    time.sleep(3.0)
+    start = [(time.monotonic(), sim_time(p)) for p in pages]
+    time.sleep(seconds)
+    end = [(time.monotonic(), sim_time(p)) for p in pages]
+    return [(s1 - s0) / (t1 - t0) for (t0, s0), (t1, s1) in zip(start, end)]
+
+
+def pause_all(pages) -> list[float]:
+    """Pause every page; the simulated time each one still moved in the 2 s after (0 = paused)."""
+    for page in pages:
+        page.get_by_role("button", name="❚❚").click()
+    time.sleep(1.5)
+    before = [sim_time(p) for p in pages]
+    time.sleep(2.0)
+    return [sim_time(p) - b for p, b in zip(pages, before)]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--robots", type=int, default=16)
+    ap.add_argument("--seconds", type=float, default=20.0, help="wall seconds of Play measured")
+    ap.add_argument("--sessions", type=int, default=6, help="sessions playing at once")
+    ap.add_argument("--cycles", type=int, default=20, help="sessions opened and closed in turn")
+    args = ap.parse_args()
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    fleet = str(Path(sys.executable).parent / "fleet")
+    log = open(os.environ.get("APP_LOAD_LOG", os.devnull), "w")
+    proc = subprocess.Popen([fleet, "app", "--port", str(port)], stdout=log, stderr=log,
+                            start_new_session=True)
+    url = f"http://127.0.0.1:{port}/"
+    try:
+        for _ in range(300):
+            try:
+                urllib.request.urlopen(url, timeout=2)
+                break
+            except OSError:
+                time.sleep(0.3)
+        print(f"server up: RSS {rss_mb(proc.pid):.0f} MB", flush=True)
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=CHROMIUM, headless=True,
+                                        args=["--no-sandbox", "--disable-gpu"])
+            # 1. one session
+            context, page = open_session(browser, url, args.robots)
+            (rate,) = play_rates([page], args.seconds)
+            (moved,) = pause_all([page])
+            print(f"1 session, {args.robots} robots: {rate:.2f} simulated s per wall s "
+                  f"(after Pause it moved {moved:.2f} s)", flush=True)
+            context.close()
+            # 2. several at once
+            sessions = [open_session(browser, url, args.robots) for _ in range(args.sessions)]
+            pages = [pg for _, pg in sessions]
+            rates = play_rates(pages, args.seconds)
+            moved = pause_all(pages)
+            print(f"{args.sessions} sessions at once: " + ", ".join(f"{r:.2f}" for r in rates)
+                  + f" simulated s per wall s (median {statistics.median(rates):.2f}, min "
+                  f"{min(rates):.2f}, sum {sum(rates):.2f}); after Pause they moved "
+                  + ", ".join(f"{m:.2f}" for m in moved), flush=True)
+            for context, _ in sessions:
+                context.close()
+            # 3. memory: sessions opened and closed one after another
+            time.sleep(5)
+            after = []
+            for _ in range(args.cycles):
+                context, page = open_session(browser, url, 16)
+                page.get_by_role("button", name="Step").click()
+                page.wait_for_function("() => !document.body.innerText.includes('Simulated time: 0.00')")
+                context.close()
+                after.append(rss_mb(proc.pid))
+            print(f"RSS after each of {args.cycles} sessions opened and closed: "
+                  + ", ".join(f"{m:.0f}" for m in after) + " MB", flush=True)
+            trail = []
+            for _ in range(12):
+                time.sleep(5)
+                trail.append(rss_mb(proc.pid))
+            print("RSS every 5 s after the last closed: " + ", ".join(f"{m:.0f}" for m in trail)
+                  + " MB", flush=True)
+            print(f"memory: after the first session {after[0]:.0f} MB, after the last "
+                  f"{after[-1]:.0f} MB ({(after[-1] - after[0]) / max(1, args.cycles - 1):.1f} MB "
+                  f"per session), 60 s later {trail[-1]:.0f} MB ({trail[-1] - after[0]:+.0f} MB "
+                  f"from after the first)", flush=True)
+            browser.close()
+    finally:
+        os.killpg(proc.pid, signal.SIGTERM)
+
+
+if __name__ == "__main__":
+    main()
