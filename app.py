@@ -25,10 +25,12 @@ websocket thread when that one is drawing already. Four rules keep that safe and
 * **Drawing is cheap:** only what moves is drawn again for each frame (``analysis.live``), about
   25 ms for the world and 10 ms for each plot instead of 160 and 70, so Play runs at about ten
   times real time and six sessions share the machine without one starving.
-* **A closed session lets go.** Solara keeps a disconnected session for ``cull_timeout`` (24 h by
-  default) so that a page can reconnect; here 30 s (``CULL_TIMEOUT``; the environment variable
-  ``SOLARA_KERNEL_CULL_TIMEOUT`` overrides it). When it closes, its model stops stepping, and the
-  memory is collected and given back to the system (``release_memory``).
+* **A closed session lets go.** A page closed while playing used to leave its model playing on the
+  server, a core's worth of work for no one, until Solara culled the session after its
+  ``cull_timeout`` of 24 h. Now a model steps only while a page of its session is connected, and
+  Solara culls a session 30 s after its last page went away (``CULL_TIMEOUT``, time enough to
+  reconnect; the environment variable ``SOLARA_KERNEL_CULL_TIMEOUT`` overrides it). Then its model
+  stops for good, and the memory is collected and given back to the system (``release_memory``).
 
 An error while stepping shows in the page's controls (Mesa's); one while drawing shows in the card
 that failed, and the rest of the page goes on.
@@ -51,6 +53,7 @@ import solara
 import solara.server.settings
 from mesa.visualization import Slider, SolaraViz
 from mesa.visualization.utils import update_counter
+from solara.server.kernel_context import PageStatus, get_current_context
 
 from agents.state import State
 from analysis.live import LiveSeries, LiveWorld
@@ -68,6 +71,8 @@ RECORD_EVERY = 20
 PLAY_INTERVAL_MS = 20
 #: how often a step waiting for its page's render pass to end looks again
 RENDER_POLL_S = 0.002
+#: how often a step of a session whose page went away looks whether it came back
+UNWATCHED_POLL_S = 0.1
 #: how long Solara keeps a session whose page went away (it may reconnect within this time)
 CULL_TIMEOUT = "30s"
 
@@ -100,27 +105,61 @@ def release_memory() -> None:
 
 
 class Session:
-    """One browser session's side of the app: the lock its page holds while it renders, and
-    whether the session has closed."""
+    """One browser session's side of the app: the lock its page holds while it renders, its
+    Solara kernel (whose pages may go away and come back), and whether the session has closed."""
 
-    def __init__(self):
+    def __init__(self, kernel=None):
         self.render_lock = None
+        self.kernel = kernel  # solara.server.kernel_context.VirtualKernelContext
+        self.model = None  # the page's model variable (a solara.Reactive), which Reset sets
         self.closed = threading.Event()
         LIVE_SESSIONS.add(self)
 
+    def watched(self) -> bool:
+        """Whether a page of this session is connected (Solara's ``page_status``). A page that
+        went away may reconnect within ``CULL_TIMEOUT``; no one is watching until then."""
+        if self.kernel is None:
+            return True
+        return PageStatus.CONNECTED in list(self.kernel.page_status.values())
+
     def may_step(self) -> bool:
-        """Wait until no render pass of this page is going on (only looks at the render lock,
-        never takes it: a render that found it taken would be left to us); False once closed."""
-        lock = self.render_lock
-        while lock is not None and lock.locked() and not self.closed.is_set():
-            self.closed.wait(RENDER_POLL_S)
-        return not self.closed.is_set()
+        """Wait until no render pass of this page is going on and a page is connected (only looks
+        at the render lock, never takes it: a render that found it taken would be left to us);
+        False once the session has closed."""
+        while not self.closed.is_set():
+            lock = self.render_lock
+            if lock is not None and lock.locked():
+                self.closed.wait(RENDER_POLL_S)
+            elif not self.watched():  # (a page closed while playing used to play on unseen)
+                self.closed.wait(UNWATCHED_POLL_S)
+            else:
+                return True
+        return False
 
     def close(self) -> None:
-        """The session ended: its model stops, and the memory is given back shortly after (once
-        Solara has let go of the page's widgets)."""
+        """The session ended: its model stops, its page's model variable lets go of it, and the
+        memory is given back shortly after (once Solara has let go of the page's widgets)."""
         self.closed.set()
+        if self.model is not None:
+            # Solara 1.58's use_task (Mesa's Play) keeps each session's task, and so the model
+            # variable its Play loop reads, in a list for the life of the process (solara PR
+            # #1180 fixed it in a later release): the variable must not keep the model
+            self.model.set(ENDED)
         threading.Timer(1.0, release_memory).start()
+
+
+class Ended:
+    """What a closed session's model variable holds: no model, and a Play loop that reads it
+    stops (``running`` False)."""
+
+    running = False
+    steps = 0
+
+    def step(self) -> None:
+        pass
+
+
+ENDED = Ended()
 
 
 @dataclass(frozen=True)
@@ -312,10 +351,12 @@ mesa_adapter.set_initial_grid_layout(_layout)
 @solara.component
 def Page():
     """One model per browser session (a model made at import would be shared by every visitor)."""
-    model = solara.use_memo(lambda: AppModel(seed="1", duration=3600.0,
+    first = solara.use_memo(lambda: AppModel(seed="1", duration=3600.0,
                                              record_every=RECORD_EVERY), [])
-    session = solara.use_memo(Session, [])
+    model = solara.use_reactive(first)  # (SolaraViz's Reset puts a new model in it)
+    session = solara.use_memo(lambda: Session(get_current_context()), [])
     session.render_lock = reacton.core.get_render_context().thread_lock
+    session.model = model
     solara.use_effect(lambda: session.close, [])  # (runs when the session's page is closed)
     session_context.provide(session)
     return SolaraViz(model, components=[WorldView, Readout, LostPlot, StatePlot],

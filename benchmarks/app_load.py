@@ -13,6 +13,9 @@ starts ``fleet app`` on a free 127.0.0.1 port and drives it with headless Chromi
    again; the server's resident memory (RSS, from /proc) after the first, after the last, and
    every 5 s for 60 s after the last closed.
 
+``--checkout DIR`` serves another checkout's app.py instead (e.g. ``git worktree add /tmp/old
+REV``), with this environment's packages, to compare two versions on the same machine.
+
 Nothing is asserted here (the tests in tests/test_app_load.py check the behaviour); the machine is
 noisy, so run it on a quiet one and quote medians.
 """
@@ -102,14 +105,24 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=20.0, help="wall seconds of Play measured")
     ap.add_argument("--sessions", type=int, default=6, help="sessions playing at once")
     ap.add_argument("--cycles", type=int, default=20, help="sessions opened and closed in turn")
+    ap.add_argument("--checkout", metavar="DIR", help="serve DIR/app.py (another version)")
     args = ap.parse_args()
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    fleet = str(Path(sys.executable).parent / "fleet")
+    bin_dir = Path(sys.executable).parent
     log = open(os.environ.get("APP_LOAD_LOG", os.devnull), "w")
-    proc = subprocess.Popen([fleet, "app", "--port", str(port)], stdout=log, stderr=log,
-                            start_new_session=True)
+    if args.checkout:  # as fleet app runs Solara, on the other checkout's modules
+        root = str(Path(args.checkout).resolve())
+        cmd = [str(bin_dir / "solara"), "run", f"{root}/app.py", "--host", "127.0.0.1", "--port",
+               str(port), "--no-open", "--production", "--no-check-version"]
+        env = {**os.environ, "PYTHONPATH": root, "SOLARA_TELEMETRY_MIXPANEL_ENABLE": "False",
+               "MPLBACKEND": "Agg"}
+        proc = subprocess.Popen(cmd, stdout=log, stderr=log, start_new_session=True, env=env,
+                                cwd=root)
+    else:
+        proc = subprocess.Popen([str(bin_dir / "fleet"), "app", "--port", str(port)], stdout=log,
+                                stderr=log, start_new_session=True)
     url = f"http://127.0.0.1:{port}/"
     try:
         for _ in range(300):

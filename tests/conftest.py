@@ -1,4 +1,5 @@
 import os
+from pathlib import Path
 
 import pytest
 from hypothesis import HealthCheck, settings
@@ -23,3 +24,18 @@ def quiet():
 #: rules of the paper, which hold in any world; pinning one keeps their numbers by hand.
 HAND_WORLD = dict(contact="none", k1=2.5, k4=0.15, corridor_length=0.7, corridor_opening=0.35,
                   cover_factor=1.0, r_perc_ea_mode="fixed")
+
+
+#: the Chromium the browser tests drive (Debian's; Playwright's own download is not reachable)
+CHROMIUM = os.environ.get("FLEET_CHROMIUM", "/usr/bin/chromium")
+
+
+@pytest.fixture(scope="session")
+def browser_type_launch_args(browser_type_launch_args):
+    """pytest-playwright's browser: Debian's Chromium, headless (test_app.py, test_app_load.py)."""
+    if not Path(CHROMIUM).exists():
+        pytest.fail(f"no Chromium at {CHROMIUM}: apt-get install chromium (CI does), or set "
+                    "FLEET_CHROMIUM")
+    return {**browser_type_launch_args, "executable_path": CHROMIUM, "headless": True,
+            "args": ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                     "--disable-component-update", "--disable-sync", "--no-first-run"]}

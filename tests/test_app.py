@@ -13,21 +13,10 @@ from pathlib import Path
 import pytest
 
 FLEET = str(Path(sys.executable).parent / "fleet")
-CHROMIUM = os.environ.get("FLEET_CHROMIUM", "/usr/bin/chromium")
 #: steps per Step click that app.py asks SolaraViz for
 RENDER_INTERVAL = int(re.search(r"^RENDER_INTERVAL = (\d+)$",
                                 (Path(__file__).parents[1] / "app.py").read_text(), re.M)[1])
 LOCAL = ("http://127.0.0.1", "ws://127.0.0.1", "data:", "blob:", "about:")
-
-
-@pytest.fixture(scope="session")
-def browser_type_launch_args(browser_type_launch_args):
-    if not Path(CHROMIUM).exists():
-        pytest.fail(f"no Chromium at {CHROMIUM}: apt-get install chromium (CI does), or set "
-                    "FLEET_CHROMIUM")
-    return {**browser_type_launch_args, "executable_path": CHROMIUM, "headless": True,
-            "args": ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
-                     "--disable-component-update", "--disable-sync", "--no-first-run"]}
 
 
 SERVER_LOG: dict[str, Path] = {}
