@@ -32,8 +32,9 @@ websocket thread when that one is drawing already. Four rules keep that safe and
   reconnect; the environment variable ``SOLARA_KERNEL_CULL_TIMEOUT`` overrides it). Then its model
   stops for good, and the memory is collected and given back to the system (``release_memory``).
 
-An error while stepping shows in the page's controls (Mesa's); one while drawing shows in the card
-that failed, and the rest of the page goes on.
+An error while stepping stops the model and shows in red in the read-outs ("The model stopped:
+...", also in the server's log); one while drawing shows in the card that failed, and the rest of
+the page goes on.
 """
 
 from __future__ import annotations
@@ -110,7 +111,8 @@ class Session:
 
     def __init__(self, kernel=None):
         self.render_lock = None
-        self.kernel = kernel  # solara.server.kernel_context.VirtualKernelContext
+        # (a weak reference: a session's models must not keep Solara's kernel alive)
+        self.kernel = weakref.ref(kernel) if kernel is not None else None
         self.model = None  # the page's model variable (a solara.Reactive), which Reset sets
         self.closed = threading.Event()
         LIVE_SESSIONS.add(self)
@@ -120,7 +122,8 @@ class Session:
         went away may reconnect within ``CULL_TIMEOUT``; no one is watching until then."""
         if self.kernel is None:
             return True
-        return PageStatus.CONNECTED in list(self.kernel.page_status.values())
+        kernel = self.kernel()  # solara.server.kernel_context.VirtualKernelContext
+        return kernel is not None and PageStatus.CONNECTED in list(kernel.page_status.values())
 
     def may_step(self) -> bool:
         """Wait until no render pass of this page is going on and a page is connected (only looks
@@ -193,6 +196,7 @@ class AppModel(FleetModel):
             params = {k: v for k, v in params.items() if k in ("duration", "record_every")}
         super().__init__(rng=value, **params)
         self.input_error = error
+        self.step_error = None  # what made a step fail (the model stops there)
         self.session = None  # the Session showing it (set when its page first draws it)
         self.frame = Frame.of(self)
         LIVE_MODELS.add(self)
@@ -202,7 +206,16 @@ class AppModel(FleetModel):
         if session is not None and not session.may_step():
             self.running = False  # the session closed: Play's loop ends
             return
-        super().step()
+        if self.step_error:
+            return
+        try:
+            super().step()
+        except Exception as err:  # noqa: BLE001 (shown in the page and logged, not lost)
+            # a step that failed leaves the model half stepped: it stops there, and says why
+            log.exception("a step of the model failed")
+            self.step_error = f"{type(err).__name__}: {err} (at step {self.steps}; Reset starts over)"
+            self.running = False
+            return
         self.frame = Frame.of(self)
 
 
@@ -273,9 +286,10 @@ def Readout(model):
     update_counter.get()
     frame = shown(model)
     with solara.Column(gap="2px", classes=["fleet-readout"]):
-        if getattr(model, "input_error", None):
-            solara.Text(f"Input error: {model.input_error}",
-                        style={"color": "#b00020", "font-weight": "bold"})
+        for label, error in (("Input error", model.input_error),
+                             ("The model stopped", model.step_error)):
+            if error:
+                solara.Text(f"{label}: {error}", style={"color": "#b00020", "font-weight": "bold"})
         for line in frame.readout:
             solara.Text(line)
 
@@ -386,8 +400,15 @@ def status() -> dict:
 
 def write_status(path: str, every: float = 0.5) -> None:
     """Write ``status()`` as JSON to ``path`` every ``every`` s (``fleet app --status FILE``)."""
+    failing = False
     while True:
-        atomic_write_text(path, json.dumps(status()))
+        try:
+            atomic_write_text(path, json.dumps(status()))
+            failing = False
+        except OSError as err:  # (a full disk, a folder removed: say so once, and go on trying)
+            if not failing:
+                log.warning("fleet app --status %s: cannot write it (%s)", path, err)
+            failing = True
         time.sleep(every)
 
 

@@ -4,17 +4,24 @@
 starts ``fleet app`` on a free 127.0.0.1 port and drives it with headless Chromium
 (/usr/bin/chromium), each session in a browser context of its own (its own Solara kernel):
 
+0. **Where a frame's time goes** (in this process, no server): median milliseconds of the model's
+   21 steps of a frame, of a whole matplotlib draw of the world and of a plot (what the app did
+   before issue 17: a new figure, ``tight_layout``, ``savefig``), and of the live pictures
+   (``analysis.live``) that replaced them, at 16 robots after 100 simulated s.
 1. **Play, one session:** press Play, and read the simulated time on the page 3 s later and
    ``--seconds`` after that: simulated seconds per wall second, as the page shows them.
 2. **Play, several sessions at once:** ``--sessions`` pages press Play together; each one's rate
    over the same window, then Pause on every page and the time read again 2 s later (it must not
-   move).
+   move); the server's memory before they opened, once open, and after Play, per session.
 3. **Memory:** ``--cycles`` sessions opened one after another, each pressing Step and closed
    again; the server's resident memory (RSS, from /proc) after the first, after the last, and
    every 5 s for 60 s after the last closed.
 
 ``--checkout DIR`` serves another checkout's app.py instead (e.g. ``git worktree add /tmp/old
 REV``), with this environment's packages, to compare two versions on the same machine.
+
+4. **A page closed while playing:** two sessions press Play and are closed; the server's CPU time
+   (from /proc) per wall second over four windows of 15 s after (about 0: nothing plays on).
 
 Nothing is asserted here (the tests in tests/test_app_load.py check the behaviour); the machine is
 noisy, so run it on a quiet one and quote medians.
@@ -23,6 +30,7 @@ noisy, so run it on a quiet one and quote medians.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import re
 import signal
@@ -30,6 +38,7 @@ import socket
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 import urllib.request
 from pathlib import Path
@@ -50,6 +59,21 @@ def rss_mb(pid: int) -> float:
             for task in Path(f"/proc/{p}/task").iterdir():
                 todo += [int(c) for c in (task / "children").read_text().split()]
         except (OSError, TypeError):
+            pass
+    return total
+
+
+def cpu_s(pid: int) -> float:
+    """CPU time (user + system) of ``pid`` and its descendants so far, s."""
+    total, todo = 0.0, [pid]
+    while todo:
+        p = todo.pop()
+        try:
+            fields = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()
+            total += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+            for task in Path(f"/proc/{p}/task").iterdir():
+                todo += [int(c) for c in (task / "children").read_text().split()]
+        except (OSError, IndexError):
             pass
     return total
 
@@ -99,6 +123,57 @@ def pause_all(pages) -> list[float]:
     return [sim_time(p) - b for p, b in zip(pages, before)]
 
 
+def frame_costs(robots: int, repeats: int = 25) -> None:
+    """Part 0: the cost of one frame's parts, in ms (medians of ``repeats``)."""
+    import io
+
+    from matplotlib.figure import Figure
+
+    from analysis.live import LiveSeries, LiveWorld, png
+    from analysis.snapshot import WorldFrame, draw_world
+    from model.fleet import FleetModel
+
+    model = FleetModel(rng=1, n_robots=robots, duration=3600.0, record_every=20)
+    for _ in range(2000):
+        model.step()
+    data = model.datacollector.model_vars
+
+    def whole_world():
+        fig = Figure(figsize=(5.4, 7.0), dpi=90)
+        draw_world(model, fig.subplots())
+        fig.tight_layout()
+        fig.savefig(io.BytesIO(), format="png")
+
+    def whole_plot():
+        fig = Figure()
+        ax = fig.subplots()
+        ax.plot(data["time_s"], data["lost_ratio"], label="lost_ratio", color="tab:red")
+        ax.legend(loc="best")
+        ax.set_xlabel("simulated time (s)")
+        fig.savefig(io.BytesIO(), format="png", bbox_inches="tight")
+
+    world, plot = LiveWorld(), LiveSeries({"lost_ratio": "tab:red"})
+    frame = WorldFrame.of(model)
+    parts = {
+        "21 model steps": lambda: [model.step() for _ in range(21)],
+        "21 frames taken (WorldFrame.of)": lambda: [WorldFrame.of(model) for _ in range(21)],
+        "world, whole draw (before)": whole_world,
+        "world, live (LiveWorld.png)": lambda: world.png(frame),
+        "plot, whole draw (before)": whole_plot,
+        "plot, live (LiveSeries.png)": lambda: plot.png(data["time_s"], {"lost_ratio":
+                                                                         data["lost_ratio"]}),
+        "PNG encoding of the world (png)": lambda: png(world.canvas),
+    }
+    for name, fn in parts.items():
+        fn()
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            fn()
+            times.append(time.perf_counter() - t0)
+        print(f"frame part: {name}: {1000 * statistics.median(times):.1f} ms", flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--robots", type=int, default=16)
@@ -107,6 +182,8 @@ def main() -> None:
     ap.add_argument("--cycles", type=int, default=20, help="sessions opened and closed in turn")
     ap.add_argument("--checkout", metavar="DIR", help="serve DIR/app.py (another version)")
     args = ap.parse_args()
+    if not args.checkout:
+        frame_costs(args.robots)
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
@@ -120,9 +197,11 @@ def main() -> None:
                "MPLBACKEND": "Agg"}
         proc = subprocess.Popen(cmd, stdout=log, stderr=log, start_new_session=True, env=env,
                                 cwd=root)
+        status = None
     else:
-        proc = subprocess.Popen([str(bin_dir / "fleet"), "app", "--port", str(port)], stdout=log,
-                                stderr=log, start_new_session=True)
+        status = Path(tempfile.mkdtemp()) / "status.json"  # the server's own count of its models
+        proc = subprocess.Popen([str(bin_dir / "fleet"), "app", "--port", str(port), "--status",
+                                 str(status)], stdout=log, stderr=log, start_new_session=True)
     url = f"http://127.0.0.1:{port}/"
     try:
         for _ in range(300):
@@ -143,14 +222,22 @@ def main() -> None:
                   f"(after Pause it moved {moved:.2f} s)", flush=True)
             context.close()
             # 2. several at once
+            time.sleep(2)
+            before = rss_mb(proc.pid)
             sessions = [open_session(browser, url, args.robots) for _ in range(args.sessions)]
             pages = [pg for _, pg in sessions]
+            time.sleep(2)
+            opened = rss_mb(proc.pid)
             rates = play_rates(pages, args.seconds)
+            played = rss_mb(proc.pid)
             moved = pause_all(pages)
             print(f"{args.sessions} sessions at once: " + ", ".join(f"{r:.2f}" for r in rates)
                   + f" simulated s per wall s (median {statistics.median(rates):.2f}, min "
                   f"{min(rates):.2f}, sum {sum(rates):.2f}); after Pause they moved "
                   + ", ".join(f"{m:.2f}" for m in moved), flush=True)
+            print(f"memory per open session: {(opened - before) / args.sessions:.1f} MB opened, "
+                  f"{(played - before) / args.sessions:.1f} MB after {args.seconds:g} s of Play "
+                  f"(RSS {before:.0f} -> {opened:.0f} -> {played:.0f} MB)", flush=True)
             for context, _ in sessions:
                 context.close()
             # 3. memory: sessions opened and closed one after another
@@ -170,10 +257,26 @@ def main() -> None:
                 trail.append(rss_mb(proc.pid))
             print("RSS every 5 s after the last closed: " + ", ".join(f"{m:.0f}" for m in trail)
                   + " MB", flush=True)
+            if status is not None:
+                models = json.loads(status.read_text())["models"]
+                print(f"models alive on the server 60 s after the last closed: {len(models)}")
             print(f"memory: after the first session {after[0]:.0f} MB, after the last "
                   f"{after[-1]:.0f} MB ({(after[-1] - after[0]) / max(1, args.cycles - 1):.1f} MB "
                   f"per session), 60 s later {trail[-1]:.0f} MB ({trail[-1] - after[0]:+.0f} MB "
                   f"from after the first)", flush=True)
+            # 4. pages closed while playing
+            for _ in range(2):
+                context, page = open_session(browser, url, 16)
+                page.get_by_role("button", name="▶").click()
+                time.sleep(3)
+                context.close()
+            windows = []
+            for _ in range(4):
+                c0, t0 = cpu_s(proc.pid), time.monotonic()
+                time.sleep(15)
+                windows.append((cpu_s(proc.pid) - c0) / (time.monotonic() - t0))
+            print("server CPU after 2 pages were closed while playing, per 15 s window: "
+                  + ", ".join(f"{w:.2f}" for w in windows) + " CPU-s per s", flush=True)
             browser.close()
     finally:
         os.killpg(proc.pid, signal.SIGTERM)

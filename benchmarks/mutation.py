@@ -66,6 +66,7 @@ GROUPS = {
     "studies": ["analysis/studies.py"],  # issue 15: fleet study's tables and answers
     # issue 16: the controller of a real fleet, its camera, the state machine they share
     "controller": ["model/controller.py", "model/camera.py", "agents/machine.py"],
+    "live": ["analysis/live.py", "analysis/snapshot.py"],  # issue 17: the app's pictures
 }
 _MODEL_TESTS = ["tests/test_forces.py", "tests/test_parameters.py", "tests/test_world.py",
                 "tests/test_fsm.py", "tests/test_compiled_equations.py", "tests/test_model.py",
@@ -79,7 +80,10 @@ TESTS = {"agents": _MODEL_TESTS, "model": _MODEL_TESTS,
          "beyond": ["tests/test_policies.py", "tests/test_failures.py"],
          # (hand-made tables first; the quick studies end to end run only for a mutant they pass)
          "studies": ["tests/test_studies.py"],
-         "controller": ["tests/test_controller.py", "tests/test_fsm.py", "tests/test_failures.py"]}
+         "controller": ["tests/test_controller.py", "tests/test_fsm.py", "tests/test_failures.py"],
+         # (the in-process test of draw_world; test_app.py's browser tests take minutes)
+         "live": ["tests/test_live.py",
+                  "tests/test_app.py::test_draw_world_shows_a_failed_robot_in_the_failed_style"]}
 
 IGNORE = shutil.ignore_patterns(".git", ".venv", "venv", "mutants", "__pycache__", ".pytest_cache",
                                 ".hypothesis", "*.egg-info", "node_modules", "runs", "results")

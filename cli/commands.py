@@ -327,17 +327,19 @@ def cmd_app(args) -> int:
 
     if not 0 < args.port < 65536:
         raise UsageError(f"--port {args.port}: must be between 1 and 65535")
+    if args.status:
+        folder = Path(args.status).resolve().parent
+        if not folder.is_dir() or not os.access(folder, os.W_OK):
+            raise UsageError(f"--status {args.status}: cannot write there ({folder} is not a "
+                             "writable folder)")
+        if Path(args.status).is_dir():
+            raise UsageError(f"--status {args.status}: is a folder; give a file name in it")
     try:
         with socket.create_server((args.host, args.port)):
             pass
     except OSError as err:
         raise UsageError(f"--host {args.host} --port {args.port}: cannot listen there "
                          f"({err.strerror or err}); choose another port or host") from None
-    if args.status:
-        folder = Path(args.status).resolve().parent
-        if not folder.is_dir() or not os.access(folder, os.W_OK):
-            raise UsageError(f"--status {args.status}: cannot write there ({folder} is not a "
-                             "writable folder)")
     cmd, env = app_command(args.host, args.port, args.status)
     print(f"fleet app: serving on http://{args.host}:{args.port}/ (Ctrl-C to stop)", flush=True)
     try:

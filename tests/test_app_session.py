@@ -135,3 +135,22 @@ def test_a_drawing_that_fails_shows_in_its_card_and_the_log(caplog):
         del app.solara.Error
     assert shown and shown[0].startswith("The plot could not be drawn: ZeroDivisionError")
     assert "the plot could not be drawn" in caplog.text
+
+
+def test_a_step_that_fails_stops_the_model_and_says_why(monkeypatch, caplog):
+    model = app.AppModel(duration=60.0)
+    model.step()
+    calls = []
+
+    def broken(self):
+        calls.append(self.steps)
+        raise RuntimeError("a planted failure")
+
+    monkeypatch.setattr(app.FleetModel, "step", broken)
+    model.step()
+    assert model.running is False
+    assert model.step_error == "RuntimeError: a planted failure (at step 2; Reset starts over)"
+    assert "a step of the model failed" in caplog.text
+    assert model.frame.readout[0] == "Simulated time: 0.05 s (step 1)"  # the last whole step
+    model.step()  # (Step pressed again) does not run a half-stepped model on
+    assert calls == [2]

@@ -184,6 +184,15 @@ def test_app_refuses_a_port_in_use_with_one_line():
     assert out.returncode == 2 and "must be between 1 and 65535" in out.stderr
 
 
+def test_app_refuses_a_status_file_it_cannot_write_with_one_line(tmp_path):
+    out = fleet("app", "--status", str(tmp_path / "missing" / "status.json"))
+    assert out.returncode == 2 and "--status" in out.stderr and "not a writable folder" in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1 and "Traceback" not in out.stderr
+    out = fleet("app", "--status", str(tmp_path))
+    assert out.returncode == 2 and "is a folder; give a file name in it" in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1 and "Traceback" not in out.stderr
+
+
 def test_run_in_the_closed_loop_says_what_the_camera_cost():
     """``fleet run --set closed_loop=true`` prints the closed loop's counts, and a camera setting
     without the closed loop is one clear line and status 2."""
