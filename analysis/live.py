@@ -147,7 +147,7 @@ class LiveSeries(Blitted):
     """Model variables (name -> colour) against simulated time, one frame after another."""
 
     def __init__(self, measures: dict[str, str], xlabel="simulated time (s)", start=60.0,
-                 figsize=(6.4, 4.8), dpi=100):
+                 figsize=(6.4, 3.9), dpi=90):  # (576 x 351 px: a plot's card holds it whole)
         super().__init__(figsize, dpi)
         self.measures = measures
         self.ax.set_xlabel(xlabel)
@@ -180,7 +180,7 @@ class LiveSeries(Blitted):
             line.set_data(t, values[name])
         if limits != self._limits:  # the run outgrew the axes: a new background
             self.ax.set_xlim(0, limits[0])
-            self.ax.set_ylim(0, limits[1] * 1.05)
+            self.ax.set_ylim(-0.03 * limits[1], 1.05 * limits[1])  # (a line at 0 stays seen)
             self.capture(list(self.lines.values()))
             self._limits = limits
         return self.blit(list(self.lines.values()))

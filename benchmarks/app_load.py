@@ -152,6 +152,13 @@ def frame_costs(robots: int, repeats: int = 25) -> None:
         ax.set_xlabel("simulated time (s)")
         fig.savefig(io.BytesIO(), format="png", bbox_inches="tight")
 
+    def pillow_png(canvas):
+        from PIL import Image
+
+        w, h = canvas.get_width_height(physical=True)
+        image = Image.frombuffer("RGBA", (w, h), canvas.buffer_rgba(), "raw", "RGBA", 0, 1)
+        image.save(io.BytesIO(), format="png", compress_level=1)
+
     world, plot = LiveWorld(), LiveSeries({"lost_ratio": "tab:red"})
     frame = WorldFrame.of(model)
     parts = {
@@ -163,6 +170,7 @@ def frame_costs(robots: int, repeats: int = 25) -> None:
         "plot, live (LiveSeries.png)": lambda: plot.png(data["time_s"], {"lost_ratio":
                                                                          data["lost_ratio"]}),
         "PNG encoding of the world (png)": lambda: png(world.canvas),
+        "PNG encoding of the world by Pillow (level 1)": lambda: pillow_png(world.canvas),
     }
     for name, fn in parts.items():
         fn()
@@ -181,9 +189,12 @@ def main() -> None:
     ap.add_argument("--sessions", type=int, default=6, help="sessions playing at once")
     ap.add_argument("--cycles", type=int, default=20, help="sessions opened and closed in turn")
     ap.add_argument("--checkout", metavar="DIR", help="serve DIR/app.py (another version)")
+    ap.add_argument("--frame-costs", action="store_true", help="part 0 only (no server)")
     args = ap.parse_args()
     if not args.checkout:
         frame_costs(args.robots)
+    if args.frame_costs:
+        return
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]

@@ -104,7 +104,7 @@ def test_each_live_frame_of_a_plot_is_the_whole_draw_and_its_axes_grow():
                     (480.0, 5.0)]
     assert plot.ax.get_xlim() == (0.0, 480.0)
     plot.png(t[:10], {"a": a[:10], "b": b[:10]}, top=16)  # a fixed top (robots per state)
-    assert plot._limits == (60.0, 16) and plot.ax.get_ylim() == pytest.approx((0.0, 16.8))
+    assert plot._limits == (60.0, 16) and plot.ax.get_ylim() == pytest.approx((-0.48, 16.8))
 
 
 def test_axis_top_climbs_the_ladder():
@@ -115,7 +115,7 @@ def test_axis_top_climbs_the_ladder():
 
 def test_an_empty_frame_draws():
     plot = LiveSeries({"a": "k"})
-    assert pixels(plot.png([], {"a": []})).shape == (480, 640, 4)
+    assert pixels(plot.png([], {"a": []})).shape == (351, 576, 4)
     model = FleetModel(rng=1, n_robots=1, duration=10.0)
     frame = WorldFrame.of(model)
     assert len(frame.items) == 0 and frame.lines == ()
