@@ -82,7 +82,7 @@ TESTS = {"agents": _MODEL_TESTS, "model": _MODEL_TESTS,
          "studies": ["tests/test_studies.py"],
          "controller": ["tests/test_controller.py", "tests/test_fsm.py", "tests/test_failures.py"],
          # (the in-process test of draw_world; test_app.py's browser tests take minutes)
-         "live": ["tests/test_live.py",
+         "live": ["tests/test_live.py", "tests/test_snapshot.py",
                   "tests/test_app.py::test_draw_world_shows_a_failed_robot_in_the_failed_style"]}
 
 IGNORE = shutil.ignore_patterns(".git", ".venv", "venv", "mutants", "__pycache__", ".pytest_cache",
