@@ -69,7 +69,9 @@ from model.parameters import ParameterError, Parameters
 RENDER_INTERVAL = 21
 #: a row of the plots' data every 20 steps (1 simulated s)
 RECORD_EVERY = 20
-PLAY_INTERVAL_MS = 20
+#: Play's pause between frames (Mesa's "Play Interval" slider; it can slow Play down): 1 ms, as
+#: a frame waits for the page's render pass anyway (20 ms cost a fifth of the frame rate)
+PLAY_INTERVAL_MS = 1
 #: how often a step waiting for its page's render pass to end looks again
 RENDER_POLL_S = 0.002
 #: how often a step of a session whose page went away looks whether it came back
