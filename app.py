@@ -23,8 +23,8 @@ websocket thread when that one is drawing already. Four rules keep that safe and
   a time-out that let Play step on anyway brought that back; there is none now: a step waits
   until no render pass of its page is going on (``Session.may_step``).
 * **Drawing is cheap:** only what moves is drawn again for each frame (``analysis.live``), about
-  25 ms for the world and 10 ms for each plot instead of 160 and 70, so Play runs at about ten
-  times real time and six sessions share the machine without one starving.
+  15 ms for the world and 2 ms for each plot instead of about 200 and 70, so one session plays at
+  11-17 times real time and six sessions share the machine without one starving.
 * **A closed session lets go.** A page closed while playing used to leave its model playing on the
   server, a core's worth of work for no one, until Solara culled the session after its
   ``cull_timeout`` of 24 h. Now a model steps only while a page of its session is connected, and

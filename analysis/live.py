@@ -1,8 +1,8 @@
 """Pictures for the live app, drawn fast: only what moves is drawn again for each frame.
 
-Drawing a whole matplotlib figure for each frame of Play took about 160 ms for the world view
-and 70 ms for each plot (``benchmarks/app_load.py`` and docs/app.md have the measurements); the
-model's 21 steps of a frame take about 1 ms. So the pictures are kept between frames:
+Drawing a whole matplotlib figure for each frame of Play took 160-220 ms for the world view and
+65-95 ms for each plot, while the model's 21 steps of a frame take about 1 ms (``python
+benchmarks/app_load.py --frame-costs``; docs/app.md). So the pictures are kept between frames:
 
 * ``LiveWorld`` draws the world's static parts (areas, U and I, the legend, the axes) once into
   a background, and for each frame puts the background back and draws the robots, items, lines and
