@@ -8,6 +8,7 @@ import subprocess
 import sys
 import time
 import urllib.request
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -30,15 +31,16 @@ def server_tracebacks() -> list[str]:
             line.startswith(("Traceback", "ERROR"))]
 
 
-@pytest.fixture(scope="module")
-def app_url(tmp_path_factory):
+@contextmanager
+def serving(log: Path, *options: str, env: dict | None = None):
+    """``fleet app`` on a free 127.0.0.1 port (with ``options``), its output in ``log``: yields
+    its address once it serves, and stops it after."""
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    SERVER_LOG["path"] = tmp_path_factory.mktemp("app") / "server.log"
-    log = SERVER_LOG["path"].open("w")
-    proc = subprocess.Popen([FLEET, "app", "--port", str(port)], stdout=log, stderr=log,
-                            start_new_session=True)
+    proc = subprocess.Popen([FLEET, "app", "--port", str(port), *options], stdout=log.open("w"),
+                            stderr=subprocess.STDOUT, start_new_session=True,
+                            env={**os.environ, **(env or {})})
     url = f"http://127.0.0.1:{port}/"
     deadline = time.time() + 90
     while True:
@@ -52,12 +54,21 @@ def app_url(tmp_path_factory):
             os.killpg(proc.pid, signal.SIGKILL)
             pytest.fail("fleet app did not start serving")
         time.sleep(0.3)
-    yield url
-    os.killpg(proc.pid, signal.SIGTERM)
     try:
-        proc.wait(timeout=10)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
+        yield url
+    finally:
+        os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+
+
+@pytest.fixture(scope="module")
+def app_url(tmp_path_factory):
+    SERVER_LOG["path"] = tmp_path_factory.mktemp("app") / "server.log"
+    with serving(SERVER_LOG["path"]) as url:
+        yield url
 
 
 @pytest.fixture

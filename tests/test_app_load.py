@@ -6,17 +6,12 @@ The server here culls a closed session after 3 s (``SOLARA_KERNEL_CULL_TIMEOUT``
 app's 30 s, so that releasing is seen within seconds; test_app_session.py checks the 30 s."""
 
 import json
-import os
 import re
-import signal
-import socket
-import subprocess
 import time
-import urllib.request
 from collections import Counter
 
 import pytest
-from test_app import FLEET, LOCAL, wait_for
+from test_app import LOCAL, serving, wait_for
 
 SERVER: dict = {}
 
@@ -24,34 +19,11 @@ SERVER: dict = {}
 @pytest.fixture(scope="module")
 def url(tmp_path_factory):
     folder = tmp_path_factory.mktemp("app_load")
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
     SERVER["status"] = folder / "status.json"
     SERVER["log"] = folder / "server.log"
-    proc = subprocess.Popen([FLEET, "app", "--port", str(port), "--status", str(SERVER["status"])],
-                            stdout=SERVER["log"].open("w"), stderr=subprocess.STDOUT,
-                            start_new_session=True,
-                            env={**os.environ, "SOLARA_KERNEL_CULL_TIMEOUT": "3s"})
-    address = f"http://127.0.0.1:{port}/"
-    deadline = time.time() + 90
-    while True:
-        try:
-            with urllib.request.urlopen(address, timeout=2) as r:
-                if r.status == 200:
-                    break
-        except OSError:
-            pass
-        if time.time() > deadline or proc.poll() is not None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            pytest.fail("fleet app did not start serving")
-        time.sleep(0.3)
-    yield address
-    os.killpg(proc.pid, signal.SIGTERM)
-    try:
-        proc.wait(timeout=10)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
+    with serving(SERVER["log"], "--status", str(SERVER["status"]),
+                 env={"SOLARA_KERNEL_CULL_TIMEOUT": "3s"}) as address:
+        yield address
 
 
 def status() -> dict:

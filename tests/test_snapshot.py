@@ -10,11 +10,18 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
+from matplotlib.colors import to_rgb  # noqa: E402
 from PIL import Image  # noqa: E402
 
 from agents.state import State  # noqa: E402
 from analysis.live import LiveWorld  # noqa: E402
-from analysis.snapshot import FAILED_GID, WorldFrame, draw_world, save_snapshot  # noqa: E402
+from analysis.snapshot import (  # noqa: E402
+    AREA_STYLE,
+    FAILED_GID,
+    WorldFrame,
+    draw_world,
+    save_snapshot,
+)
 from model.fleet import FleetModel  # noqa: E402
 
 
@@ -27,6 +34,23 @@ def test_the_title_says_the_time_the_fleet_and_the_rule():
     assert ax.get_title() == on.title()
     assert (ax.get_xlabel(), ax.get_ylabel()) == ("x (L)", "y (L), belt moves up")
     plt.close(ax.figure)
+
+
+def test_each_area_has_its_colour():
+    """The areas of Fig. 2a in their colours, under the fleet: a pixel near each area's lower
+    left corner (no robot, item, mark or label there at t = 0 with one robot)."""
+    model = FleetModel(rng=1, n_robots=1, duration=60.0)
+    world = LiveWorld()
+    image = np.asarray(Image.open(io.BytesIO(world.png(WorldFrame.of(model)))).convert("RGB"))
+    cell = model.floor.cells[0]
+    robot = model.fleet[0].position
+    for area, (colour, _) in AREA_STYLE.items():
+        r = cell.rects[area]
+        point = (r.x0 + 0.03, r.y0 + 0.03)
+        assert np.hypot(*(np.array(point) - robot)) > model.footprint
+        x, y = world.ax.transData.transform(point)
+        pixel = image[int(round(image.shape[0] - y)), int(round(x))]
+        assert tuple(pixel) == tuple(round(255 * c) for c in to_rgb(colour)), area
 
 
 def test_u_and_i_are_black_marks_at_their_points():
