@@ -18,10 +18,10 @@ websocket thread when that one is drawing already. Four rules keep that safe and
   (581)"), and neither waits for the other.
 * **Play does not step while the page draws.** When a render pass was going on in the websocket
   thread, reacton handed it every new frame; with Play asking for frames faster than they were
-  drawn, that pass never ended, the page never got its frames and the thread never got back to
-  the Pause click (a session stayed at "Simulated time: 0.00" while its model ran on). Under load
-  a time-out that let Play step on anyway brought that back; there is none now: a step waits
-  until no render pass of its page is going on (``Session.may_step``).
+  drawn, that pass need not end, the page got no frames and the thread did not get back to the
+  Pause click (a session stayed at "Simulated time: 0.00" while its model ran on). A 2 s time-out
+  let Play step on anyway, and under load (frames of 4-5 s) every frame ran into it; there is
+  none now: a step waits until no render pass of its page is going on (``Session.may_step``).
 * **Drawing is cheap:** only what moves is drawn again for each frame (``analysis.live``), about
   15 ms for the world and 2 ms for each plot instead of about 200 and 70, so one session plays at
   11-17 times real time and six sessions share the machine without one starving.

@@ -6,7 +6,12 @@ Beyond the paper (issue 15), a failed robot is drawn in grey: with ``failure_mod
 stays where it halted, an obstacle) its footprint is solid grey with a dark cross over it; with
 "remove" (taken off the ceiling) only a dashed grey outline marks where it was. The legend has a
 "failed" entry when the model can fail (``failure_rate`` > 0) or a robot has failed, so that a run
-without failures looks as Fig. 2b."""
+without failures looks as Fig. 2b.
+
+What is drawn is a ``WorldFrame``: the positions and states copied out of the model at one instant.
+The drawing is in two parts, ``draw_static`` (areas, U and I, the legend, the axes) and
+``draw_moving`` (robots, lines, items), so that the live app (``analysis/live.py``) draws the first
+once and only the second for each frame; ``draw_world`` draws both."""
 
 from __future__ import annotations
 
