@@ -126,13 +126,10 @@ def test_solara_keeps_a_closed_session_for_30_s_not_24_h():
         assert solara.server.settings.kernel.cull_timeout == "30s"
 
 
-def test_a_drawing_that_fails_shows_in_its_card_and_the_log(caplog):
+def test_a_drawing_that_fails_shows_in_its_card_and_the_log(caplog, monkeypatch):
     shown = []
-    app.solara.Error = lambda label: shown.append(label)  # (outside a render: record it)
-    try:
-        app.guarded("plot", lambda: 1 / 0)
-    finally:
-        del app.solara.Error
+    monkeypatch.setattr(app.solara, "Error", shown.append)  # (outside a render: record it)
+    app.guarded("plot", lambda: 1 / 0)
     assert shown and shown[0].startswith("The plot could not be drawn: ZeroDivisionError")
     assert "the plot could not be drawn" in caplog.text
 
