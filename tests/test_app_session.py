@@ -98,6 +98,17 @@ def test_every_frame_read_while_the_model_steps_is_consistent():
     assert read > 50 and model.steps == 3000
 
 
+class Variable:
+    """Stands in for the page's model variable (a solara.Reactive), which Solara 1.58 keeps for
+    the life of the process through Play's task."""
+
+    def __init__(self, value):
+        self.value = value
+
+    def set(self, value):
+        self.value = value
+
+
 def test_a_closed_session_lets_its_model_be_collected():
     gc.collect()
     before = len(app.LIVE_MODELS)
@@ -105,6 +116,7 @@ def test_a_closed_session_lets_its_model_be_collected():
     models = [app.AppModel(duration=60.0) for _ in sessions]
     for session, model in zip(sessions, models):
         model.session = session
+        session.model = Variable(model)  # (kept alive below, as Solara keeps it)
         model.self_reference = model  # a reference cycle, as a page's widgets make
         model.step()
     assert len(app.LIVE_MODELS) == before + 3
@@ -115,6 +127,7 @@ def test_a_closed_session_lets_its_model_be_collected():
     while len(app.LIVE_MODELS) > before and time.time() < deadline:
         time.sleep(0.1)  # release_memory runs 1 s after the close, in a timer thread
     assert len(app.LIVE_MODELS) == before
+    assert all(s.model.value is app.ENDED for s in sessions)
     assert app.status()["sessions"] == sum(not s.closed.is_set() for s in app.LIVE_SESSIONS)
 
 
