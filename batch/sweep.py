@@ -301,7 +301,16 @@ def _run_todo(folder, experiment, specs, done, todo, executor, interrupted, prog
         if todo:
             bar.set_postfix_str(executor.description, refresh=True)
             try:
-                pending = {executor.submit(run_safely, spec): spec for spec in todo}
+                pending = {}
+                for spec in todo:
+                    future = executor.submit(run_safely, spec)
+                    if future.done():  # run at once (Inline, --processes 1): saved at once, so
+                        _record(folder, spec, future)  # that Ctrl-C in a later run keeps it
+                        bar.update()
+                    else:
+                        pending[future] = spec
+                    if interrupted.is_set():
+                        raise KeyboardInterrupt
                 while pending:
                     if interrupted.is_set():
                         raise KeyboardInterrupt
