@@ -96,6 +96,11 @@ class Blitted:
             self.ax.draw_artist(self.ax.title)
         return png(self.canvas)
 
+    def whole(self) -> bytes:
+        """The figure as it stands drawn whole, as PNG bytes (what ``blit`` must equal)."""
+        self.canvas.draw()
+        return png(self.canvas)
+
 
 class LiveWorld(Blitted):
     """The world view of Fig. 2b, one frame after another."""
@@ -125,8 +130,7 @@ class LiveWorld(Blitted):
     def full_png(self, frame: WorldFrame, perception: bool = False) -> bytes:
         """The same frame drawn whole (what ``png`` saves time on; for tests)."""
         self.png(frame, perception)
-        self.canvas.draw()
-        return png(self.canvas)
+        return self.whole()
 
 
 #: the value axis's tops: the smallest that holds every value is used
@@ -188,5 +192,4 @@ class LiveSeries(Blitted):
     def full_png(self, t, values: dict, top=None) -> bytes:
         """The same frame drawn whole (for tests)."""
         self.png(t, values, top)
-        self.canvas.draw()
-        return png(self.canvas)
+        return self.whole()

@@ -48,34 +48,44 @@ from playwright.sync_api import sync_playwright
 CHROMIUM = os.environ.get("FLEET_CHROMIUM", "/usr/bin/chromium")
 
 
-def rss_mb(pid: int) -> float:
-    """Resident memory of ``pid`` and its descendants (``fleet app`` runs Solara as a child), MB."""
-    total, todo = 0.0, [pid]
+def process_tree(pid: int) -> list[int]:
+    """``pid`` and its descendants (``fleet app`` runs Solara as a child), from /proc."""
+    found, todo = [], [pid]
     while todo:
         p = todo.pop()
+        found.append(p)
         try:
-            status = Path(f"/proc/{p}/status").read_text()
-            total += int(re.search(r"^VmRSS:\s+(\d+) kB", status, re.M)[1]) / 1024
             for task in Path(f"/proc/{p}/task").iterdir():
                 todo += [int(c) for c in (task / "children").read_text().split()]
-        except (OSError, TypeError):
+        except OSError:
+            pass
+    return found
+
+
+def _sum(read, pid: int) -> float:
+    """``read(p)`` summed over the process tree of ``pid`` (a process that just ended counts 0)."""
+    total = 0.0
+    for p in process_tree(pid):
+        try:
+            total += read(p)
+        except (OSError, TypeError, IndexError):
             pass
     return total
+
+
+def rss_mb(pid: int) -> float:
+    """Resident memory of ``pid`` and its descendants, MB."""
+    return _sum(lambda p: int(re.search(r"^VmRSS:\s+(\d+) kB", Path(f"/proc/{p}/status")
+                                        .read_text(), re.M)[1]) / 1024, pid)
 
 
 def cpu_s(pid: int) -> float:
     """CPU time (user + system) of ``pid`` and its descendants so far, s."""
-    total, todo = 0.0, [pid]
-    while todo:
-        p = todo.pop()
-        try:
-            fields = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()
-            total += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-            for task in Path(f"/proc/{p}/task").iterdir():
-                todo += [int(c) for c in (task / "children").read_text().split()]
-        except (OSError, IndexError):
-            pass
-    return total
+    def read(p):
+        fields = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+    return _sum(read, pid)
 
 
 def sim_time(page) -> float:
