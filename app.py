@@ -59,7 +59,7 @@ from solara.server.kernel_context import PageStatus, get_current_context
 from agents.state import State
 from analysis.live import LiveSeries, LiveWorld
 from analysis.snapshot import STATE_COLOURS, WorldFrame
-from model import mesa_adapter
+from viz import solara_adapter
 from model.files import atomic_write_text
 from model.fleet import FleetModel
 from model.parameters import ParameterError, Parameters
@@ -362,7 +362,7 @@ def _layout(num_components):
     return [{"i": i, "moved": False, **cards[i % len(cards)]} for i in range(num_components)]
 
 
-mesa_adapter.set_initial_grid_layout(_layout)
+solara_adapter.set_initial_grid_layout(_layout)
 
 @solara.component
 def Page():

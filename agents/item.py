@@ -17,7 +17,7 @@ class ItemStatus(Enum):
 class ItemRecord:
     """What the state machine knows of an item (``agents/machine.py``): whether it is on its belt
     (``status``), how many robots engage it (condition 2 of §2.2) and who carries it. The
-    simulated ``Item`` and the controller's ``TrackedItem`` (``model/controller.py``) are one."""
+    simulated ``Item`` and the controller's ``TrackedItem`` (``control/controller.py``) are one."""
 
     def _start(self, belt: int) -> None:
         self.belt = belt  # which belt carries it (the scaled world has several)

@@ -1,7 +1,7 @@
 """The robots' four-state machine (§2.1-2.4, Fig. 2c), written once for every robot it drives.
 
 Two kinds of robot run this machine: the simulated robot (``agents/robot.py``: a Mesa agent in the
-continuous space) and a real robot tracked by a camera (``model/controller.py``: a plain record
+continuous space) and a real robot tracked by a camera (``control/controller.py``: a plain record
 per tracker id). Both are a ``StateMachine``: the transitions, their guards and what each does to
 the item are this file's, and nothing else decides them.
 

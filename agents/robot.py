@@ -1,5 +1,5 @@
 """The simulated upside-down robot: a Mesa agent in the continuous space that runs the four-state
-machine of Fig. 2c (``agents/machine.py``, shared with the real robots of ``model/controller.py``).
+machine of Fig. 2c (``agents/machine.py``, shared with the real robots of ``control/controller.py``).
 
 Each step of the model has two phases:
 

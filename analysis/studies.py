@@ -10,7 +10,7 @@ numbers taken from the table.
 * ``capacity``: how many robots for my belt? the smallest fleet for g_e <= 1 % and <= 5 % at each
   arrival rate (a Poisson stream) and belt speed;
 * ``camera`` (issue 16): what does a real camera cost? g_e of the closed loop (the controller fed
-  by a camera, ``model/camera.py``) as the camera gets worse one way at a time: tracking noise
+  by a camera, ``control/camera.py``) as the camera gets worse one way at a time: tracking noise
   (with and without the controller's grip margin), latency, detection drops, a slower camera.
 
 Definitions, the same in every table and sentence:

@@ -39,7 +39,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from cli.control import command_line, frame_line, frame_of, parse_line, setup_line  # noqa: E402
-from model.controller import FleetController, Frame  # noqa: E402
+from control.controller import FleetController, Frame  # noqa: E402
 from model.fleet import FleetModel  # noqa: E402
 
 FLEET = str(Path(sys.executable).parent / "fleet")

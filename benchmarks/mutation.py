@@ -65,7 +65,7 @@ GROUPS = {
     "beyond": ["agents/allocation.py", "model/failures.py"],  # issue 15
     "studies": ["analysis/studies.py"],  # issue 15: fleet study's tables and answers
     # issue 16: the controller of a real fleet, its camera, the state machine they share
-    "controller": ["model/controller.py", "model/camera.py", "agents/machine.py"],
+    "controller": ["control/controller.py", "control/camera.py", "agents/machine.py"],
     "live": ["analysis/live.py", "analysis/snapshot.py"],  # issue 17: the app's pictures
 }
 _MODEL_TESTS = ["tests/test_forces.py", "tests/test_parameters.py", "tests/test_world.py",

@@ -192,7 +192,7 @@ def setup_line(parameters, seed: int) -> str:
 
 
 def frame_line(frame) -> str:
-    """A ``model.controller.Frame`` as a schema-v1 frame line."""
+    """A ``control.controller.Frame`` as a schema-v1 frame line."""
     robots = [{"id": i, "x": x, "y": y} for i, (x, y) in zip(frame.robot_ids, frame.robot_xy.tolist())]
     items = [{"id": i, "x": x, "y": y} for i, (x, y) in zip(frame.item_ids, frame.item_xy.tolist())]
     return _dumps({"v": SCHEMA, "t": float(frame.t), "robots": robots, "items": items})
@@ -224,7 +224,7 @@ def command_record(controller, commands) -> tuple[dict, list[str]]:
 
 
 def frame_of(frame_class, t, robot_ids, robot_xy, item_ids, item_xy):
-    """The ``model.controller.Frame`` of a parsed frame line."""
+    """The ``control.controller.Frame`` of a parsed frame line."""
     return frame_class(t, robot_ids, np.array(robot_xy, dtype=float).reshape(-1, 2),
                        item_ids, np.array(item_xy, dtype=float).reshape(-1, 2))
 
@@ -264,7 +264,7 @@ class Bridge:
     """The loop of ``fleet control``: lines in, command lines out (``feed``), errors to ``err``."""
 
     def __init__(self, base: dict, seed: int | None, out, err):
-        from model.controller import Frame, FrameError
+        from control.controller import Frame, FrameError
 
         self._frame, self._frame_error = Frame, FrameError
         self.base = base  # the command line's parameter values (--config, --robots, --set)
@@ -277,7 +277,7 @@ class Bridge:
         self.stopped = 0  # answers with a robot told to stop (its velocity was not finite)
 
     def _controller(self, setup: dict | None):
-        from model.controller import FleetController
+        from control.controller import FleetController
         from model.parameters import Parameters
 
         values = dict(setup["parameters"]) if setup else {}

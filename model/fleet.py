@@ -27,8 +27,8 @@ from agents.item import Item, ItemStatus
 from agents.robot import Robot
 from agents.state import Area, State
 from model import mesa_adapter
-from model.camera import Camera
-from model.controller import FleetController
+from control.camera import Camera
+from control.controller import FleetController
 from model.coverage import Coverage
 from model.failures import Failures
 from model.kernels import Kernel
@@ -112,7 +112,7 @@ class FleetModel(Model):
         self.frame_log: list | None = None  # closed loop: set to a list to record every frame
         #: closed loop: {robot id: (vx, vy)} to use instead of the controller's velocities (at
         #: every step until changed), each kept to at most v_c; or a function of the step's
-        #: Commands (None when no frame arrived) returning such a dict (``model/env.py``); None:
+        #: Commands (None when no frame arrived) returning such a dict (``learning/env.py``); None:
         #: the controller's velocities
         self.actions = None
         self.commands = None  # closed loop: the controller's last Commands

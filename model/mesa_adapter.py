@@ -1,15 +1,16 @@
-"""The one place that relies on Mesa's internals (written for Mesa 3.5).
+"""The one place in the simulated world that relies on Mesa's internals (written for Mesa 3.5).
 
-Everything else uses Mesa's public API. Four things need more than that, and they are here:
+Everything else in the simulated world uses Mesa's public API. Three things need more than that,
+and they are here:
 
 * the row of each agent in ``ContinuousSpace.agent_positions``, which Mesa keeps in a private
   ``_agent_to_index``: the model reads the items' positions by row, all at once;
 * the seed a ``Model`` was built with (private ``_seed``), which every run reports;
 * the order in which ``AgentSet.shuffle_do`` calls its agents, so that the fast path can call
   only the robots with a decision to make, in exactly that order (the runs stay those of
-  ``shuffle_do``): Mesa 3.5.1 shuffles the list of the set's agents with ``random.shuffle``;
-* SolaraViz's first grid layout: Mesa 3.5.1 takes none from the caller but builds it with the
-  module function ``solara_viz.make_initial_grid_layout``, which the app replaces.
+  ``shuffle_do``): Mesa 3.5.1 shuffles the list of the set's agents with ``random.shuffle``.
+
+(The app's one reliance on SolaraViz's internals is ``viz/solara_adapter.py``.)
 
 Importing this module checks Mesa's version; on another one it raises ``MesaVersionError``, one
 line that says what was found and what to do.
@@ -60,11 +61,3 @@ def shuffle_do_order(random, n: int) -> list[int]:
     order = list(range(n))
     random.shuffle(order)
     return order
-
-
-def set_initial_grid_layout(layout) -> None:
-    """Make SolaraViz place its component cards with ``layout(num_components)`` (a list of
-    ``{"i", "x", "y", "w", "h", "moved"}``): Mesa 3.5.1's SolaraViz has no parameter for it."""
-    from mesa.visualization import solara_viz  # (the app's import; the model never draws)
-
-    solara_viz.make_initial_grid_layout = layout

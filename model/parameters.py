@@ -141,7 +141,7 @@ class Parameters:
     # --- Beyond the paper: the controller and its camera (issue 16; docs/controller.md) ----------
     closed_loop: bool = _p(False, "", "run the fleet as a real one is run: each step the simulator "
                            "gives a camera frame of its true positions to a FleetController "
-                           "(model/controller.py), which answers each robot's velocity and state; "
+                           "(control/controller.py), which answers each robot's velocity and state; "
                            "with an ideal camera the same run bit for bit", "beyond the paper "
                            "(issue 16)")
     camera_noise: float = _p(0.0, "L", "tracking noise: each position in a frame is off by a "

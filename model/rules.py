@@ -1,7 +1,7 @@
 """What the simulated fleet and the real fleet's controller share: the constants derived from the
 parameters, and one step's decisions.
 
-``FleetModel`` (the simulator) and ``FleetController`` (``model/controller.py``, which drives
+``FleetModel`` (the simulator) and ``FleetController`` (``control/controller.py``, which drives
 camera-tracked robots) are both *hosts* of state machines (``agents/machine.py``). Each step both
 do the same thing, written once here:
 

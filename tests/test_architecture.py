@@ -18,14 +18,19 @@ from model.errors import MesaVersionError
 
 ROOT = Path(__file__).resolve().parents[1]
 
-#: agents <- model <- batch / analysis <- cli and app: what each may import
+#: agents <- model <- control <- batch, learning / analysis <- viz <- cli and app: what each may
+#: import (the real fleet's control sits right above the simulated world, since a sweep may run
+#: the closed loop; the app's parts in viz/ draw with analysis/)
 LAYERS = {
     "agents": set(),
     "model": {"agents"},
-    "batch": {"model", "agents"},
+    "control": {"model", "agents"},
+    "learning": {"control", "model", "agents"},
+    "batch": {"control", "model", "agents"},
     "analysis": {"model", "agents"},
-    "cli": {"batch", "analysis", "model", "agents"},
-    "app": {"analysis", "model", "agents"},
+    "viz": {"analysis", "model", "agents"},
+    "cli": {"batch", "analysis", "control", "model", "agents"},
+    "app": {"viz", "analysis", "control", "model", "agents"},
 }
 
 
@@ -64,7 +69,7 @@ MESA_PRIVATE = ("_agent_to_index", "_index_to_agent", "._seed", "make_initial_gr
 def test_mesa_internals_are_touched_only_by_the_adapter():
     for unit in LAYERS:
         for path in sources(unit):
-            if path.name == "mesa_adapter.py":
+            if path.name in ("mesa_adapter.py", "solara_adapter.py"):
                 continue
             text = path.read_text(encoding="utf-8")
             used = [name for name in MESA_PRIVATE if name in text]

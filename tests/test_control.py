@@ -16,7 +16,7 @@ import pytest
 
 from cli.commands import UsageError
 from cli.control import Bridge, check_frames_output, command_line, command_record, parse_line
-from model.controller import FleetController, Frame
+from control.controller import FleetController, Frame
 from model.fleet import FleetModel
 from model.parameters import Parameters
 
@@ -196,15 +196,15 @@ def recorded(tmp_path_factory):
     assert out.returncode == 0, out.stderr
     model = FleetModel(Parameters(**RUN), rng=SEED)
     commands, lines = [], []
-    tick = model.controller.tick
+    tick = control.controller.tick
 
     def recording_tick(frame):
         answer = tick(frame)
         commands.append(answer)
-        lines.append(command_line(model.controller, answer)[0])
+        lines.append(command_line(control.controller, answer)[0])
         return answer
 
-    model.controller.tick = recording_tick
+    control.controller.tick = recording_tick
     model.run()
     return trace, commands, lines
 

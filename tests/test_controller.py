@@ -1,4 +1,4 @@
-"""The controller of a real fleet (issue 16, model/controller.py, docs/controller.md).
+"""The controller of a real fleet (issue 16, control/controller.py, docs/controller.md).
 
 * The closed loop with an ideal camera is ``fleet run`` bit for bit: the simulation's robots and
   the controller's take their decisions and velocities from the same code.
@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 
 from agents.item import ItemStatus
 from agents.state import State
-from model.controller import FleetController, Frame, FrameError
+from control.controller import FleetController, Frame, FrameError
 from model.fleet import FleetModel
 from model.invariants import InvariantChecker
 from model.parameters import ParameterError

@@ -1,4 +1,4 @@
-"""model/env.py: the PettingZoo environment over the closed loop (issue 16), an optional extra.
+"""learning/env.py: the PettingZoo environment over the closed loop (issue 16), an optional extra.
 
 PettingZoo's own API test; the zero action is the closed loop (and with an ideal camera
 ``fleet run``) bit for bit; a correction acts in the step it is given; rewards add up to
@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from pettingzoo.test import parallel_api_test  # (the test extra brings the learning extra)
 
-from model.env import FleetEnv
+from learning.env import FleetEnv
 from model.fleet import FleetModel
 from model.parameters import Parameters
 
@@ -165,9 +165,9 @@ def test_a_parameters_object_is_taken_and_run_in_the_closed_loop():
 
 def test_pettingzoo_is_optional(monkeypatch):
     monkeypatch.setitem(sys.modules, "pettingzoo", None)  # as if it were not installed
-    monkeypatch.delitem(sys.modules, "model.env")
+    monkeypatch.delitem(sys.modules, "learning.env")
     with pytest.raises(ImportError, match=r"pip install 'upside-down-fleet\[learning\]'"):
-        importlib.import_module("model.env")
+        importlib.import_module("learning.env")
     for path in sorted((ROOT / "model").glob("*.py")):  # no other module of model/ imports it
         if path.name == "env.py":
             continue
@@ -176,7 +176,7 @@ def test_pettingzoo_is_optional(monkeypatch):
                      else [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
             assert not any(n.split(".")[0] in ("pettingzoo", "gymnasium") for n in names), path
     loaded = subprocess.run(
-        [sys.executable, "-c", "import sys, model.fleet, model.controller, cli.main; "
+        [sys.executable, "-c", "import sys, model.fleet, control.controller, cli.main; "
          "print('pettingzoo' in sys.modules, 'gymnasium' in sys.modules)"],
         cwd=ROOT, capture_output=True, text=True, check=True).stdout.split()
     assert loaded == ["False", "False"]

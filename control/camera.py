@@ -25,7 +25,7 @@ from collections import deque
 import numpy as np
 
 from model import mesa_adapter
-from model.controller import Frame
+from control.controller import Frame
 
 #: the camera stream's key beside the run's seed (``numpy.random.default_rng([seed, STREAM])``)
 STREAM = 0xCA3E

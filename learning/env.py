@@ -40,7 +40,7 @@ try:
     from pettingzoo import ParallelEnv
 except ImportError as err:  # an optional extra: nothing else in the package needs it
     raise ImportError(
-        f"model.env needs PettingZoo and Gymnasium ({err.name or err} is missing): install the "
+        f"learning.env needs PettingZoo and Gymnasium ({err.name or err} is missing): install the "
         "extra with `pip install 'upside-down-fleet[learning]'`") from err
 
 from agents.state import State
