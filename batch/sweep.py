@@ -39,8 +39,8 @@ from tqdm.auto import tqdm
 from batch.config import ConfigError
 from batch.executors import make_executor
 from batch.experiment import Experiment, RunSpec
+from control import model_class
 from model.files import atomic_write, atomic_write_text
-from model.fleet import FleetModel
 from model.parameters import Parameters
 
 #: final figures of a run, in the order of the columns of runs.parquet
@@ -66,7 +66,7 @@ def run_one(spec: RunSpec) -> tuple[dict[str, Any], list[dict[str, Any]] | None]
     """Run one configuration with one seed through Mesa's ``batch_run``; return (row, series)."""
     p = Parameters.from_dict(spec.params)
     n_steps = max(1, round(p.duration * p.steps_per_second))
-    records = batch_run(FleetModel, parameters=dict(spec.params), rng=[spec.seed],
+    records = batch_run(model_class(p), parameters=dict(spec.params), rng=[spec.seed],
                         number_processes=1, max_steps=n_steps,
                         data_collection_period=1 if spec.series else -1, display_progress=False)
     last = records[-1]

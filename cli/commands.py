@@ -57,7 +57,7 @@ def parameter_values(config: str | None, assignments: list[str], **flags) -> dic
 
 def cmd_run(args) -> int:
     """Run one simulation and print a summary."""
-    from model.fleet import FleetModel  # imported here so that errors in options come fast
+    from control import model_class  # imported here so that errors in options come fast
     from model.recording import trace_frame
 
     if args.seed is not None and args.seed < 0:
@@ -77,7 +77,7 @@ def cmd_run(args) -> int:
         p = p.replace(trace=True, record_every=1)
     seed = args.seed if args.seed is not None else secrets.randbelow(2**32)
     started = time.perf_counter()
-    model = FleetModel(p, rng=seed)
+    model = model_class(p)(p, rng=seed)
     if frames is not None:
         model.frame_log = []
     summary = model.run()
