@@ -5,9 +5,9 @@ starts ``fleet app`` on a free 127.0.0.1 port and drives it with headless Chromi
 (/usr/bin/chromium), each session in a browser context of its own (its own Solara kernel):
 
 0. **Where a frame's time goes** (in this process, no server): median milliseconds of the model's
-   21 steps of a frame, of a whole matplotlib draw of the world and of a plot (what the app did
-   before issue 17: a new figure, ``tight_layout``, ``savefig``), and of the live pictures
-   (``analysis.live``) that replaced them, at 16 robots after 100 simulated s.
+   21 steps of a frame, of a whole matplotlib draw of the world and of a plot (a new figure,
+   ``tight_layout``, ``savefig``), and of the live pictures (``viz.live``) that the app draws
+   instead, at 16 robots after 100 simulated s.
 1. **Play, one session:** press Play, and read the simulated time on the page 3 s later and
    ``--seconds`` after that: simulated seconds per wall second, as the page shows them.
 2. **Play, several sessions at once:** ``--sessions`` pages press Play together; each one's rate
@@ -44,6 +44,8 @@ import urllib.request
 from pathlib import Path
 
 from playwright.sync_api import sync_playwright
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # (part 0 imports the project)
 
 CHROMIUM = os.environ.get("FLEET_CHROMIUM", "/usr/bin/chromium")
 
@@ -139,9 +141,9 @@ def frame_costs(robots: int, repeats: int = 25) -> None:
 
     from matplotlib.figure import Figure
 
-    from analysis.live import LiveSeries, LiveWorld, png
     from analysis.snapshot import WorldFrame, draw_world
     from model.fleet import FleetModel
+    from viz.live import LiveSeries, LiveWorld, png
 
     model = FleetModel(rng=1, n_robots=robots, duration=3600.0, record_every=20)
     for _ in range(2000):
@@ -174,9 +176,9 @@ def frame_costs(robots: int, repeats: int = 25) -> None:
     parts = {
         "21 model steps": lambda: [model.step() for _ in range(21)],
         "21 frames taken (WorldFrame.of)": lambda: [WorldFrame.of(model) for _ in range(21)],
-        "world, whole draw (before)": whole_world,
+        "world, whole draw": whole_world,
         "world, live (LiveWorld.png)": lambda: world.png(frame),
-        "plot, whole draw (before)": whole_plot,
+        "plot, whole draw": whole_plot,
         "plot, live (LiveSeries.png)": lambda: plot.png(data["time_s"], {"lost_ratio":
                                                                          data["lost_ratio"]}),
         "PNG encoding of the world (png)": lambda: png(world.canvas),

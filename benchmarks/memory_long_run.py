@@ -18,13 +18,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from model.fleet import FleetModel  # noqa: E402
-
-
-def rss_mb() -> float:
-    for line in Path("/proc/self/status").read_text().splitlines():
-        if line.startswith("VmRSS"):
-            return int(line.split()[1]) / 1024
-    return float("nan")
+from viz.memory import rss_mb  # noqa: E402
 
 
 def run(robots: int, minutes: int, record_every: int | None):

@@ -131,7 +131,7 @@ def test_step_advances_time(app):
     assert wait_for(lambda: sim_time(app) > 0)
     app.wait_for_timeout(500)
     first = sim_time(app)
-    # the steps app.py asks for (SolaraViz's slider once turned 20 into 21 unseen)
+    # the steps app.py asks for (SolaraViz's slider takes odd values only: 21, not 20)
     assert readout(app, "Simulated time").endswith(f"(step {RENDER_INTERVAL})")
     step.click()
     assert wait_for(lambda: sim_time(app) > first)
@@ -152,8 +152,8 @@ def test_play_advances_and_pause_stops(app):
 
 def test_play_advances_on_every_new_page(app, context, app_url):
     """Play on one page after another, each closed after use: the page must show the fleet
-    moving every time (it used to stay at 0 s while the model ran on unseen, on about one page
-    in two: the Play click's render pass never ended, see app.py)."""
+    moving every time (were the Play click's render pass never to end, a page would stay at 0 s
+    while its model ran on unseen; viz/session.py)."""
     app.close()
     for k in range(4):
         page = context.new_page()
@@ -170,8 +170,8 @@ def test_play_advances_on_every_new_page(app, context, app_url):
 
 def test_playing_and_drawing_together_raise_nothing_on_the_server(app):
     """Play steps the model in a thread while the page draws it; a drawing must never read a
-    step half done (it used to: "Length of values (582) does not match length of index (581)"
-    from the plots, and the page froze)."""
+    step half done (a plot that read the collected data mid-row would raise "Length of values
+    (582) does not match length of index (581)")."""
     app.get_by_role("button", name="▶").click()
     assert wait_for(lambda: sim_time(app) >= 15.0, timeout=60)
     app.get_by_role("button", name="❚❚").click()
@@ -229,7 +229,7 @@ def test_a_bad_seed_is_a_clear_message_not_a_broken_page(app, typed):
     assert app.errors == [], app.errors
 
 
-# -- issue 15: the controls of the allocation policy, the arrivals and failures ----------------------
+# -- beyond the paper: the controls of the allocation policy, the arrivals and failures ---------
 
 def choose(page, label, option):
     """Pick ``option`` in the Select labelled ``label`` (a Vuetify menu), as a user would."""
@@ -237,7 +237,7 @@ def choose(page, label, option):
     page.get_by_role("option", name=option, exact=True).click()
 
 
-def issue15(page) -> dict[str, str]:
+def beyond_line(page) -> dict[str, str]:
     """The read-out line of policy, arrivals and failures, as {"policy": "greedy", ...}."""
     text = page.get_by_text(re.compile("^Policy:")).first.inner_text()
     return dict(re.findall(r"(policy|arrivals|failures|repairs|failed now|items dropped): (\w+)",
@@ -259,14 +259,14 @@ GREY_PIXELS = """() => {
 
 
 def test_policy_and_arrival_selects_reach_the_model(app):
-    assert issue15(app) == {"policy": "paper", "arrivals": "normal", "failures": "0",
+    assert beyond_line(app) == {"policy": "paper", "arrivals": "normal", "failures": "0",
                             "repairs": "0", "failed now": "0", "items dropped": "0"}
     choose(app, "Item allocation", "greedy")
     choose(app, "Arrivals (normal", "poisson")
     app.wait_for_timeout(800)
     app.get_by_role("button", name="Reset").click()
-    assert wait_for(lambda: issue15(app)["policy"] == "greedy")
-    assert issue15(app)["arrivals"] == "poisson"
+    assert wait_for(lambda: beyond_line(app)["policy"] == "greedy")
+    assert beyond_line(app)["arrivals"] == "poisson"
     app.get_by_role("button", name="Step").click()  # the central allocator runs in the page
     assert wait_for(lambda: sim_time(app) > 0)
     assert server_tracebacks() == [] and app.errors == [], app.errors
@@ -286,10 +286,10 @@ def test_a_high_failure_rate_fails_robots_the_page_shows(app):
     assert wait_for(lambda: app.evaluate(GREY_PIXELS) > 0)  # the legend's "failed" entry
     grey_before = app.evaluate(GREY_PIXELS)
     app.get_by_role("button", name="▶").click()
-    assert wait_for(lambda: int(issue15(app)["failures"]) > 0, timeout=30), server_tracebacks()
+    assert wait_for(lambda: int(beyond_line(app)["failures"]) > 0, timeout=30), server_tracebacks()
     app.get_by_role("button", name="❚❚").click()
     app.wait_for_timeout(1000)
-    failed = int(issue15(app)["failed now"])
+    failed = int(beyond_line(app)["failed now"])
     assert failed > 0 and f"failed {failed})" in readout(app, "Robots")
     # the failed robots' grey footprints (about 50 opaque grey pixels each) are in the world view
     assert wait_for(lambda: app.evaluate(GREY_PIXELS) > grey_before + 25 * failed)

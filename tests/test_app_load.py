@@ -1,4 +1,4 @@
-"""The app under a lab's load (issue 17), in real headless Chromium: several sessions at once on one
+"""The app under a lab's load, in real headless Chromium: several sessions at once on one
 ``fleet app``, each in a browser context of its own (its own Solara session), and the server's own
 account of its sessions and models from ``fleet app --status FILE``.
 

@@ -1,9 +1,10 @@
-"""How Play, the page and a session's end work together on one model (app.py), without a browser.
+"""How Play, the page and a session's end work together on one model (app.py, viz/session.py),
+without a browser.
 
-The browser tests (test_app.py, test_app_load.py) show the symptoms: a page frozen at 0 s, a
-traceback from a plot, memory never given back. These pin the rules: a page draws a copy taken
-between steps; a step waits while its page's render pass goes on (looking at the lock, never taking
-it) and stops once its session has closed; a closed session's model is collected."""
+The browser tests (test_app.py, test_app_load.py) watch the pages; these pin the rules: a page
+draws a copy taken between steps; a step waits while its page's render pass goes on (looking at the
+lock, never taking it) and stops once its session has closed; a closed session's model is
+collected."""
 
 import gc
 import importlib.util
@@ -12,9 +13,13 @@ import threading
 import time
 from pathlib import Path
 
+from model.fleet import FleetModel
+from viz.session import CULL_TIMEOUT, ENDED, LIVE_MODELS, LIVE_SESSIONS, Session
+from viz.status import status
+
 spec = importlib.util.spec_from_file_location("fleet_app", Path(__file__).parents[1] / "app.py")
 app = importlib.util.module_from_spec(spec)
-sys.modules["fleet_app"] = app  # (its dataclasses look their module up)
+sys.modules["fleet_app"] = app
 spec.loader.exec_module(app)
 
 
@@ -35,7 +40,7 @@ def steps_done(model) -> int:
 
 
 def test_a_step_waits_while_its_page_renders_and_never_takes_the_render_lock():
-    session = app.Session()
+    session = Session()
     session.render_lock = threading.Lock()
     session.render_lock.acquire()  # a render pass is going on (on the websocket thread, say)
     model = app.AppModel(duration=60.0)
@@ -49,7 +54,7 @@ def test_a_step_waits_while_its_page_renders_and_never_takes_the_render_lock():
 
 
 def test_a_step_of_a_closed_session_does_not_step_and_ends_play():
-    session = app.Session()
+    session = Session()
     session.render_lock = threading.Lock()
     session.render_lock.acquire()  # the page was rendering when the session ended
     model = app.AppModel(duration=60.0)
@@ -111,30 +116,30 @@ class Variable:
 
 def test_a_closed_session_lets_its_model_be_collected():
     gc.collect()
-    before = len(app.LIVE_MODELS)
-    sessions = [app.Session() for _ in range(3)]
+    before = len(LIVE_MODELS)
+    sessions = [Session() for _ in range(3)]
     models = [app.AppModel(duration=60.0) for _ in sessions]
     for session, model in zip(sessions, models):
         model.session = session
         session.model = Variable(model)  # (kept alive below, as Solara keeps it)
         model.self_reference = model  # a reference cycle, as a page's widgets make
         model.step()
-    assert len(app.LIVE_MODELS) == before + 3
+    assert len(LIVE_MODELS) == before + 3
     del models, model
     for s in sessions:
         s.close()
     deadline = time.time() + 10
-    while len(app.LIVE_MODELS) > before and time.time() < deadline:
+    while len(LIVE_MODELS) > before and time.time() < deadline:
         time.sleep(0.1)  # release_memory runs 1 s after the close, in a timer thread
-    assert len(app.LIVE_MODELS) == before
-    assert all(s.model.value is app.ENDED for s in sessions)
-    assert app.status()["sessions"] == sum(not s.closed.is_set() for s in app.LIVE_SESSIONS)
+    assert len(LIVE_MODELS) == before
+    assert all(s.model.value is ENDED for s in sessions)
+    assert status()["sessions"] == sum(not s.closed.is_set() for s in LIVE_SESSIONS)
 
 
 def test_solara_keeps_a_closed_session_for_30_s_not_24_h():
     import solara.server.settings
 
-    assert app.CULL_TIMEOUT == "30s"
+    assert CULL_TIMEOUT == "30s"
     if "SOLARA_KERNEL_CULL_TIMEOUT" not in __import__("os").environ:
         assert solara.server.settings.kernel.cull_timeout == "30s"
 
@@ -156,7 +161,7 @@ def test_a_step_that_fails_stops_the_model_and_says_why(monkeypatch, caplog):
         calls.append(self.steps)
         raise RuntimeError("a planted failure")
 
-    monkeypatch.setattr(app.FleetModel, "step", broken)
+    monkeypatch.setattr(FleetModel, "step", broken)
     model.step()
     assert model.running is False
     assert model.step_error == "RuntimeError: a planted failure (at step 2; Reset starts over)"

@@ -1,4 +1,4 @@
-"""The live app's pictures (analysis/live.py): each frame draws only what moves, and must be the
+"""The live app's pictures (viz/live.py): each frame draws only what moves, and must be the
 very pixels a whole draw of the same instant gives (the look of Fig. 2b kept)."""
 
 import io
@@ -10,9 +10,9 @@ import pytest
 from PIL import Image
 
 from agents.state import State
-from analysis.live import LADDER, LiveSeries, LiveWorld, axis_top
 from analysis.snapshot import WorldFrame
 from model.fleet import FleetModel
+from viz.live import LADDER, LiveSeries, LiveWorld, axis_top
 
 
 def pixels(data: bytes) -> np.ndarray:

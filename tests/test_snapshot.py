@@ -14,7 +14,6 @@ from matplotlib.colors import to_rgb  # noqa: E402
 from PIL import Image  # noqa: E402
 
 from agents.state import State  # noqa: E402
-from analysis.live import LiveWorld  # noqa: E402
 from analysis.snapshot import (  # noqa: E402
     AREA_STYLE,
     FAILED_GID,
@@ -23,6 +22,7 @@ from analysis.snapshot import (  # noqa: E402
     save_snapshot,
 )
 from model.fleet import FleetModel  # noqa: E402
+from viz.live import LiveWorld  # noqa: E402
 
 
 def test_the_title_says_the_time_the_fleet_and_the_rule():

@@ -1,13 +1,13 @@
 """Pictures for the live app, drawn fast: only what moves is drawn again for each frame.
 
-Drawing a whole matplotlib figure for each frame of Play took 160-220 ms for the world view and
-65-95 ms for each plot, while the model's 21 steps of a frame take about 1 ms (``python
-benchmarks/app_load.py --frame-costs``; docs/app.md). So the pictures are kept between frames:
+A whole matplotlib draw takes about 200 ms for the world view and 70 ms for a plot, while the
+model's 21 steps of a frame take about 1 ms (``python benchmarks/app_load.py --frame-costs``;
+docs/app.md). So the pictures are kept between frames:
 
 * ``LiveWorld`` draws the world's static parts (areas, U and I, the legend, the axes) once into
   a background, and for each frame puts the background back and draws the robots, items, lines and
   the title over it (matplotlib's blitting). It is the same drawing code as ``draw_world``
-  (``analysis/snapshot.py``), so the frames look as Fig. 2b; they are the same pixels as a full
+  (``analysis/snapshot.py``), so the frames look as Fig. 2b; they are the same pixels as a whole
   draw (tests/test_live.py).
 * ``LiveSeries`` draws the axes of a time plot once and only the lines for each frame. Its time
   axis starts at 60 s and doubles when the run outgrows it, its value axis climbs a ladder of round
@@ -30,7 +30,7 @@ from analysis.snapshot import WorldFrame, draw_moving, draw_static
 
 def png(canvas: FigureCanvasAgg, level: int = 1) -> bytes:
     """The canvas's pixels as PNG bytes: 8-bit RGBA rows without PNG's per-row filters, deflated
-    at zlib level ``level``. Pillow's encoder tries a filter on every row and took three times
+    at zlib level ``level``. Pillow's encoder tries a filter on every row and takes three times
     as long for a frame of the world; zlib also lets other threads run while it compresses."""
     rgba = np.asarray(canvas.buffer_rgba())
     h, w, _ = rgba.shape
