@@ -3,7 +3,13 @@
 Two kinds of robot run this machine: the simulated robot (``agents/robot.py``: a Mesa agent in the
 continuous space) and a real robot tracked by a camera (``control/controller.py``: a plain record
 per tracker id). Both are a ``StateMachine``: the transitions, their guards and what each does to
-the item are this file's, and nothing else decides them.
+the item are this file's, and nothing else changes a robot's state or an item's count of engaging
+robots.
+
+``step`` decides this step's transition from the vision frame. The transitions themselves are
+public operations (``engage``, ``grasp``, ``release``, ``unload``, ``rejoin``, ``fail``,
+``resume``): the closed loop (``control/loop.py``) calls them by name to make a simulated robot
+follow what the controller decided for it.
 
 A machine lives in a *host*, ``self.model``: the simulated world (``FleetModel``) or the
 controller (``FleetController``). The machine asks its host only for
@@ -84,13 +90,18 @@ class StateMachine:
                 return item
         return None
 
-    def engage(self, item) -> None:
+    def engage(self, item, target_x: float | None = None) -> None:
         """s1 -> s2: count itself among the item's engaging robots and aim the spring of Eq. 5 at
-        the item's x (items move along y only, so the target stays where it is)."""
+        the item's x as the frame sees it, or at ``target_x`` (items move along y only, so the
+        target stays where it is). ``item`` None: the item is gone already (in the closed loop,
+        the world may have lost the item the controller engaged); the robot engages nothing."""
         self.item = item
-        self.target_x = self.model.perception.item_x(item)
+        if target_x is None:
+            target_x = self.model.perception.item_x(item)
+        self.target_x = target_x
         self._go(State.ENGAGE)
-        item.n_engaged += 1
+        if item is not None:
+            item.n_engaged += 1
 
     def can_grasp(self) -> bool:
         """s2 -> s3: the engaged item is still on the belt and inside the grasping area."""
@@ -98,11 +109,18 @@ class StateMachine:
         return item.on_belt and (self.model.perception.distance(self.row, item)
                                  <= self.model.grasp_radius)
 
-    def grasp(self) -> None:
-        """s2 -> s3: pick the item: it leaves the belt and moves with this robot (``model.pick``)."""
+    def grasp(self, caught: bool = True) -> None:
+        """s2 -> s3: pick the item: it leaves the belt and moves with this robot (``model.pick``).
+        Not ``caught`` (in the closed loop: a grip commanded with the item out of reach), the
+        robot goes on in s3 empty and the item stays on the belt."""
         self._go(State.UNLOAD)
-        self.item.n_engaged -= 1
-        self.model.pick(self.item, self)
+        item = self.item
+        if item is not None:
+            item.n_engaged -= 1
+        if caught and item is not None:
+            self.model.pick(item, self)
+        else:
+            self.item = None
 
     def should_release(self) -> bool:
         """s2 -> s1: another robot picked the item, or it passed above the robot (y_m > y_i)
@@ -115,7 +133,8 @@ class StateMachine:
     def release(self) -> None:
         """s2 -> s1: stop engaging the item."""
         self._go(State.COVER)
-        self.item.n_engaged -= 1
+        if self.item is not None:
+            self.item.n_engaged -= 1
         self.item = None
 
     # While in s2 the robot moves under Eq. 6: Eq. 1 within the reduced radius r_perc_ea < r_perc
@@ -125,9 +144,11 @@ class StateMachine:
     # Pulled to the unload area's barycentre U (Eq. 7), with the s2 perception radius and the edges of
     # the navigation area; without the corridor rule of §4 it may pass through the inlet corridor.
     def unload(self) -> None:
-        """s3 -> s4: in the unload area the item is dropped and counted (``model.collect``)."""
+        """s3 -> s4: in the unload area the item is dropped and counted (``model.collect``); a
+        robot whose grip missed has none."""
         self._go(State.RETURN)
-        self.model.collect(self.item)
+        if self.item is not None:
+            self.model.collect(self.item)
         self.item = None
 
     # -- §2.4 s4: the robot enters the working area moving along the inlet corridor ---------------------
@@ -137,15 +158,16 @@ class StateMachine:
         """s4 -> s1: back in the working area."""
         self._go(State.COVER)
 
-    # -- beyond the paper (issue 15): failures -------------------------------------------------------
+    # -- beyond the paper: failures ---------------------------------------------------------------
     # A robot may fail (``model.failures`` draws when): it halts in its own state, never moving nor
     # engaging; with failure_mode "remove" it is also taken off the ceiling (the others no longer
     # see it). Once repaired it goes on from where it is.
     def fail(self) -> None:
         """-> failed. An engaged item stays on the belt for another robot; a carried one falls
-        and is lost (``model.drop``)."""
+        and is lost (``model.drop``). (The closed loop also calls it for a robot the controller
+        lost track of, and the controller for one it forgets.)"""
         if self.item is None:  # (closed loop: it engaged an item the world had lost, or its
-            pass  # grip missed, ``FleetModel._mirror``)
+            pass  # grip missed)
         elif self.state is State.ENGAGE:
             self.item.n_engaged -= 1
         elif self.state is State.UNLOAD:
@@ -153,9 +175,13 @@ class StateMachine:
         self.item = None
         self._go(State.FAILED)
 
-    def resume(self) -> None:
+    def resume(self, state: State | None = None) -> None:
         """failed -> s1 if wholly in the working area (``footprint_inside``, as s4 -> s1), else
-        s4: it goes back to the working area through the corridor."""
+        s4: it goes back to the working area through the corridor. ``state``: the one the
+        controller chose (the closed loop: a robot tracked again starts in it)."""
+        if state is not None:
+            self._go(state)
+            return
         wa = self.cell.rects[Area.WA]
         inside = self.area is Area.WA and footprint_inside(self.x, self.y, wa.x0, wa.x1, wa.y0,
                                                            wa.y1, self.model.contact_radius)

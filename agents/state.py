@@ -19,7 +19,7 @@ class State(IntEnum):
     ENGAGE = 2  #: s2, §2.2: move to intercept one engaged item
     UNLOAD = 3  #: s3, §2.3: carry the picked item to the unload area
     RETURN = 4  #: s4, §2.4: go back to the working area through the inlet corridor
-    #: beyond the paper (issue 15): out of order; never moves, never engages (``model.failures``)
+    #: beyond the paper: out of order; never moves, never engages (``model.failures``)
     FAILED = 5
 
     @property
@@ -52,7 +52,7 @@ TRANSITIONS = frozenset({
     (State.RETURN, State.COVER),
 })
 
-#: Beyond the paper (issue 15): a robot of any state may fail; once repaired it goes on in s1 if it
+#: Beyond the paper: a robot of any state may fail; once repaired it goes on in s1 if it
 #: is in the working area, else in s4 (back to the working area through the corridor).
 FAILURE_TRANSITIONS = frozenset({(s, State.FAILED) for s in FSM_STATES}
                                 | {(State.FAILED, State.COVER), (State.FAILED, State.RETURN)})

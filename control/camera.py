@@ -1,4 +1,4 @@
-"""The camera of the closed loop: what the controller sees of the simulated world (issue 16).
+"""The camera of the closed loop: what the controller sees of the simulated world.
 
 A real vision system does not deliver the simulator's true positions. ``Camera`` turns them into
 the frames a ``FleetController`` gets, through four imperfections, each a parameter
@@ -32,7 +32,7 @@ STREAM = 0xCA3E
 
 
 class Camera:
-    """The frames of one closed-loop run (``FleetModel`` with ``closed_loop = true``)."""
+    """The frames of one closed-loop run (``ClosedLoopModel``, ``closed_loop = true``)."""
 
     def __init__(self, model):
         p = model.p

@@ -281,10 +281,9 @@ class FleetController:
         self.target_x = np.append(self.target_x, 0.0)
 
     def _forget_robot(self, robot: TrackedRobot) -> None:
-        if robot.state is State.ENGAGE:
-            robot.item.n_engaged -= 1
-        elif robot.state is State.UNLOAD and robot.item is not None:
-            self.drop(robot.item)  # (it is carried out of sight: given up)
+        """A robot unseen for ``track_timeout`` s: it fails as far as its item is concerned (an
+        engaged one is free again, a carried one, out of sight, is given up) and is forgotten."""
+        robot.fail()
         self._events.append(Event("lost", robot.unique_id))
         keep = [k for k, r in enumerate(self.fleet) if r is not robot]
         self.fleet = [self.fleet[k] for k in keep]
@@ -344,6 +343,8 @@ class FleetController:
 
     def on_transition(self, robot: TrackedRobot, old: State, new: State) -> None:
         self.state_codes[robot.row] = new
+        if new is State.FAILED:  # (a robot being forgotten: its event is ``lost``)
+            return
         if new is State.ENGAGE:
             self.target_x[robot.row] = robot.target_x
             self._events.append(Event("engage", robot.unique_id, robot.item.unique_id))

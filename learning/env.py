@@ -1,14 +1,14 @@
-"""FleetEnv: a PettingZoo ``ParallelEnv`` over the closed loop, for learning (issue 16).
+"""FleetEnv: a PettingZoo ``ParallelEnv`` over the closed loop, for learning.
 
 Every robot is an agent (``robot_<unique_id>``) and every step of the env is one step of a
-``FleetModel`` with ``closed_loop = true``: the camera's frame goes to the ``FleetController``,
+``ClosedLoopModel`` (``control/loop.py``): the camera's frame goes to the ``FleetController``,
 which commands each robot's velocity; each agent's action *corrects* that command. The all-zero
 action follows the controller exactly, so the default action is the controller's and a run of
 zero actions is the closed-loop run (with an ideal camera ``fleet run``'s), bit for bit.
 
 * **action** (per agent): ``Box(-1, 1, (2,), float32)``, a correction (ax, ay) to the
   controller's velocity in units of v_c (``v_max``): the robot is sent ``v + a * v_c``, where v
-  is the controller's command of the same step, and FleetModel keeps that to at most v_c
+  is the controller's command of the same step, and the model keeps that to at most v_c
   (``model.actions``). Actions outside [-1, 1] are clipped; a non-finite one raises
   ``ValueError``; an agent left out of the actions gets the zero action.
 * **observation** (per agent): ``Box(float32)`` of ``9 + 3 * (n_items + n_robots)`` numbers (see
@@ -21,7 +21,7 @@ zero actions is the closed-loop run (with an ideal camera ``fleet run``'s), bit 
   the same for every agent, so a run's rewards add up to collected - lost.
 * **end**: no terminations; every agent is truncated at the model's end (``duration``).
 
-The controller's command of a step is computed inside ``FleetModel.step``, so the env applies its
+The controller's command of a step is computed inside ``ClosedLoopModel.step``, so the env applies its
 corrections from within the step: ``model.actions`` is ``_corrected``, which the model calls with
 the step's Commands once the controller has answered and which returns the corrected velocities
 of that same step. A robot with a zero correction is left out of them (it keeps the
@@ -44,8 +44,8 @@ except ImportError as err:  # an optional extra: nothing else in the package nee
         "extra with `pip install 'upside-down-fleet[learning]'`") from err
 
 from agents.state import State
+from control.loop import ClosedLoopModel
 from model import mesa_adapter
-from model.fleet import FleetModel
 from model.parameters import Parameters
 
 #: the states of the one-hot, in order (s1..s4, failed)
@@ -58,7 +58,7 @@ class FleetEnv(ParallelEnv):
     ``FleetEnv(n_robots=4, duration=60)``: keyword arguments are the fields of ``Parameters``
     (``parameters=`` takes a whole one); ``closed_loop`` is always on. ``n_items`` and
     ``n_robots_seen`` are how many items and other robots each observation lists.
-    ``reset(seed=s)`` starts the run ``FleetModel(rng=s, closed_loop=True, ...)``; ``reset()``
+    ``reset(seed=s)`` starts the run ``ClosedLoopModel(rng=s, ...)``; ``reset()``
     without a seed draws the next run's seed from the last seed given (or at random).
     """
 
@@ -81,7 +81,7 @@ class FleetEnv(ParallelEnv):
         self.n_items, self.n_robots_seen = n_items, n_robots_seen
         p = self.parameters
         self.v_c = p.v_max * p.L
-        probe = FleetModel(self.parameters, rng=0)  # (the ids and sizes only)
+        probe = ClosedLoopModel(self.parameters, rng=0)  # (the ids and sizes only)
         (x0, x1), (y0, y1) = probe.world.dimensions
         self._size = np.array([x1 - x0, y1 - y0])  # one belt's world: (L + k3, k1 + k2) L
         self._scale = float(self._size.max())  # relative positions are divided by this
@@ -99,7 +99,7 @@ class FleetEnv(ParallelEnv):
                                    for a in self.possible_agents}
         self.action_spaces = {a: spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
                               for a in self.possible_agents}
-        self.model: FleetModel | None = None
+        self.model: ClosedLoopModel | None = None
         self._run_seeds = np.random.default_rng()
         self._corrections: dict = {}
 
@@ -120,13 +120,13 @@ class FleetEnv(ParallelEnv):
 
     # -- the episode ----------------------------------------------------------------------------------
     def reset(self, seed: int | None = None, options: dict | None = None):
-        """Start a new run: ``FleetModel(rng=seed, closed_loop=True, ...)``."""
+        """Start a new run: ``ClosedLoopModel(rng=seed, ...)``."""
         if seed is not None:
             self._run_seeds = np.random.default_rng(seed)
             run_seed = seed
         else:
             run_seed = int(self._run_seeds.integers(2**31))
-        model = FleetModel(self.parameters, rng=run_seed)
+        model = ClosedLoopModel(self.parameters, rng=run_seed)
         assert [r.unique_id for r in model.fleet] == self._ids
         model.actions = self._corrected  # (called inside each step with its Commands)
         self.model = model
@@ -183,7 +183,7 @@ class FleetEnv(ParallelEnv):
     # -- inside the step ------------------------------------------------------------------------------
     def _corrected(self, commands) -> dict | None:
         """``model.actions`` for this step: for each robot with a non-zero correction that the
-        controller commands, its command plus the correction (FleetModel keeps it to v_c)."""
+        controller commands, its command plus the correction (the model keeps it to v_c)."""
         corrections = self._corrections
         if not corrections or commands is None:
             return None

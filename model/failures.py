@@ -1,4 +1,4 @@
-"""Robot failures and repairs (beyond the paper, issue 15; docs/studies.md).
+"""Robot failures and repairs (beyond the paper; docs/studies.md).
 
 The paper's robots never fail. Here each working robot fails after an exponential time of mean
 3600 / ``failure_rate`` s (a constant hazard: ``failure_rate`` failures per robot-hour), counted
@@ -19,6 +19,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from agents.state import State
 
 #: the failure stream's key beside the run's seed (``numpy.random.default_rng([seed, STREAM])``)
 STREAM = 0xFA11
@@ -67,9 +69,20 @@ class Failures:
         now = model.sim_time + 1e-12
         for row in np.flatnonzero(self.repaired_at <= now).tolist():
             robot = model.fleet[row]
-            if self.remove and not model.spot_is_free(robot):
+            if self.remove and not spot_is_free(model, robot):
                 continue  # put back once nothing covers its place
             robot.resume()
             self.repaired_at[row] = math.inf
             self.fails_at[row] = model.sim_time + time_to_failure(self.rng, self.rate)
             self.repairs += 1
+
+
+def spot_is_free(model, robot) -> bool:
+    """Whether ``robot`` (taken off the ceiling) can be put back where it was: no footprint of a
+    robot on the ceiling overlaps its own (always, with soft footprints)."""
+    if model.p.contact != "rigid":
+        return True
+    P = model.space.agent_positions[:model.p.n_robots]
+    d2 = ((P - P[robot.row]) ** 2).sum(axis=1)
+    on = model.state_codes != State.FAILED
+    return not bool((on & (d2 < model.footprint ** 2)).any())

@@ -66,7 +66,7 @@ class InvariantChecker:
             if not model.floor.cells[item.belt].belt.contains(*item.position):
                 out.append(f"item {item.unique_id} at {item.position} is off the belt")
         engaged: dict = {}
-        # in the closed loop (issue 16) a camera's error may leave a robot, for a while, in an
+        # in the closed loop a camera's error may leave a robot, for a while, in an
         # area its state does not allow, and a grip may miss (the robot goes on in s3, empty)
         ideal = not p.closed_loop
         for robot in model.fleet:
@@ -122,9 +122,10 @@ class InvariantChecker:
             counts[robot.state] += 1
         if counts != model.state_counts:
             out.append(f"state counts {model.state_counts} != robots' states {counts}")
-        if counts[State.FAILED] != model.failures - model.repairs + model.untracked:
+        untracked = getattr(model, "untracked", 0)  # (the closed loop's robots lost from view)
+        if counts[State.FAILED] != model.failures - model.repairs + untracked:
             out.append(f"{counts[State.FAILED]} robots failed, but {model.failures} failures, "
-                       f"{model.repairs} repairs and {model.untracked} robots untracked")
+                       f"{model.repairs} repairs and {untracked} robots untracked")
         return out
 
     #: how far a footprint may reach into another or past a wall by rounding, in L

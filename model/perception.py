@@ -11,6 +11,7 @@ import numpy as np
 
 from agents.forces import distance
 from agents.state import may_engage
+from model import mesa_adapter
 
 
 class Perception:
@@ -119,3 +120,19 @@ class ReferencePerception:
 def _assigned(assigned: dict, row: int) -> list:
     item = assigned.get(row)
     return [] if item is None else [item]
+
+
+def sees(model):
+    """(robot_xy, items, item_xy, item_belt): where the vision system sees the simulated fleet and
+    the items on the belts now (the input of ``rules.decide``)."""
+    pos = model.space.agent_positions
+    items = model.belt
+    if items:
+        item_xy = pos[mesa_adapter.rows(model.space, items)]
+        if model.p.belts == 1:
+            item_belt = np.zeros(len(items), dtype=np.int64)
+        else:
+            item_belt = np.array([it.belt for it in items], dtype=np.int64)
+    else:
+        item_xy, item_belt = np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
+    return pos[:model.p.n_robots].copy(), items, item_xy, item_belt

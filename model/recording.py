@@ -41,7 +41,7 @@ MODEL_REPORTERS = {
     "s1_lower_share": "s1_lower_share",
     **{f"robots_{s.label}": _state_count(s) for s in State},  # (robots_failed: beyond the paper)
     "failures": "failures",
-    # the closed loop (issue 16): grips that missed, robots the controller lost track of
+    # the closed loop: grips that missed, robots the controller lost track of
     "grip_misses": "grip_misses",
     "tracks_lost": "tracks_lost",
 }

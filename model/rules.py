@@ -8,7 +8,7 @@ do the same thing, written once here:
 1. take the vision frame (where every robot and item on the belt is) and find, for the whole
    fleet at once, the items each robot may engage and which robots have a decision to make
    (``Perception``, ``kernels.perceive``);
-2. under a central policy (beyond the paper, issue 15) let the allocator choose the item of every
+2. under a central policy (beyond the paper) let the allocator choose the item of every
    free robot (``allocate_free``);
 3. let the robots with a decision make their transition of Fig. 2c, in the order of Mesa's
    ``shuffle_do`` drawn from the host's ``random``;

@@ -266,8 +266,8 @@ class World:
 
 
 class Floor:
-    """The whole simulated floor: ``belts`` copies of Fig. 2a side by side along x (the scaled
-    world of issue 5; one belt is the paper's world). Cell b spans x in [b w, (b + 1) w] with
+    """The whole simulated floor: ``belts`` copies of Fig. 2a side by side along x (a scaled
+    world for large fleets; one belt is the paper's world). Cell b spans x in [b w, (b + 1) w] with
     w = (1 + k3) L: its unload area's right side is the next working area's left wall. Robots
     stay in their own cell (walls all round), but Eq. 1 has no occlusion, so robots on either side
     of a shared wall still repel each other when within r_perc, as on one ceiling.

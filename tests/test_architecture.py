@@ -62,6 +62,82 @@ def test_the_import_check_sees_imports_inside_functions(tmp_path):
     assert project_imports(planted) == {"model", "cli"}
 
 
+# -- between files: the project's modules import one way too -----------------------------------------
+def module_name(path: Path, root: Path = ROOT) -> str:
+    parts = list(path.relative_to(root).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def module_imports(path: Path, modules: set[str]) -> set[str]:
+    """The project's modules that ``path`` imports (``from model import world`` is model.world,
+    ``from model.world import Area`` model.world), at top level or inside a function."""
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names = [f"{node.module}.{alias.name}" for alias in node.names] + [node.module]
+            names = [n for n in names[:-1] if n in modules] or names[-1:]
+        else:
+            continue
+        found |= {n for n in names if n in modules}
+    return found
+
+
+def import_graph(root: Path = ROOT) -> dict[str, set[str]]:
+    paths = [path for unit in LAYERS for path in (
+        [root / "app.py"] if unit == "app" else sorted((root / unit).rglob("*.py")))
+        if path.exists()]
+    modules = {module_name(path, root): path for path in paths}
+    return {name: module_imports(path, set(modules)) - {name} for name, path in modules.items()}
+
+
+def a_cycle(graph: dict[str, set[str]]) -> list[str] | None:
+    """One cycle of the graph (its modules in order, the first again at the end), or None."""
+    done, path = set(), []
+
+    def visit(name: str) -> list[str] | None:
+        if name in path:
+            return path[path.index(name):] + [name]
+        if name in done:
+            return None
+        path.append(name)
+        for other in sorted(graph.get(name, ())):
+            cycle = visit(other)
+            if cycle:
+                return cycle
+        path.pop()
+        done.add(name)
+        return None
+
+    for name in sorted(graph):
+        cycle = visit(name)
+        if cycle:
+            return cycle
+    return None
+
+
+def test_no_two_files_import_each_other_even_through_others():
+    graph = import_graph()
+    assert {"model.fleet", "control.loop", "cli.main"} <= set(graph)  # (it sees the files)
+    assert "model.kernels" in graph["model.fleet"]
+    cycle = a_cycle(graph)
+    assert cycle is None, "import cycle: " + " -> ".join(cycle)
+
+
+def test_the_cycle_check_finds_a_planted_cycle(tmp_path):
+    for name in LAYERS:
+        if name != "app":
+            (tmp_path / name).mkdir()
+    (tmp_path / "cli" / "commands.py").write_text("def f():\n    from cli.control import g\n")
+    (tmp_path / "cli" / "control.py").write_text("from cli import helpers\n")
+    (tmp_path / "cli" / "helpers.py").write_text("import cli.commands\n")
+    (tmp_path / "model" / "fleet.py").write_text("from model import helpers\n")  # no such module
+    graph = import_graph(tmp_path)
+    assert graph["model.fleet"] == set()
+    assert a_cycle(graph) == ["cli.commands", "cli.control", "cli.helpers", "cli.commands"]
+
+
 MESA_PRIVATE = ("_agent_to_index", "_index_to_agent", "._seed", "make_initial_grid_layout",
                 "._agents", "_max_workers")
 
@@ -158,3 +234,49 @@ def test_the_kernels_plain_python_form_gives_the_same_run(tree):
     plain = probe(tree, env={**__import__("os").environ, "NUMBA_DISABLE_JIT": "1"})
     assert plain["hits"] is None  # nothing was compiled
     assert plain["vectorised"] == compiled["vectorised"] == plain["reference"]
+
+
+# -- the state machine once ---------------------------------------------------------------------------
+#: where a robot's state or an item's engagement count may be set outside agents/machine.py: the
+#: constructors that give them their first value
+FIRST_VALUES = {"__init__", "_start"}
+
+
+def machine_writes(path: Path) -> list[str]:
+    """Where ``path`` changes a robot's ``state`` or an item's ``n_engaged`` or calls the
+    machine's private ``_go``, outside a constructor (``FIRST_VALUES``)."""
+    found = []
+
+    def walk(node, function: str | None) -> None:
+        for child in ast.iter_child_nodes(node):
+            name = child.name if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef)) else function
+            targets = (child.targets if isinstance(child, ast.Assign) else
+                       [child.target] if isinstance(child, (ast.AugAssign, ast.AnnAssign)) else [])
+            for target in targets:
+                for part in (target.elts if isinstance(target, (ast.Tuple, ast.List)) else [target]):
+                    if isinstance(part, ast.Attribute) and part.attr in ("state", "n_engaged") \
+                            and name not in FIRST_VALUES:
+                        found.append(f"{path.name}:{child.lineno} sets .{part.attr}")
+            if isinstance(child, ast.Call) and isinstance(child.func, ast.Attribute) and \
+                    child.func.attr == "_go":
+                found.append(f"{path.name}:{child.lineno} calls ._go")
+            walk(child, name)
+
+    walk(ast.parse(path.read_text(encoding="utf-8")), None)
+    return found
+
+
+def test_only_the_state_machine_changes_a_robots_state_or_an_items_engagement():
+    for unit in LAYERS:
+        for path in sources(unit):
+            if path.relative_to(ROOT).as_posix() != "agents/machine.py":
+                assert not machine_writes(path), machine_writes(path)
+
+
+def test_the_state_machine_check_finds_a_planted_write(tmp_path):
+    planted = tmp_path / "loop.py"
+    planted.write_text("class A:\n    def __init__(self):\n        self.state = 1\n"
+                       "    def follow(self, robot, item):\n        robot._go(2)\n"
+                       "        item.n_engaged -= 1\n        robot.state, x = 3, 4\n")
+    assert machine_writes(planted) == ["loop.py:5 calls ._go", "loop.py:6 sets .n_engaged",
+                                       "loop.py:7 sets .state"]

@@ -20,6 +20,7 @@ from hypothesis import strategies as st
 from agents.item import ItemStatus
 from agents.state import State
 from control.controller import FleetController, Frame, FrameError
+from control.loop import ClosedLoopModel
 from model.fleet import FleetModel
 from model.invariants import InvariantChecker
 from model.parameters import ParameterError
@@ -27,7 +28,7 @@ from model.parameters import ParameterError
 
 # -- one code path -------------------------------------------------------------------------------
 def _run(closed_loop: bool, **kw):
-    m = FleetModel(rng=11, closed_loop=closed_loop, **kw)
+    m = (ClosedLoopModel if closed_loop else FleetModel)(rng=11, **kw)
     m.transition_log = []
     summary = m.run()
     return m, summary
@@ -62,7 +63,7 @@ def test_closed_loop_is_fleet_run_under_a_central_policy(policy):
 def test_a_controller_apart_from_the_model_answers_the_model_s_frames_the_same():
     """A second controller, fed the frames the closed loop's controller got, gives the same
     commands: the controller holds nothing of the simulator."""
-    loop = FleetModel(rng=4, closed_loop=True, n_robots=8, duration=40)
+    loop = ClosedLoopModel(rng=4, n_robots=8, duration=40)
     loop.frame_log = []
     answers = []
     while loop.running:
@@ -215,7 +216,7 @@ def test_camera_parameters_need_the_closed_loop():
                                              "closed loop; set closed_loop = true"):
         FleetModel(rng=1, camera_noise=0.01)
     with pytest.raises(ParameterError, match="failures are not simulated in the closed loop"):
-        FleetModel(rng=1, closed_loop=True, failure_rate=1.0)
+        ClosedLoopModel(rng=1, failure_rate=1.0)
 
 
 @given(seed=st.integers(0, 10_000), n=st.sampled_from([4, 16, 32]),
@@ -224,9 +225,9 @@ def test_camera_parameters_need_the_closed_loop():
        contact=st.sampled_from(["none", "rigid"]), rule=st.booleans())
 def test_closed_loop_invariants_hold_with_noise_latency_drops_and_a_slow_camera(
         seed, n, noise, latency, drop, every, contact, rule):
-    m = FleetModel(rng=seed, n_robots=n, closed_loop=True, camera_noise=noise,
-                   camera_latency=latency, camera_drop=drop, camera_every=every, contact=contact,
-                   corridor_rule=rule, duration=40, arrival_mean=1.0, arrival_sd=0.5)
+    m = ClosedLoopModel(rng=seed, n_robots=n, camera_noise=noise, camera_latency=latency,
+                        camera_drop=drop, camera_every=every, contact=contact,
+                        corridor_rule=rule, duration=40, arrival_mean=1.0, arrival_sd=0.5)
     m.checker = InvariantChecker()
     s = m.run()  # the checker raises on the first step that breaks one
     assert s["items_total"] == s["items_collected"] + s["items_lost"] + s["items_in_flight"]
@@ -234,17 +235,17 @@ def test_closed_loop_invariants_hold_with_noise_latency_drops_and_a_slow_camera(
 
 
 def test_an_ideal_camera_draws_nothing_and_a_noisy_one_changes_the_run():
-    ideal = FleetModel(rng=2, closed_loop=True, n_robots=8, duration=30)
+    ideal = ClosedLoopModel(rng=2, n_robots=8, duration=30)
     ideal.run()
-    assert ideal.camera.rng.bit_generator.state == FleetModel(
-        rng=2, closed_loop=True, n_robots=8).camera.rng.bit_generator.state
-    noisy = FleetModel(rng=2, closed_loop=True, n_robots=8, duration=30, camera_noise=0.005)
+    assert ideal.camera.rng.bit_generator.state == ClosedLoopModel(
+        rng=2, n_robots=8).camera.rng.bit_generator.state
+    noisy = ClosedLoopModel(rng=2, n_robots=8, duration=30, camera_noise=0.005)
     noisy.run()
     assert not np.array_equal(noisy.space.agent_positions[:8], ideal.space.agent_positions[:8])
 
 
 def test_the_camera_s_errors_are_independent_normal_errors_of_sigma_on_each_coordinate():
-    m = FleetModel(rng=3, closed_loop=True, n_robots=16, camera_noise=0.01, arrival_mean=1e6,
+    m = ClosedLoopModel(rng=3, n_robots=16, camera_noise=0.01, arrival_mean=1e6,
                    arrival_sd=0.0)
     for k in range(200):
         m.add_item(0.004 * k, 0.004 * k)
@@ -258,11 +259,11 @@ def test_the_camera_s_errors_are_independent_normal_errors_of_sigma_on_each_coor
 
 
 def test_latency_delivers_each_frame_k_steps_late_with_its_own_time():
-    m = FleetModel(rng=1, closed_loop=True, n_robots=4, duration=2, camera_latency=3)
+    m = ClosedLoopModel(rng=1, n_robots=4, duration=2, camera_latency=3)
     m.frame_log = []
     m.run()
     assert [round(f.t / m.dt) for f in m.frame_log] == list(range(1, m.steps - 2))
-    m = FleetModel(rng=1, closed_loop=True, n_robots=4, duration=2, camera_every=4)
+    m = ClosedLoopModel(rng=1, n_robots=4, duration=2, camera_every=4)
     m.frame_log = []
     m.run()
     seen = [len(f.robot_ids) for f in m.frame_log]

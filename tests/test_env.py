@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 from pettingzoo.test import parallel_api_test  # (the test extra brings the learning extra)
 
+from control.loop import ClosedLoopModel
 from learning.env import FleetEnv
 from model.fleet import FleetModel
 from model.parameters import Parameters
@@ -54,7 +55,7 @@ def test_the_zero_action_is_the_closed_loop_and_fleet_run():
     env = FleetEnv(**BUSY)
     _, total = run(env, seed=3)
     summary = env.model.summary()
-    assert summary == FleetModel(closed_loop=True, rng=3, **BUSY).run()
+    assert summary == ClosedLoopModel(rng=3, **BUSY).run()
     fleet_run = FleetModel(rng=3, **BUSY).run()  # the open loop: an ideal camera changes nothing
     assert ({k: v for k, v in summary.items() if k != "closed_loop"}
             == {k: v for k, v in fleet_run.items() if k != "closed_loop"})
@@ -66,7 +67,7 @@ def test_the_zero_action_is_the_closed_loop_through_an_imperfect_camera():
     camera = dict(camera_noise=0.01, camera_latency=2, camera_drop=0.1, camera_every=2)
     env = FleetEnv(**SMALL, **camera)
     run(env, seed=5)
-    assert env.model.summary() == FleetModel(closed_loop=True, rng=5, **SMALL, **camera).run()
+    assert env.model.summary() == ClosedLoopModel(rng=5, **SMALL, **camera).run()
 
 
 def test_rewards_add_up_to_collected_minus_lost_under_any_actions():
@@ -88,7 +89,7 @@ def test_a_correction_moves_the_robot_in_the_step_it_is_given():
     after = model.space.agent_positions[:3]
     v = dict(zip(model.commands.ids, model.commands.velocity))  # this step's commands
     want = v[2] + a * env.v_c
-    want *= min(1.0, env.v_c / np.hypot(*want))  # FleetModel keeps it to v_c
+    want *= min(1.0, env.v_c / np.hypot(*want))  # the model keeps it to v_c
     np.testing.assert_allclose((after[1] - before[1]) / model.dt, want, rtol=1e-9)
     for row, rid in ((0, 1), (2, 3)):  # the others follow their commands exactly
         np.testing.assert_array_equal(after[row], before[row] + v[rid] * model.dt)
