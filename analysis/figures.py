@@ -1,4 +1,5 @@
-"""Fig. 4 of the paper from a results table: boxplots of the lost-item ratio against fleet size."""
+"""Fig. 4 of the paper from a results table: boxplots of the lost-item ratio against fleet size;
+and ``save_figure``, which writes every figure of the analysis to its files."""
 
 from __future__ import annotations
 
@@ -6,16 +7,26 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 import pandas as pd
-import seaborn as sns
 
 from model.files import atomic_write
 
+#: the formats of Fig. 4a, 4b and 4ab
 FORMATS = ("png", "svg", "pdf")
 COLOURS = {False: "#f4a582", True: "#92c5de"}
 TITLES = {False: "without the corridor rule", True: "with the corridor rule (§4)"}
 
 
+def _paper_theme() -> None:
+    """seaborn's theme for Fig. 4 (seaborn is imported only where it draws: the world's pictures,
+    saved with ``save_figure`` too, and the live app that draws them do without it)."""
+    import seaborn as sns
+
+    sns.set_theme(style="ticks", context="paper")
+
+
 def _box(ax, runs: pd.DataFrame, sizes: list[int], colour: str) -> None:
+    import seaborn as sns
+
     data = runs.assign(lost_pct=100 * runs["lost_ratio"])
     sns.boxplot(data=data, x="n_robots", y="lost_pct", order=sizes, ax=ax, color=colour,
                 width=0.6, linewidth=0.8, fliersize=0, whis=1.5)
@@ -29,7 +40,7 @@ def _box(ax, runs: pd.DataFrame, sizes: list[int], colour: str) -> None:
 def boxplot_figures(runs: pd.DataFrame, out: str | Path, stem: str = "fig4") -> list[Path]:
     """Write ``fig4a`` (rule off), ``fig4b`` (rule on) and ``fig4ab`` (both) as PNG, SVG, PDF."""
     out = Path(out)
-    sns.set_theme(style="ticks", context="paper")
+    _paper_theme()
     sizes = sorted(runs["n_robots"].unique())
     written: list[Path] = []
     rules = [r for r in (False, True) if (runs["corridor_rule"] == r).any()]
@@ -39,15 +50,15 @@ def boxplot_figures(runs: pd.DataFrame, out: str | Path, stem: str = "fig4") -> 
         fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=200)
         _box(ax, runs[runs["corridor_rule"] == rule], sizes, COLOURS[rule])
         ax.set_title(f"Fig. 4{letter}: lost items vs fleet size, {TITLES[rule]}", fontsize=9)
-        written += _save(fig, out / f"{stem}{letter}")
+        written += save_figure(fig, out / f"{stem}{letter}")
     if len(rules) == 2:
-        written += _save(fig4_figure(runs), out / f"{stem}ab")
+        written += save_figure(fig4_figure(runs), out / f"{stem}ab")
     return written
 
 
 def fig4_figure(runs: pd.DataFrame):
     """Fig. 4a and 4b side by side (shared y axis): a Figure for a notebook or a file."""
-    sns.set_theme(style="ticks", context="paper")
+    _paper_theme()
     sizes = sorted(runs["n_robots"].unique())
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.8), dpi=200, sharey=True)
     for ax, rule, letter in zip(axes, (False, True), "ab"):
@@ -58,11 +69,15 @@ def fig4_figure(runs: pd.DataFrame):
     return fig
 
 
-def _save(fig, base: Path) -> list[Path]:
-    fig.tight_layout()
+def save_figure(fig, base: Path, formats: tuple[str, ...] = FORMATS,
+                tight_layout: bool = True) -> list[Path]:
+    """Write ``fig`` as ``base`` with each format's suffix (``base`` may carry one already), each
+    file atomically, and close it; tight_layout first unless told not to. Returns the paths."""
+    if tight_layout:
+        fig.tight_layout()
     paths = []
-    for fmt in FORMATS:
-        path = base.with_suffix(f".{fmt}")
+    for fmt in formats:
+        path = Path(base).with_suffix(f".{fmt}")
         atomic_write(path, lambda tmp, fmt=fmt: fig.savefig(tmp, format=fmt, bbox_inches="tight"))
         paths.append(path)
     plt.close(fig)

@@ -1,4 +1,5 @@
-"""The paper's global evaluation value g_e (Eq. 9) and the summary table of a sweep."""
+"""The paper's global evaluation value g_e (Eq. 9), the summary table of a sweep, and ``percent``,
+which every table and sentence of the analysis prints a ratio with."""
 
 from __future__ import annotations
 
@@ -45,6 +46,12 @@ STATS = {"n_robots", "corridor_rule", "replicates", "g_e", "median", "q1", "q3",
          "longest_stall_s", "coverage_mean", "contacts_max"}
 
 
+def percent(ratio: float, unit: str = " %") -> str:
+    """A ratio in percent with two decimals: 0.0123 -> '1.23 %' (``unit`` '' in a table's cell, as
+    its header says %); 'n/a' when it is missing."""
+    return "n/a" if ratio is None or pd.isna(ratio) else f"{100 * ratio:.2f}{unit}"
+
+
 def summary_markdown(table: pd.DataFrame) -> str:
     """The g_e table as markdown: one row per configuration (other varied parameters first, then
     the fleet size), g_e and spread for each rule."""
@@ -58,10 +65,11 @@ def summary_markdown(table: pd.DataFrame) -> str:
     for _, r in table.iterrows():
         rule = "on" if r["corridor_rule"] else "off"
         cells = "".join(f"{_cell(r[c])} | " for c in extra)
+        ge, median, q1, q3, lo, hi = (percent(r[c], "") for c in ("g_e", "median", "q1", "q3",
+                                                                    "min", "max"))
         lines.append(
-            f"| {cells}{int(r['n_robots'])} | {rule} | {int(r['replicates'])} | {100 * r['g_e']:.2f} | "
-            f"{100 * r['median']:.2f} | {100 * r['q1']:.2f}–{100 * r['q3']:.2f} | "
-            f"{100 * r['min']:.2f}–{100 * r['max']:.2f} | "
+            f"| {cells}{int(r['n_robots'])} | {rule} | {int(r['replicates'])} | {ge} | {median} | "
+            f"{q1}–{q3} | {lo}–{hi} | "
             f"{r.get('overlap_pairs_mean', float('nan')):.2f} | "
             f"{r.get('corridor_incursions_mean', float('nan')):.1f} |"
             + "".join(f" {_crowding_cell(c, r[c])} |" for c in crowding))

@@ -10,7 +10,7 @@ import pandas as pd
 
 from analysis.congestion import pick_run, render_congestion
 from analysis.figures import boxplot_figures
-from analysis.metrics import global_evaluation, summary_markdown
+from analysis.metrics import global_evaluation, percent, summary_markdown
 from model.errors import InputError
 from model.files import atomic_write, atomic_write_text
 
@@ -81,11 +81,18 @@ def _above(a: float, b: float) -> bool:
 def check_findings(table: pd.DataFrame, runs: pd.DataFrame) -> list[Finding]:
     """The four findings of the paper's §4, decided from the sweep's numbers (each threshold
     compared up to ``EDGE``)."""
-    out = []
     sizes = sorted(table["n_robots"].unique())
-    pct = lambda v: f"{100 * v:.2f}%"  # noqa: E731
+    return [_falls_towards_16(table, sizes), _all_items_at_16(table), _reliable_14_to_30(table, sizes),
+            _variable_at_30_32(runs)]
 
-    # 1. the lost ratio falls from the smallest fleet towards 16
+
+def _pct(ratio: float) -> str:
+    """A ratio as the findings say it: '1.23%'."""
+    return percent(ratio, "%")
+
+
+def _falls_towards_16(table: pd.DataFrame, sizes: list[int]) -> Finding:
+    """Finding 1: the lost ratio falls from the smallest fleet towards 16."""
     ev, ok = [], []
     small = [n for n in sizes if n <= 16]
     for rule in (False, True):
@@ -95,60 +102,64 @@ def check_findings(table: pd.DataFrame, runs: pd.DataFrame) -> list[Finding]:
                 _at_most(b - a, 0.005) for a, b in zip(ges, ges[1:]))
             ok.append(falls)
             ev.append(f"rule {'on' if rule else 'off'}: " + ", ".join(
-                f"{n}: {pct(g)}" for n, g in zip(small, ges)))
-    out.append(Finding(1, "the lost ratio falls as the fleet grows from 4 towards 16 robots "
-                       "(by at least 5 points, never rising by more than 0.5)",
-                       all(ok) if ok else None, "; ".join(ev) or "needs sizes up to 16"))
+                f"{n}: {_pct(g)}" for n, g in zip(small, ges)))
+    return Finding(1, "the lost ratio falls as the fleet grows from 4 towards 16 robots "
+                   "(by at least 5 points, never rising by more than 0.5)",
+                   all(ok) if ok else None, "; ".join(ev) or "needs sizes up to 16")
 
-    # 2. 16 robots intercept (nearly) all items
+
+def _all_items_at_16(table: pd.DataFrame) -> Finding:
+    """Finding 2: 16 robots intercept (nearly) all items."""
     ev, ok = [], []
     for rule in (False, True):
         g = _ge(table, 16, rule)
         if g is not None:
             ok.append(_at_most(g, 0.01))
-            ev.append(f"g_e(16, rule {'on' if rule else 'off'}) = {pct(g)}")
-    out.append(Finding(2, "about 16 robots intercept (nearly) all items: g_e at 16 ≤ 1%",
-                       all(ok) if ok else None, "; ".join(ev) or "needs 16 robots"))
+            ev.append(f"g_e(16, rule {'on' if rule else 'off'}) = {_pct(g)}")
+    return Finding(2, "about 16 robots intercept (nearly) all items: g_e at 16 ≤ 1%",
+                   all(ok) if ok else None, "; ".join(ev) or "needs 16 robots")
 
-    # 3. with the rule: reliable from 14 to 30, degrading beyond 30
+
+def _reliable_14_to_30(table: pd.DataFrame, sizes: list[int]) -> Finding:
+    """Finding 3: with the rule, reliable from 14 to 30 robots, degrading beyond 30."""
     on = {n: g for n in sizes if (g := _ge(table, n, True)) is not None}  # not every size has both
     mid = [g for n, g in on.items() if 14 <= n <= 30]
     beyond = {n: g for n, g in on.items() if n > 30}
-    if mid and beyond and 30 in on:
-        worst_mid = max(mid)
-        holds = _at_most(worst_mid, 0.01) and all(_above(g, on[30]) for g in beyond.values()) \
-            and _above(max(beyond.values()), 0.01)
-        ev = (f"with the rule, worst g_e for 14..30 robots = {pct(worst_mid)}; beyond 30: "
-              + ", ".join(f"{n}: {pct(g)}" for n, g in beyond.items()))
-        out.append(Finding(3, "with the rule the fleet is reliable (g_e ≤ 1%) from 14 to 30 "
-                           "robots and degrades (g_e > 1% and above g_e(30)) beyond 30", holds, ev))
-    else:
-        out.append(Finding(3, "with the rule reliable from 14 to 30 robots, degrading beyond",
-                           None, "needs sizes 14..30 and above 30 with the rule"))
+    if not (mid and beyond and 30 in on):
+        return Finding(3, "with the rule reliable from 14 to 30 robots, degrading beyond",
+                       None, "needs sizes 14..30 and above 30 with the rule")
+    worst_mid = max(mid)
+    holds = _at_most(worst_mid, 0.01) and all(_above(g, on[30]) for g in beyond.values()) \
+        and _above(max(beyond.values()), 0.01)
+    ev = (f"with the rule, worst g_e for 14..30 robots = {_pct(worst_mid)}; beyond 30: "
+          + ", ".join(f"{n}: {_pct(g)}" for n, g in beyond.items()))
+    return Finding(3, "with the rule the fleet is reliable (g_e ≤ 1%) from 14 to 30 "
+                   "robots and degrades (g_e > 1% and above g_e(30)) beyond 30", holds, ev)
 
-    # 4. without the rule: high run-to-run variability at 30-32, from s3 robots in the corridor
+
+def _variable_at_30_32(runs: pd.DataFrame) -> Finding:
+    """Finding 4: without the rule, high run-to-run variability at 30-32 robots, from s3 robots
+    in the corridor."""
     big_off = runs[(~runs["corridor_rule"]) & runs["n_robots"].between(30, 32)]
     mid_off = runs[(~runs["corridor_rule"]) & runs["n_robots"].between(14, 24)]
     big_on = runs[runs["corridor_rule"] & runs["n_robots"].between(30, 32)]
-    if len(big_off) >= 2 and len(mid_off) >= 2:
-        spread = lambda d: float(d["lost_ratio"].max() - d["lost_ratio"].min())  # noqa: E731
-        s_big, s_mid = spread(big_off), spread(mid_off)
-        s_on = spread(big_on) if len(big_on) >= 2 else 0.0
-        corr = big_off[["corridor_incursions", "lost_ratio"]].corr().iloc[0, 1] \
-            if "corridor_incursions" in big_off and big_off["lost_ratio"].std() > 0 else float("nan")
-        holds = _at_least(s_big, 0.05) and _above(s_big, 2 * max(s_mid, s_on))
-        ev = (f"without the rule, range of lost ratios at 30-32 robots = {pct(s_big)} "
-              f"(worst run {pct(big_off['lost_ratio'].max())}) against {pct(s_mid)} at 14-24 "
-              f"robots and {pct(s_on)} at 30-32 with the rule; mean s3 corridor entries per run "
-              f"{big_off['corridor_incursions'].mean():.1f}, correlation with the lost ratio "
-              f"{corr:.2f}")
-        out.append(Finding(4, "without the rule, fleets of 30-32 robots vary strongly from run to "
-                           "run (range ≥ 5 points and over twice that at 14-24 robots or with the "
-                           "rule), through s3 robots in the corridor", holds, ev))
-    else:
-        out.append(Finding(4, "without the rule, high variability at 30-32 robots", None,
-                           "needs 30-32 and 14-24 robots without the rule"))
-    return out
+    if len(big_off) < 2 or len(mid_off) < 2:
+        return Finding(4, "without the rule, high variability at 30-32 robots", None,
+                       "needs 30-32 and 14-24 robots without the rule")
+    spread = lambda d: float(d["lost_ratio"].max() - d["lost_ratio"].min())  # noqa: E731
+    s_big, s_mid = spread(big_off), spread(mid_off)
+    s_on = spread(big_on) if len(big_on) >= 2 else 0.0
+    corr = big_off[["corridor_incursions", "lost_ratio"]].corr().iloc[0, 1] \
+        if "corridor_incursions" in big_off and big_off["lost_ratio"].std() > 0 else float("nan")
+    holds = _at_least(s_big, 0.05) and _above(s_big, 2 * max(s_mid, s_on))
+    ev = (f"without the rule, range of lost ratios at 30-32 robots = {_pct(s_big)} "
+          f"(worst run {_pct(big_off['lost_ratio'].max())}) against {_pct(s_mid)} at 14-24 "
+          f"robots and {_pct(s_on)} at 30-32 with the rule; mean s3 corridor entries per run "
+          f"{big_off['corridor_incursions'].mean():.1f}, correlation with the lost ratio "
+          f"{corr:.2f}")
+    return Finding(4, "without the rule, fleets of 30-32 robots vary strongly from run to "
+                   "run (range ≥ 5 points and over twice that at 14-24 robots or with the "
+                   "rule), through s3 robots in the corridor", holds, ev)
 
 
 def write_report(folder: str | Path, command: str | None = None, fig4c: bool = True) -> dict:
@@ -160,10 +171,17 @@ def write_report(folder: str | Path, command: str | None = None, fig4c: bool = T
     md_table = summary_markdown(table)
     atomic_write_text(folder / "summary_table.md", md_table)
     figures = boxplot_figures(runs, folder)
-    snapshot = None
-    if fig4c:
-        snapshot = _fig4c(folder, runs)
+    snapshot = _fig4c(folder, runs) if fig4c else None
     findings = check_findings(table, runs)
+    text = _summary_text(folder, runs, md_table, findings, snapshot, command)
+    atomic_write_text(folder / "summary.md", text)
+    return {"table": table, "findings": findings, "figures": figures, "fig4c": snapshot,
+            "summary": folder / "summary.md"}
+
+
+def _summary_text(folder: Path, runs: pd.DataFrame, md_table: str, findings: list[Finding],
+                  snapshot: dict | None, command: str | None) -> str:
+    """summary.md: heading, the runs, the g_e table, the findings, the figures."""
     lines = ["# Reproduction of Fig. 4 (Formigli et al.)", ""]
     if command:
         lines += [f"Command: `{command}`", ""]
@@ -180,7 +198,13 @@ def write_report(folder: str | Path, command: str | None = None, fig4c: bool = T
               "", md_table, "## Findings of the paper's §4", ""]
     for f in findings:
         lines.append(f"{f.number}. **{f.mark}**: {f.claim}. {f.evidence}.")
-    lines += ["", "## Figures", ""]
+    lines += ["", "## Figures", "", *_figure_lines(folder, snapshot)]
+    return "\n".join(lines) + "\n"
+
+
+def _figure_lines(folder: Path, snapshot: dict | None) -> list[str]:
+    """The figures written, one item each, and what Fig. 4c replays."""
+    lines = []
     for name, label in (("fig4ab.png", "Fig. 4a and 4b"), ("fig4a.png", "Fig. 4a"),
                         ("fig4b.png", "Fig. 4b"), ("fig4c.png", "Fig. 4c")):
         if (folder / name).exists():
@@ -190,9 +214,7 @@ def write_report(folder: str | Path, command: str | None = None, fig4c: bool = T
                      f"rule {'on' if snapshot['corridor_rule'] else 'off'}, seed "
                      f"{snapshot['seed']}) at t = {snapshot['time_s']:.1f} s, its most congested "
                      "instant.")
-    atomic_write_text(folder / "summary.md", "\n".join(lines) + "\n")
-    return {"table": table, "findings": findings, "figures": figures, "fig4c": snapshot,
-            "summary": folder / "summary.md"}
+    return lines
 
 
 def run_parameters(folder: Path, run_id: int) -> tuple[dict, int] | None:

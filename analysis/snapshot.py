@@ -2,7 +2,7 @@
 engagement lines, the waypoint I and the barycentre U; a stalled robot (one that achieved under
 10 % of its commanded speed in the last step: a crowd or a wall held it) has a thick rim.
 
-Beyond the paper (issue 15), a failed robot is drawn in grey: with ``failure_mode`` "stop" (it
+Beyond the paper, a failed robot is drawn in grey: with ``failure_mode`` "stop" (it
 stays where it halted, an obstacle) its footprint is solid grey with a dark cross over it; with
 "remove" (taken off the ceiling) only a dashed grey outline marks where it was. The legend has a
 "failed" entry when the model can fail (``failure_rate`` > 0) or a robot has failed, so that a run
@@ -25,7 +25,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Rectangle
 
 from agents.state import FSM_STATES, Area, State
-from model.files import atomic_write
+from analysis.figures import save_figure
 
 STATE_COLOURS = {State.COVER: "#d62728", State.ENGAGE: "#ff7f0e", State.UNLOAD: "#2ca02c",
                  State.RETURN: "#9467bd", State.FAILED: "#7f7f7f"}
@@ -195,8 +195,6 @@ def _ring_in_legend(legend, orig_handle, xdescent, ydescent, width, height, font
 
 
 def save_snapshot(model, path, **kwargs) -> None:
-    ax = draw_world(model, **kwargs)
-    fig = ax.figure
-    fmt = str(path).rsplit(".", 1)[-1]
-    atomic_write(path, lambda tmp: fig.savefig(tmp, format=fmt, bbox_inches="tight"))
-    plt.close(fig)
+    """Draw ``model`` (``draw_world``'s options) into ``path``, in the format its suffix names."""
+    fig = draw_world(model, **kwargs).figure
+    save_figure(fig, path, (str(path).rsplit(".", 1)[-1],), tight_layout=False)

@@ -14,6 +14,7 @@ import pandas as pd
 import pytest
 
 from analysis import studies
+from analysis.report import ReportError
 from analysis.studies import (
     above_again,
     best_of,
@@ -24,6 +25,9 @@ from analysis.studies import (
     summary_table,
     write_study,
 )
+from analysis.studies.comparison import load_names, loads
+from analysis.studies.policies import best_where_text, same_runs_text, saving_text
+from analysis.studies.text import fleet_text, spread_text
 
 FLEET = str(Path(sys.executable).parent / "fleet")
 
@@ -81,8 +85,8 @@ def test_the_replicate_spread_is_the_smallest_fleet_of_each_replicates_curve():
     row = sizing.iloc[0]
     assert row["n_1pct"] is pd.NA  # g_e: 26.7 %, 17.3 %, 16.7 %
     assert (row["rep_min_1pct"], row["unreached_1pct"]) == (4, 1) and row["rep_max_1pct"] is pd.NA
-    assert studies.spread_text(row, 0.01) == "4–>8"
-    assert studies.fleet_text(row["n_1pct"], row["largest_fleet"]) == "none up to 8"
+    assert spread_text(row, 0.01) == "4–>8"
+    assert fleet_text(row["n_1pct"], row["largest_fleet"]) == "none up to 8"
 
 
 # -- policies ---------------------------------------------------------------------------------------
@@ -189,8 +193,8 @@ def test_policies_answer_in_numbers(policies):
 
 
 def test_a_policies_folder_of_the_one_load_design(tmp_path):
-    """Runs without arrival_mean or arrival_sd (the study before it had two loads): one load,
-    Table 1's from the defaults, or experiment.json's fixed values."""
+    """Runs without arrival_mean or arrival_sd (a design of one load): that load is Table 1's
+    from the defaults, or experiment.json's fixed values."""
     runs = make_runs({(k,): v for k, v in POLICIES.items()}, ("policy",))
     result = write_study("policies", folder_of(tmp_path, runs, {"corridor_rule": True}))
     assert result["answer"].startswith("**Would smarter allocation save robots?** At 15 items per "
@@ -204,15 +208,15 @@ def test_a_policies_folder_of_the_one_load_design(tmp_path):
 
 
 def test_loads_and_their_names():
-    keys = studies.loads(pd.DataFrame({"arrival_mean": [2.0, 4.0, 2.0, 4.0],
+    keys = loads(pd.DataFrame({"arrival_mean": [2.0, 4.0, 2.0, 4.0],
                                        "arrival_sd": [1.0, 1.0, 2.0, 1.0]}))
     assert keys == [{"arrival_mean": 4.0, "arrival_sd": 1.0}, {"arrival_mean": 2.0, "arrival_sd": 1.0},
                     {"arrival_mean": 2.0, "arrival_sd": 2.0}]
-    assert studies.load_names(keys) == [
+    assert load_names(keys) == [
         ("15 items per minute", "15 items per minute (mean gap 4 s, sd 1 s)"),
         ("30 items per minute (sd 1 s)", "30 items per minute (mean gap 2 s, sd 1 s)"),
         ("30 items per minute (sd 2 s)", "30 items per minute (mean gap 2 s, sd 2 s)")]
-    assert studies.loads(pd.DataFrame({"policy": ["paper"]})) == [{}]
+    assert loads(pd.DataFrame({"policy": ["paper"]})) == [{}]
 
 
 def test_policy_verdicts():
@@ -231,7 +235,7 @@ def test_no_winner_within_the_spread_and_no_policy_losing_an_item():
                       ("greedy",): {4: [0.2, 0.25], 6: [0.0, 0.0]}}, ("policy",))
     comparison = policy_comparison(summary_table(runs, studies.STUDIES["policies"]))
     assert comparison["verdict"].tolist() == ["within spread", "tie"]
-    assert studies.best_where_text(comparison) == (
+    assert best_where_text(comparison) == (
         "Best where: at 4 robots the policies differ by less than the replicate spread (their "
         "min–max ranges overlap), so there is no winner; at 6 robots no policy loses an item.")
 
@@ -240,9 +244,9 @@ def test_policies_that_gave_the_same_runs_are_named():
     curve = {4: [0.3, 0.1], 6: [0.0, 0.02]}
     runs = make_runs({("paper",): {4: [0.3, 0.2], 6: [0.0, 0.0]}, ("greedy",): curve,
                       ("assignment",): curve}, ("policy",))
-    assert studies.same_runs_text(runs) == (" Policies greedy and assignment gave the same lost "
+    assert same_runs_text(runs) == (" Policies greedy and assignment gave the same lost "
                                             "ratio in every run.")
-    assert studies.same_runs_text(runs[runs.policy != "assignment"]) == ""
+    assert same_runs_text(runs[runs.policy != "assignment"]) == ""
 
 
 def test_a_paper_rule_that_never_reaches_the_threshold():
@@ -250,12 +254,12 @@ def test_a_paper_rule_that_never_reaches_the_threshold():
                       ("greedy",): {4: [0.0, 0.0], 6: [0.0, 0.0]}}, ("policy",))
     table = summary_table(runs, studies.STUDIES["policies"])
     sizing = fleet_sizing(runs, table, ["policy"])
-    assert studies.saving_text(sizing, 0.01) == (
+    assert saving_text(sizing, 0.01) == (
         "So the paper's rule does not reach it up to 6 robots, greedy does with 4, beyond the "
         "replicate spread (the replicates' smallest fleets do not overlap).")
-    assert studies.saving_text(sizing[sizing.policy == "paper"], 0.01) == ""
+    assert saving_text(sizing[sizing.policy == "paper"], 0.01) == ""
     never = fleet_sizing(runs.assign(lost_ratio=0.5), table.assign(g_e=0.5), ["policy"])
-    assert studies.saving_text(never, 0.01) == "No policy reaches it up to 6 robots."
+    assert saving_text(never, 0.01) == "No policy reaches it up to 6 robots."
 
 
 # -- failures ---------------------------------------------------------------------------------------
@@ -347,10 +351,44 @@ def test_capacity_answer_in_numbers(capacity):
     assert "| 2 | 30 | 0.05 | none up to 8 | none up to 8 |  | 4 | 4 | 8 |" in text
 
 
-def test_the_command_knows_every_study():
-    from cli.commands import STUDY_NAMES
+def test_replicates_that_reach_the_threshold_before_the_mean_curve(tmp_path):
+    """Each replicate's curve goes under 1 % early and over it again, so the mean curve reaches 1 %
+    only at 8 robots, after every replicate's smallest fleet (2 and 4): the table says so and the
+    figure is still drawn (its bar spans the replicates' fleets up to the mean curve's)."""
+    runs = make_runs({(4.0, 0.05): {2: [0.0, 0.3], 4: [0.3, 0.0], 8: [0.0, 0.0]}},
+                     ("arrival_mean", "belt_speed"))
+    result = write_study("capacity", folder_of(tmp_path, runs))
+    row = result["sizing"].iloc[0]
+    assert (row["n_1pct"], row["rep_min_1pct"], row["rep_max_1pct"]) == (8, 2, 4)
+    assert "15 items/min: 8 robots at 0.05 L/s (replicates 2–4)" in result["answer"]
+    assert (tmp_path / "study_capacity.png").stat().st_size > 1000
 
-    assert STUDY_NAMES == tuple(studies.STUDIES)
+
+def test_the_command_offers_every_study():
+    from cli.main import build_parser
+
+    parser = build_parser()
+    for name in studies.STUDIES:
+        assert parser.parse_args(["study", name]).study == name
+
+
+def test_the_study_names_are_read_without_the_analysis():
+    """The command line builds its options from STUDY_NAMES: importing the package and reading
+    them loads no pandas, matplotlib or seaborn."""
+    code = ("import sys; from analysis.studies import STUDY_NAMES; print(STUDY_NAMES, "
+            "[m for m in ('pandas', 'matplotlib', 'seaborn') if m in sys.modules])")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == "('policies', 'failures', 'capacity', 'camera') []"
+
+
+def test_the_package_offers_its_names_from_their_modules():
+    assert studies.STUDY_NAMES == tuple(studies.STUDIES)
+    for name in studies.__all__:
+        assert getattr(studies, name) is not None, name
+    assert studies.write_study is write_study and "write_study" in dir(studies)
+    with pytest.raises(AttributeError, match="no attribute 'bogus'"):
+        studies.bogus  # noqa: B018
 
 
 def test_the_shipped_study_files():
@@ -367,8 +405,8 @@ def test_the_shipped_study_files():
             assert set(studies.STUDIES[name].columns) <= {*exp.varied, *exp.fixed}
             sizes[name + suffix] = (len(exp.runs()), exp.duration)
     # the policies study's two loads: Table 1's arrivals and twice as busy at the same CV
-    loads = Experiment.from_toml(files("batch") / "experiments" / "studies" / "policies.toml").design
-    assert loads == [{"arrival_mean": 4.0, "arrival_sd": 2.0}, {"arrival_mean": 2.0, "arrival_sd": 1.0}]
+    design = Experiment.from_toml(files("batch") / "experiments" / "studies" / "policies.toml").design
+    assert design == [{"arrival_mean": 4.0, "arrival_sd": 2.0}, {"arrival_mean": 2.0, "arrival_sd": 1.0}]
     assert sizes == {"policies": (672, 600), "failures": (200, 600), "capacity": (680, 600),
                      "camera": (200, 600),
                      "policies_quick": (24, 120), "failures_quick": (8, 120),
@@ -523,5 +561,5 @@ def test_bad_options_are_one_line_exit_2(args, message, capsys, tmp_path):
 def test_a_folder_that_is_not_a_study(tmp_path):
     with pytest.raises(studies.StudyError, match="no such study"):
         write_study("bogus", tmp_path)
-    with pytest.raises(studies.ReportError, match="not a results folder"):
+    with pytest.raises(ReportError, match="not a results folder"):
         write_study("policies", tmp_path)
