@@ -30,8 +30,11 @@ import numpy as np
 import pandas as pd
 
 from model.errors import InputError
-from model.files import SENSITIVITY_DESIGN as DESIGN_FILE
 from model.files import atomic_write, atomic_write_text
+
+#: the design as ``batch.sensitivity`` writes it into the results folder (docs/sensitivity.md; a
+#: test checks that the two names agree)
+DESIGN_FILE = "sensitivity.json"
 
 #: outputs computed from a point's replicates beyond the mean of a run column
 OUTPUTS = {
@@ -235,32 +238,12 @@ def summary_markdown(table: pd.DataFrame, design: dict) -> str:
     groups, method = design["groups"], design["method"]
     names = [p["name"] for p in design["parameters"]]
     score = "mu_star" if method == "morris" else "ST"
-    lines = [f"# Sensitivity: {design['name']} ({method})", "",
-             f"{len(names)} parameters sampled ({', '.join(names)}); "
-             f"{len(design['unit_sample'])} sample points x {len(design['seeds'])} replicates "
-             f"(seeds {', '.join(map(str, design['seeds']))})"
-             + (f" x {len(table[groups].drop_duplicates())} groups" if groups else "") + ".", ""]
-    if method == "morris":
-        lines += ["mu* is the mean absolute elementary effect (Morris, on the unit cube): the change "
-                  "of the output when one parameter takes a step of 2/3 of its range, divided by "
-                  "2/3 (flipping a choice changes the output by 2/3 mu* on average), ± its "
-                  f"{100 * design.get('confidence', 0.95):g} % bootstrap half-width; a parameter "
-                  "with mu* below the noise floor cannot be told from replicate noise. Outputs in "
-                  "their own units "
-                  "(g_e and the spread as fractions: 0.1 is 10 points of lost items).", ""]
-    else:
-        lines += ["ST is the share of the output's variance a parameter accounts for alone and in "
-                  f"interactions, S1 alone (Sobol'), ± the {100 * design.get('confidence', 0.95):g} % "
-                  "bootstrap half-width; noise share is the "
-                  "part of the variance that the replicates' noise alone would give.", ""]
-    lines += [f"The three parameters with the highest {'mu*' if method == 'morris' else 'ST'} per "
-              "output, fleet size and rule:", "", ranking_markdown(table, design)]
+    lines = _introduction(table, design)
     matters: dict[str, int] = dict.fromkeys(names, 0)
-    keys = [*groups]
     for output in design["outputs"]:
         lines += [f"## {output}: {describe(output)}", ""]
         sub = table[table["output"] == output]
-        for _, part in (sub.groupby(keys, sort=True) if keys else [((), sub)]):
+        for _, part in (sub.groupby(groups, sort=True) if groups else [((), sub)]):
             first = part.iloc[0]
             label = _group_label(first, groups)
             ranked = part.sort_values(score, ascending=False, na_position="last")
@@ -271,58 +254,106 @@ def summary_markdown(table: pd.DataFrame, design: dict) -> str:
                              "output).")
                 continue
             if method == "morris":
-                floor = float(first["noise_floor"])
-                threshold = floor if np.isfinite(floor) else 0.0
-                top = ranked[(ranked["mu_star"] > threshold)
-                             & (ranked["mu_star"] > ranked["mu_star_conf"])]
-                zero = ranked[ranked["mu_star"] == 0]["parameter"].tolist()
-                words = [f"{r.parameter} ({_num(r.mu_star)} ± {_num(r.mu_star_conf)}, "
-                         f"σ {_num(r.sigma)})" for r in top.itertuples()]
-                rest = ranked[~ranked["parameter"].isin([*top["parameter"], *zero])]
-                uncertain = rest[rest["mu_star"] > threshold]
-                below = rest[rest["mu_star"] <= threshold]["parameter"].tolist()
-                sentence = (f"- **{label}**: decided by {', then '.join(words)}"
-                            if words else f"- **{label}**: no parameter stands out of the noise")
-                sentence += f"; noise floor {_num(floor)}."
-                if len(uncertain):
-                    sentence += (" Uncertain (above the floor but within its confidence half-width: "
-                                 "large effects at a few sample points only; more trajectories "
-                                 "would rank them): " + ", ".join(
-                                     f"{r.parameter} ({_num(r.mu_star)} ± {_num(r.mu_star_conf)})"
-                                     for r in uncertain.itertuples()) + ".")
-                if below:
-                    sentence += f" Below the noise floor: {', '.join(below)}."
-                if zero:
-                    sentence += f" No effect at all (mu* = 0): {', '.join(zero)}."
-                if trajectories := int(first["trajectories"]):
-                    total = design["samples"]
-                    if trajectories < total:
-                        sentence += f" ({trajectories} of {total} trajectories complete.)"
+                sentence, top = _morris_sentence(label, part, ranked, design["samples"])
             else:
-                share = float(first["noise_share"])
-                top = ranked[(ranked["ST"] > ranked["ST_conf"]) & (ranked["ST"] > 0.05)]
-                words = [f"{r.parameter} (ST {_num(r.ST)} ± {_num(r.ST_conf)}, S1 {_num(r.S1)})"
-                         for r in top.itertuples()]
-                sentence = (f"- **{label}**: decided by {', then '.join(words)}" if words else
-                            f"- **{label}**: no parameter has ST above both 0.05 and its "
-                            "half-width")
-                s1 = float(np.nansum(part["S1"].clip(lower=0)))
-                sentence += (f"; the S1 add up to {_num(s1)} (the rest is interactions and "
-                             f"noise; noise share {_num(share)}).")
-                if float(part["ST"].max()) > 1:
-                    sentence += (" An ST above 1 (impossible for converged estimates): the sample "
-                                 "is too small for this output.")
-                widest = float(part["ST_conf"].max())
-                if widest > 0.1:
-                    sentence += (f" The intervals are wide (up to ± {_num(widest)}): a larger "
-                                 "sample (samples) narrows them.")
+                sentence, top = _sobol_sentence(label, part, ranked)
             for p in top["parameter"]:
                 matters[p] += 1
             lines.append(sentence)
         lines.append("")
+    return "\n".join(lines + _overall(matters, names, design)) + "\n"
+
+
+def _introduction(table: pd.DataFrame, design: dict) -> list[str]:
+    """The summary's title, what was sampled, how to read the indices and the ranking table."""
+    groups, method = design["groups"], design["method"]
+    names = [p["name"] for p in design["parameters"]]
+    confidence = 100 * design.get("confidence", 0.95)
+    lines = [f"# Sensitivity: {design['name']} ({method})", "",
+             f"{len(names)} parameters sampled ({', '.join(names)}); "
+             f"{len(design['unit_sample'])} sample points x {len(design['seeds'])} replicates "
+             f"(seeds {', '.join(map(str, design['seeds']))})"
+             + (f" x {len(table[groups].drop_duplicates())} groups" if groups else "") + ".", ""]
+    if method == "morris":
+        lines += ["mu* is the mean absolute elementary effect (Morris, on the unit cube): the change "
+                  "of the output when one parameter takes a step of 2/3 of its range, divided by "
+                  "2/3 (flipping a choice changes the output by 2/3 mu* on average), ± its "
+                  f"{confidence:g} % bootstrap half-width; a parameter "
+                  "with mu* below the noise floor cannot be told from replicate noise. Outputs in "
+                  "their own units "
+                  "(g_e and the spread as fractions: 0.1 is 10 points of lost items).", ""]
+    else:
+        lines += ["ST is the share of the output's variance a parameter accounts for alone and in "
+                  f"interactions, S1 alone (Sobol'), ± the {confidence:g} % "
+                  "bootstrap half-width; noise share is the "
+                  "part of the variance that the replicates' noise alone would give.", ""]
+    lines += [f"The three parameters with the highest {'mu*' if method == 'morris' else 'ST'} per "
+              "output, fleet size and rule:", "", ranking_markdown(table, design)]
+    return lines
+
+
+def _morris_sentence(label: str, part: pd.DataFrame, ranked: pd.DataFrame,
+                     samples: int) -> tuple[str, pd.DataFrame]:
+    """The sentence of one output and group (its indices ``part``, ``ranked`` by mu*; Morris) and
+    the parameters that decide it."""
+    first = part.iloc[0]
+    floor = float(first["noise_floor"])
+    threshold = floor if np.isfinite(floor) else 0.0
+    top = ranked[(ranked["mu_star"] > threshold) & (ranked["mu_star"] > ranked["mu_star_conf"])]
+    zero = ranked[ranked["mu_star"] == 0]["parameter"].tolist()
+    words = [f"{r.parameter} ({_num(r.mu_star)} ± {_num(r.mu_star_conf)}, "
+             f"σ {_num(r.sigma)})" for r in top.itertuples()]
+    rest = ranked[~ranked["parameter"].isin([*top["parameter"], *zero])]
+    uncertain = rest[rest["mu_star"] > threshold]
+    below = rest[rest["mu_star"] <= threshold]["parameter"].tolist()
+    sentence = (f"- **{label}**: decided by {', then '.join(words)}"
+                if words else f"- **{label}**: no parameter stands out of the noise")
+    sentence += f"; noise floor {_num(floor)}."
+    if len(uncertain):
+        sentence += (" Uncertain (above the floor but within its confidence half-width: "
+                     "large effects at a few sample points only; more trajectories "
+                     "would rank them): " + ", ".join(
+                         f"{r.parameter} ({_num(r.mu_star)} ± {_num(r.mu_star_conf)})"
+                         for r in uncertain.itertuples()) + ".")
+    if below:
+        sentence += f" Below the noise floor: {', '.join(below)}."
+    if zero:
+        sentence += f" No effect at all (mu* = 0): {', '.join(zero)}."
+    trajectories = int(first["trajectories"])
+    if trajectories and trajectories < samples:
+        sentence += f" ({trajectories} of {samples} trajectories complete.)"
+    return sentence, top
+
+
+def _sobol_sentence(label: str, part: pd.DataFrame,
+                    ranked: pd.DataFrame) -> tuple[str, pd.DataFrame]:
+    """The sentence of one output and group (its indices ``part``, ``ranked`` by ST; Sobol') and
+    the parameters that decide it."""
+    share = float(part["noise_share"].iloc[0])
+    top = ranked[(ranked["ST"] > ranked["ST_conf"]) & (ranked["ST"] > 0.05)]
+    words = [f"{r.parameter} (ST {_num(r.ST)} ± {_num(r.ST_conf)}, S1 {_num(r.S1)})"
+             for r in top.itertuples()]
+    sentence = (f"- **{label}**: decided by {', then '.join(words)}" if words else
+                f"- **{label}**: no parameter has ST above both 0.05 and its "
+                "half-width")
+    s1 = float(np.nansum(part["S1"].clip(lower=0)))
+    sentence += (f"; the S1 add up to {_num(s1)} (the rest is interactions and "
+                 f"noise; noise share {_num(share)}).")
+    if float(part["ST"].max()) > 1:
+        sentence += (" An ST above 1 (impossible for converged estimates): the sample "
+                     "is too small for this output.")
+    widest = float(part["ST_conf"].max())
+    if widest > 0.1:
+        sentence += (f" The intervals are wide (up to ± {_num(widest)}): a larger "
+                     "sample (samples) narrows them.")
+    return sentence, top
+
+
+def _overall(matters: dict[str, int], names: list[str], design: dict) -> list[str]:
+    """The closing section: which parameters decide some output, and which none."""
     never = [p for p, n in matters.items() if n == 0]
     ranked_all = sorted((p for p in names if matters[p]), key=lambda p: -matters[p])
-    lines += ["## Overall", ""]
+    lines = ["## Overall", ""]
     if ranked_all:
         lines.append("Parameters that decide at least one output (how many of the "
                      f"{len(design['outputs'])} outputs x groups): "
@@ -331,7 +362,7 @@ def summary_markdown(table: pd.DataFrame, design: dict) -> str:
         lines.append("")
         lines.append("Parameters that decide none of them in these ranges (candidates to leave at "
                      "their defaults): " + ", ".join(never) + ".")
-    return "\n".join(lines) + "\n"
+    return lines
 
 
 def ranking_markdown(table: pd.DataFrame, design: dict, top: int = 3) -> str:

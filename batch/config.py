@@ -1,4 +1,4 @@
-"""Reading parameter files (TOML) and ``--set NAME=VALUE`` options into parameter overrides."""
+"""Reading TOML files: parameter files (``--config``), experiments and sensitivity designs."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from model.errors import InputError
-from model.parameters import ParameterError, Parameters, unknown_name_message
+from model.parameters import Parameters, unknown_name_message
 
 
 class ConfigError(InputError):
@@ -61,22 +61,3 @@ def read_parameter_file(path: str | Path) -> dict[str, Any]:
                               f"not a {'table' if isinstance(value, dict) else 'list'}")
     return dict(data)
 
-
-def parse_assignments(items: list[str]) -> dict[str, Any]:
-    """``["n_robots=20", "belt_speed=0.08"]`` -> typed values (checked when Parameters are built)."""
-    out: dict[str, Any] = {}
-    for item in items:
-        name, sep, text = item.partition("=")
-        name = name.strip()
-        if not sep or not name:
-            raise ConfigError(f"--set {item!r}: expected NAME=VALUE, e.g. --set belt_speed=0.08")
-        if name not in Parameters.names():
-            raise ConfigError(f"--set {item!r}: {unknown_name_message(name)}")
-        try:
-            value = Parameters.parse_value(name, text)
-        except ParameterError as err:
-            raise ConfigError(f"--set {item!r}: {err}") from None
-        if name in out and out[name] != value:
-            raise ConfigError(f"--set {name} given twice ({out[name]} and {value}): give it once")
-        out[name] = value
-    return out

@@ -143,38 +143,8 @@ class Experiment:
         """Every problem is found here, before a run starts."""
         if not isinstance(self.name, str) or not self.name:
             raise ConfigError(f"{source}: name must be a non-empty string")
-        if isinstance(self.replicates, bool) or not isinstance(self.replicates, int) \
-                or self.replicates < 1:
-            raise ConfigError(f"{source}: replicates = {self.replicates!r}: must be a whole "
-                              "number >= 1")
-        if not _whole(self.seed) or self.seed < 0:
-            raise ConfigError(f"{source}: seed = {self.seed!r}: must be a whole number >= 0")
-        if self.seeds is not None:
-            bad = [s for s in self.seeds if not _whole(s) or s < 0]
-            if bad:
-                raise ConfigError(f"{source}: seeds: {bad[0]!r} is not a whole number >= 0")
-            if len(set(self.seeds)) != len(self.seeds):
-                raise ConfigError(f"{source}: seeds must all differ (replicates with one seed "
-                                  "would be the same run)")
-            if self.replicates != len(self.seeds):
-                raise ConfigError(f"{source}: replicates = {self.replicates} but seeds lists "
-                                  f"{len(self.seeds)}")
-        names = set(Parameters.names())
-        ranges = self.lhs.get("ranges", {})
-        designed = dict.fromkeys(k for point in self.design for k in point)
-        if self.design and self.lhs:
-            raise ConfigError(f"{source}: an explicit design and [lhs] cannot be combined")
-        for name in [*self.fixed, *self.sweep, *ranges, *designed]:
-            if name not in names:
-                raise ConfigError(f"{source}: {unknown_name_message(name)}")
-        for a, b, what in ((self.fixed, self.sweep, "both fixed and swept"),
-                           (self.fixed, ranges, "both fixed and sampled ([lhs])"),
-                           (self.sweep, ranges, "both swept and sampled ([lhs])"),
-                           (self.fixed, designed, "both fixed and in the design"),
-                           (self.sweep, designed, "both swept and in the design")):
-            both = set(a) & set(b)
-            if both:
-                raise ConfigError(f"{source}: '{sorted(both)[0]}' is {what}")
+        self._check_seeds(source)
+        self._check_names(source)
         if self.lhs:
             check_lhs(self.lhs, source)
         if "duration" in self.fixed or "duration" in self.sweep:
@@ -198,6 +168,44 @@ class Experiment:
                 Parameters.from_dict(params)
         except ParameterError as err:
             raise ConfigError(f"{source}: {err}") from None
+
+    def _check_seeds(self, source: str) -> None:
+        if isinstance(self.replicates, bool) or not isinstance(self.replicates, int) \
+                or self.replicates < 1:
+            raise ConfigError(f"{source}: replicates = {self.replicates!r}: must be a whole "
+                              "number >= 1")
+        if not _whole(self.seed) or self.seed < 0:
+            raise ConfigError(f"{source}: seed = {self.seed!r}: must be a whole number >= 0")
+        if self.seeds is not None:
+            bad = [s for s in self.seeds if not _whole(s) or s < 0]
+            if bad:
+                raise ConfigError(f"{source}: seeds: {bad[0]!r} is not a whole number >= 0")
+            if len(set(self.seeds)) != len(self.seeds):
+                raise ConfigError(f"{source}: seeds must all differ (replicates with one seed "
+                                  "would be the same run)")
+            if self.replicates != len(self.seeds):
+                raise ConfigError(f"{source}: replicates = {self.replicates} but seeds lists "
+                                  f"{len(self.seeds)}")
+
+    def _check_names(self, source: str) -> None:
+        """Every parameter named is one, and each is given one way only (fixed, swept, sampled
+        or in the design)."""
+        names = set(Parameters.names())
+        ranges = self.lhs.get("ranges", {})
+        designed = dict.fromkeys(k for point in self.design for k in point)
+        if self.design and self.lhs:
+            raise ConfigError(f"{source}: an explicit design and [lhs] cannot be combined")
+        for name in [*self.fixed, *self.sweep, *ranges, *designed]:
+            if name not in names:
+                raise ConfigError(f"{source}: {unknown_name_message(name)}")
+        for a, b, what in ((self.fixed, self.sweep, "both fixed and swept"),
+                           (self.fixed, ranges, "both fixed and sampled ([lhs])"),
+                           (self.sweep, ranges, "both swept and sampled ([lhs])"),
+                           (self.fixed, designed, "both fixed and in the design"),
+                           (self.sweep, designed, "both swept and in the design")):
+            both = set(a) & set(b)
+            if both:
+                raise ConfigError(f"{source}: '{sorted(both)[0]}' is {what}")
 
     # -- expanding --------------------------------------------------------------------------------
     @property

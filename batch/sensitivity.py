@@ -50,9 +50,12 @@ import numpy as np
 
 from batch.config import ConfigError, read_toml
 from batch.experiment import Experiment
-from model.files import SENSITIVITY_DESIGN as DESIGN_FILE
 from model.files import atomic_write_text
 from model.parameters import ParameterError, Parameters, unknown_name_message
+
+#: the file of the results folder that says what was sampled (``Design.to_json``), which
+#: ``analysis.sensitivity`` reads back (docs/sensitivity.md lists the folder's files)
+DESIGN_FILE = "sensitivity.json"
 
 #: the methods of SALib this command runs (sampler and analysis), and what else SALib offers
 METHODS = ("morris", "sobol")
@@ -193,6 +196,34 @@ def read_design(path: str | Path, quick: bool = False) -> Design:
 
 
 def design_from_dict(data: dict, source: str = "sensitivity design", quick: bool = False) -> Design:
+    """The design of a design file's tables (``quick``: with its [quick] changes), every key
+    checked; ``source`` names the file in errors."""
+    data = _with_quick(data, source, quick)
+    name = data.get("name", "sensitivity")
+    if not isinstance(name, str) or not name.strip():
+        raise ConfigError(f"{source}: name must be a non-empty string")
+    method = _method(data, source)
+    sampling = _sampling(data, method, source)
+    seeds = _seeds(data, source)
+    ranges, fixed = _sampled(data, method, source)
+    robots, rules, duration = _grid(data, source)
+    outputs = data.get("outputs", ["g_e"])
+    if not isinstance(outputs, list) or not outputs or not all(isinstance(o, str) for o in outputs):
+        raise ConfigError(f"{source}: outputs = {outputs!r}: must be a non-empty list of names, "
+                          "e.g. [\"g_e\", \"lost_ratio_spread\"]")
+    if len(set(outputs)) != len(outputs):
+        raise ConfigError(f"{source}: outputs = {outputs!r}: each output once")
+    out = data.get("out")
+    if out is not None and (not isinstance(out, str) or not out.strip()):
+        raise ConfigError(f"{source}: out must be a folder name (a non-empty string)")
+    return Design(name=name, method=method, ranges=ranges, seeds=seeds, robots=robots,
+                  rules=rules, duration=duration, outputs=list(outputs), out=out, fixed=fixed,
+                  **sampling)
+
+
+def _with_quick(data: dict, source: str, quick: bool) -> dict:
+    """The design file's keys, checked; with ``quick``, its [quick] table's over them (and the
+    name and folder get ``_quick``, unless [quick] gives its own)."""
     for key in data:
         if key not in KEYS:
             raise ConfigError(f"{source}: unknown key '{key}' (allowed: {', '.join(sorted(KEYS))})")
@@ -203,24 +234,24 @@ def design_from_dict(data: dict, source: str = "sensitivity design", quick: bool
         if key not in KEYS - {"quick"}:
             raise ConfigError(f"{source}: [quick]: unknown key '{key}' (allowed: "
                               f"{', '.join(sorted(KEYS - {'quick'}))})")
-    if quick:
-        if not overrides:
-            raise ConfigError(f"{source}: --quick needs a [quick] table (the keys it changes, e.g. "
-                              "samples = 2)")
-        merged = {**data, **overrides}
-        for table in ("fixed", "parameters"):  # [quick.parameters] changes some ranges only
-            if isinstance(data.get(table), dict) and isinstance(overrides.get(table), dict):
-                merged[table] = {**data[table], **overrides[table]}
-        data = merged
-        data.setdefault("name", "sensitivity")
-        if "name" not in overrides:
-            data["name"] = f"{data['name']}_quick"
-        if "out" in data and "out" not in overrides:
-            data["out"] = f"{data['out']}_quick"
+    if not quick:
+        return data
+    if not overrides:
+        raise ConfigError(f"{source}: --quick needs a [quick] table (the keys it changes, e.g. "
+                          "samples = 2)")
+    merged = {**data, **overrides}
+    for table in ("fixed", "parameters"):  # [quick.parameters] changes some ranges only
+        if isinstance(data.get(table), dict) and isinstance(overrides.get(table), dict):
+            merged[table] = {**data[table], **overrides[table]}
+    merged.setdefault("name", "sensitivity")
+    if "name" not in overrides:
+        merged["name"] = f"{merged['name']}_quick"
+    if "out" in merged and "out" not in overrides:
+        merged["out"] = f"{merged['out']}_quick"
+    return merged
 
-    name = data.get("name", "sensitivity")
-    if not isinstance(name, str) or not name.strip():
-        raise ConfigError(f"{source}: name must be a non-empty string")
+
+def _method(data: dict, source: str) -> str:
     method = data.get("method")
     if method is None:
         raise ConfigError(f"{source}: method is missing; give method = \"morris\" or \"sobol\"")
@@ -230,6 +261,11 @@ def design_from_dict(data: dict, source: str = "sensitivity design", quick: bool
                               f"sensitivity runs only {' and '.join(METHODS)}")
         raise ConfigError(f"{source}: method = {method!r}: not a method SALib offers here "
                           f"(allowed: {', '.join(METHODS)})")
+    return method
+
+
+def _sampling(data: dict, method: str, source: str) -> dict:
+    """The sample's size and seed, the method's own settings and the bootstrap's."""
     samples = _whole(data, "samples", source, low=1, required=True)
     levels = _whole(data, "levels", source, low=2, default=4)
     if "levels" in data and method != "morris":
@@ -248,7 +284,11 @@ def design_from_dict(data: dict, source: str = "sensitivity design", quick: bool
             or not 0 < confidence < 1:
         raise ConfigError(f"{source}: confidence = {confidence!r}: must be a number between 0 "
                           "and 1 (e.g. 0.95)")
+    return {"samples": samples, "levels": levels, "second_order": second_order,
+            "sample_seed": sample_seed, "resamples": resamples, "confidence": float(confidence)}
 
+
+def _seeds(data: dict, source: str) -> list[int]:
     seeds = data.get("seeds")
     if seeds is None:
         raise ConfigError(f"{source}: seeds is missing: give each replicate's seed, e.g. "
@@ -259,7 +299,11 @@ def design_from_dict(data: dict, source: str = "sensitivity design", quick: bool
                           "numbers >= 0")
     if len(set(seeds)) != len(seeds):
         raise ConfigError(f"{source}: seeds = {seeds!r}: must all differ")
+    return list(seeds)
 
+
+def _sampled(data: dict, method: str, source: str) -> tuple[list[Range], dict[str, Any]]:
+    """The sampled parameters' ranges ([parameters]) and the fixed values ([fixed])."""
     table = data.get("parameters")
     if not isinstance(table, dict) or not table:
         raise ConfigError(f"{source}: [parameters] is missing or empty; add the sampled "
@@ -275,7 +319,13 @@ def design_from_dict(data: dict, source: str = "sensitivity design", quick: bool
             raise ConfigError(f"{source}: [fixed]: {unknown_name_message(n)}")
         if n in table:
             raise ConfigError(f"{source}: '{n}' is both fixed and sampled")
+    return ranges, dict(fixed)
 
+
+def _grid(data: dict, source: str) -> tuple[list[int] | None, list[bool] | None, float | None]:
+    """The fleet sizes, the corridor rule and the run length every sample point is run at (none
+    of them also sampled or fixed)."""
+    table, fixed = data["parameters"], data.get("fixed", {})
     robots = data.get("robots")
     if robots is not None:
         if not isinstance(robots, list) or not robots or not all(
@@ -299,20 +349,7 @@ def design_from_dict(data: dict, source: str = "sensitivity design", quick: bool
             raise ConfigError(f"{source}: duration is given at the top and in a table: give it "
                               "once")
         duration = float(duration)
-    outputs = data.get("outputs", ["g_e"])
-    if not isinstance(outputs, list) or not outputs or not all(isinstance(o, str) for o in outputs):
-        raise ConfigError(f"{source}: outputs = {outputs!r}: must be a non-empty list of names, "
-                          "e.g. [\"g_e\", \"lost_ratio_spread\"]")
-    if len(set(outputs)) != len(outputs):
-        raise ConfigError(f"{source}: outputs = {outputs!r}: each output once")
-    out = data.get("out")
-    if out is not None and (not isinstance(out, str) or not out.strip()):
-        raise ConfigError(f"{source}: out must be a folder name (a non-empty string)")
-    return Design(name=name, method=method, samples=samples, ranges=ranges, seeds=list(seeds),
-                  levels=levels, second_order=second_order, sample_seed=sample_seed,
-                  robots=robots, rules=RULES[rule] if rule else None, duration=duration,
-                  outputs=list(outputs), out=out, confidence=float(confidence),
-                  resamples=resamples, fixed=dict(fixed))
+    return robots, RULES[rule] if rule else None, duration
 
 
 def parse_range(name: str, bounds: Any, source: str) -> Range:

@@ -50,8 +50,8 @@ METRICS = ["duration_s", "steps", "items_total", "items_collected", "items_lost"
            "contacts_mean", "contacts_max", "speed_ratio_mean", "stalled_share", "longest_stall_s",
            "coverage_mean", "s1_lower_share",
            "robots_s1", "robots_s2", "robots_s3", "robots_s4",
-           "robots_failed", "failures", "items_dropped",  # (failures: issue 15)
-           "grip_misses", "tracks_lost"]  # (the closed loop: issue 16)
+           "robots_failed", "failures", "items_dropped",  # (failures, beyond the paper)
+           "grip_misses", "tracks_lost"]  # (the closed loop)
 
 
 class SweepInterrupted(Exception):

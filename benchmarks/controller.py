@@ -1,4 +1,4 @@
-"""How fast the controller answers a frame, and what ``fleet control`` sustains (issue 16, run by hand).
+"""How fast the controller answers a frame, and what ``fleet control`` sustains (run by hand).
 
 ``python benchmarks/controller.py [--quick] [--robots 34] [--seed 1]``:
 
@@ -38,21 +38,29 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from cli.control import command_line, frame_line, frame_of, parse_line, setup_line  # noqa: E402
-from control.controller import FleetController, Frame  # noqa: E402
-from model.fleet import FleetModel  # noqa: E402
+from control import model_class  # noqa: E402
+from control.bridge import command_line, frame_line, frame_of, parse_line, setup_line  # noqa: E402
+from control.controller import FleetController  # noqa: E402
+from model.parameters import Parameters  # noqa: E402
 
 FLEET = str(Path(sys.executable).parent / "fleet")
 
 
-def record(robots: int, seconds: float, seed: int) -> FleetModel:
-    model = FleetModel(rng=seed, n_robots=robots, duration=seconds, closed_loop=True)
+def fleet(robots: int, seconds: float, seed: int, closed_loop: bool):
+    """The model of ``fleet run`` (``closed_loop``: the controller fed by the camera drives it)."""
+    p = Parameters.from_dict({"n_robots": robots, "duration": seconds, "closed_loop": closed_loop})
+    return model_class(p)(p, rng=seed)
+
+
+def record(robots: int, seconds: float, seed: int):
+    """A closed-loop run that keeps the frames its controller got (``model.frame_log``)."""
+    model = fleet(robots, seconds, seed, closed_loop=True)
     model.frame_log = []
     model.run()
     return model
 
 
-def tick_latency(model: FleetModel, passes: int) -> np.ndarray:
+def tick_latency(model, passes: int) -> np.ndarray:
     """µs per ``tick`` over every recorded frame, ``passes`` times on a fresh controller."""
     times = []
     for _ in range(passes):
@@ -64,7 +72,7 @@ def tick_latency(model: FleetModel, passes: int) -> np.ndarray:
     return np.array(times) / 1000.0
 
 
-def bridge_latency(model: FleetModel, lines: list[str], passes: int) -> np.ndarray:
+def bridge_latency(model, lines: list[str], passes: int) -> np.ndarray:
     """µs per frame line for what ``fleet control`` does with it: parse, tick, write the answer."""
     times = []
     for _ in range(passes):
@@ -72,7 +80,7 @@ def bridge_latency(model: FleetModel, lines: list[str], passes: int) -> np.ndarr
         for line in lines:
             start = time.perf_counter_ns()
             _, content = parse_line(line)
-            commands = controller.tick(frame_of(Frame, *content))
+            commands = controller.tick(frame_of(*content))
             command_line(controller, commands)
             times.append(time.perf_counter_ns() - start)
     return np.array(times) / 1000.0
@@ -160,25 +168,20 @@ def closed_loop_cost(robots: int, seconds: float, seeds: int = 5) -> tuple[float
     spent = {False: [], True: []}
     for seed in range(1, seeds + 1):
         for loop in (False, True):
-            model = FleetModel(rng=seed, n_robots=robots, duration=seconds, closed_loop=loop)
+            model = fleet(robots, seconds, seed, closed_loop=loop)
             start = time.perf_counter()
             model.run()
             spent[loop].append((time.perf_counter() - start) / model.steps * 1e6)
     return statistics.median(spent[False]), statistics.median(spent[True])
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--quick", action="store_true", help="60 simulated s, 1 pass, 300 paced frames")
-    ap.add_argument("--robots", type=int, default=34)
-    ap.add_argument("--seed", type=int, default=1)
-    args = ap.parse_args()
-    seconds, passes, paced_frames = (60.0, 1, 300) if args.quick else (300.0, 3, 1000)
-
-    model = record(args.robots, seconds, args.seed)
+def measure(robots: int, seed: int, quick: bool) -> dict:
+    """Every measure of the module's docstring, printed as they come."""
+    seconds, passes, paced_frames = (60.0, 1, 300) if quick else (300.0, 3, 1000)
+    model = record(robots, seconds, seed)
     frames = len(model.frame_log)
     lines = [setup_line(model.p, model.seed)] + [frame_line(f) for f in model.frame_log]
-    print(f"{frames} frames of a closed-loop run: {args.robots} robots, seed {args.seed}, "
+    print(f"{frames} frames of a closed-loop run: {robots} robots, seed {seed}, "
           f"{seconds:g} simulated s", flush=True)
     gc.collect()
     tick = stats(tick_latency(model, passes))
@@ -191,17 +194,21 @@ def main() -> None:
         runs = [throughput(trace, frames) for _ in range(3)]
         starts = [startup() for _ in range(3)]
     rate = statistics.median(r[0] for r in runs)
-    wall = statistics.median(r[1] for r in runs)
-    start_s = statistics.median(starts)
     print(f"throughput: {rate:,.0f} frames/s ({', '.join(f'{r[0]:,.0f}' for r in runs)})",
           flush=True)
     rtt, late = paced(lines[: paced_frames + 2], 100.0)
-    cost = {n: closed_loop_cost(n, seconds) for n in (16, 34)}
+    return {"seconds": seconds, "passes": passes, "frames": frames, "tick": tick,
+            "bridge": bridge, "rate": rate, "wall": statistics.median(r[1] for r in runs),
+            "startup": statistics.median(starts), "rtt": rtt, "late": late,
+            "cost": {n: closed_loop_cost(n, seconds) for n in (16, 34)}}
 
-    n = frames * passes
+
+def print_tables(m: dict, robots: int, seed: int, quick: bool) -> None:
+    tick, bridge, rtt, passes = m["tick"], m["bridge"], m["rtt"], m["passes"]
+    n = m["frames"] * passes
     print()
-    print(f"Controller and bridge at {args.robots} robots ({frames} frames of a closed-loop run, "
-          f"seed {args.seed}; `python benchmarks/controller.py{' --quick' if args.quick else ''}`)")
+    print(f"Controller and bridge at {robots} robots ({m['frames']} frames of a closed-loop run, "
+          f"seed {seed}; `python benchmarks/controller.py{' --quick' if quick else ''}`)")
     print()
     print("| measure | median | p99 | max | over |")
     print("|---|---:|---:|---:|---|")
@@ -210,20 +217,29 @@ def main() -> None:
     print(f"| bridge per frame in-process (parse + tick + answer line) | {bridge[0]:.0f} µs | "
           f"{bridge[1]:.0f} µs | {bridge[2]:.0f} µs | {n} frames, {bridge[3]} over 1 ms |")
     print(f"| round trip through `fleet control` at 100 frames/s | {np.median(rtt):.2f} ms | "
-          f"{np.percentile(rtt, 99):.2f} ms | {rtt.max():.2f} ms | {len(rtt)} frames, {late} "
-          "answered after the next frame was due |")
+          f"{np.percentile(rtt, 99):.2f} ms | {rtt.max():.2f} ms | {len(rtt)} frames, "
+          f"{m['late']} answered after the next frame was due |")
     print()
     print("| throughput through `fleet control` (stdin to stdout, startup included) | frames/s |")
     print("|---|---:|")
-    print(f"| median of 3 runs of {frames} frames ({wall:.2f} s wall each; startup alone "
-          f"{start_s:.2f} s) | {rate:,.0f} |")
+    print(f"| median of 3 runs of {m['frames']} frames ({m['wall']:.2f} s wall each; startup "
+          f"alone {m['startup']:.2f} s) | {m['rate']:,.0f} |")
     print()
-    print(f"The closed loop's cost ({seconds:g} simulated s per run, seeds 1..5, medians):")
+    print(f"The closed loop's cost ({m['seconds']:g} simulated s per run, seeds 1..5, medians):")
     print()
     print("| robots | `fleet run` µs/step | closed loop µs/step | ratio |")
     print("|---:|---:|---:|---:|")
-    for n, (plain, loop) in cost.items():
-        print(f"| {n} | {plain:.0f} | {loop:.0f} | {loop / plain:.2f} |")
+    for size, (plain, loop) in m["cost"].items():
+        print(f"| {size} | {plain:.0f} | {loop:.0f} | {loop / plain:.2f} |")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="60 simulated s, 1 pass, 300 paced frames")
+    ap.add_argument("--robots", type=int, default=34)
+    ap.add_argument("--seed", type=int, default=1)
+    args = ap.parse_args()
+    print_tables(measure(args.robots, args.seed, args.quick), args.robots, args.seed, args.quick)
 
 
 if __name__ == "__main__":

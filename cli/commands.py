@@ -1,8 +1,10 @@
-"""What each ``fleet`` command does (the options are in ``cli.main``).
+"""What each ``fleet`` command does but ``control`` (the options are in ``cli.main``).
 
 ``fleet run`` runs one simulation and prints a summary (``--json`` for one JSON object); ``sweep``
 runs an experiment into a resumable results folder; ``report`` and ``reproduce`` turn one into the
-paper's tables and figures; ``app`` serves the browser app; ``params`` lists the parameters.
+paper's tables and figures; ``sensitivity`` ranks the parameters that decide them; ``study`` runs a
+study beyond the paper; ``app`` serves the browser app; ``params`` lists the parameters.
+``fleet control`` is in ``cli.control``.
 """
 
 from __future__ import annotations
@@ -14,45 +16,15 @@ import sys
 import time
 from pathlib import Path
 
-from batch.config import parse_assignments, read_parameter_file
+from cli.options import (
+    OWN_OPTIONS,
+    UsageError,
+    given_once,
+    parse_assignments,
+    resolve_parameters,
+    writable_file,
+)
 from model.parameters import Parameters
-
-
-class UsageError(Exception):
-    """Bad input from the user: reported in one line, exit status 2."""
-
-
-#: the parameters that have an option of their own besides --set
-OWN_OPTIONS = {"n_robots": "--robots", "duration": "--duration", "corridor_rule": "--corridor-rule"}
-
-
-def given_once(assigned: dict, options: dict[str, str] = OWN_OPTIONS, **flags) -> None:
-    """A parameter given by its own option and by ``--set`` too is refused: which one was meant
-    cannot be guessed (``--robots 16 --set n_robots=20`` used to run 20 robots, silently)."""
-    for name, value in flags.items():
-        if value is not None and name in assigned:
-            option = options[name]
-            if isinstance(value, bool):  # --corridor-rule / --no-corridor-rule
-                option = option if value else "--no-" + option[2:]
-            else:
-                option = f"{option} {value}"
-            raise UsageError(f"{option} and --set {name}={assigned[name]} both set {name}: "
-                             "give it once")
-
-
-def resolve_parameters(config: str | None, assignments: list[str], **flags) -> Parameters:
-    """Defaults, then the config file, then the dedicated flags or ``--set`` (not both)."""
-    return Parameters.from_dict(parameter_values(config, assignments, **flags))
-
-
-def parameter_values(config: str | None, assignments: list[str], **flags) -> dict:
-    """The values ``resolve_parameters`` puts over the defaults, unchecked."""
-    values = read_parameter_file(config) if config else {}
-    assigned = parse_assignments(assignments)
-    given_once(assigned, **flags)
-    values.update({k: v for k, v in flags.items() if v is not None})
-    values.update(assigned)
-    return values
 
 
 def cmd_run(args) -> int:
@@ -67,12 +39,10 @@ def cmd_run(args) -> int:
                            corridor_rule=args.corridor_rule)
     frames = None
     if args.frames:
-        from cli.control import check_frames_output, write_frames
-
         if not p.closed_loop:
             raise UsageError(f"--frames {args.frames}: only a closed loop has a controller to "
                              "record the frames of; add --set closed_loop=true")
-        frames = check_frames_output(args.frames)
+        frames = writable_file("--frames", args.frames)
     if trace is not None:
         p = p.replace(trace=True, record_every=1)
     seed = args.seed if args.seed is not None else secrets.randbelow(2**32)
@@ -88,7 +58,7 @@ def cmd_run(args) -> int:
         except OSError as err:
             raise UsageError(f"--trace {trace}: could not write it ({err.strerror or err})") from None
     if frames is not None:
-        n_frames = write_frames(frames, model)
+        n_frames = _write_frames(frames, model)
     if args.json:
         print(json.dumps({**summary, "parameters": p.to_dict()}, sort_keys=False))
     else:
@@ -268,11 +238,6 @@ def cmd_sensitivity(args) -> int:
     return 0
 
 
-#: the studies of ``fleet study`` (analysis.studies.STUDIES; a test checks they agree), here so that
-#: the options are built without importing the analysis
-STUDY_NAMES = ("policies", "failures", "capacity", "camera")
-
-
 def cmd_study(args) -> int:
     """Run a study beyond the paper and answer its question (docs/studies.md).
 
@@ -365,27 +330,6 @@ def _check_output(name: str) -> Path:
     return writable_file("--trace", name)
 
 
-def writable_file(option: str, name: str) -> Path:
-    """The output file ``name`` of ``option``, checked before the run: not a folder, in a folder
-    that exists and can be written in."""
-    path = Path(name)
-    if path.is_dir():
-        raise UsageError(f"{option} {name}: is a folder; give a file name")
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise UsageError(f"{option} {name}: folder {parent} does not exist")
-    try:  # try for real (permissions alone do not tell, e.g. for root or a read-only mount)
-        import tempfile
-
-        fd, probe = tempfile.mkstemp(dir=parent, prefix=".fleet-probe-", suffix=".tmp")
-        os.close(fd)
-        os.unlink(probe)
-    except OSError as err:
-        raise UsageError(f"{option} {name}: cannot write in folder {parent} "
-                         f"({err.strerror or err})") from None
-    return path
-
-
 def _write_trace(df, path: Path) -> None:
     from model.files import atomic_write
 
@@ -393,6 +337,17 @@ def _write_trace(df, path: Path) -> None:
         atomic_write(path, lambda tmp: df.to_csv(tmp, index=False))
     else:
         atomic_write(path, lambda tmp: df.to_parquet(tmp, index=False))
+
+
+def _write_frames(path: Path, model) -> int:
+    """``fleet run --frames``: the frames the closed loop's controller got, as a trace for
+    ``fleet control --replay``; returns how many."""
+    from control.bridge import write_frames
+
+    try:
+        return write_frames(path, model)
+    except OSError as err:
+        raise UsageError(f"--frames {path}: could not write it ({err.strerror or err})") from None
 
 
 def _human_summary(s: dict, wall: float, trace: Path | None) -> str:
@@ -416,11 +371,11 @@ def _human_summary(s: dict, wall: float, trace: Path | None) -> str:
         f"{100 * s['s1_lower_share']:.0f}% of s1 robots in its lower half (uniform: 50%)",
         f"  r_perc (Eq. 10) {s['r_perc']:.4f} L, r_perc_ea {s['r_perc_ea']:.4f} L",
     ]
-    if s["policy"] != "paper" or s["failures"] or s["repairs"]:  # (beyond the paper, issue 15)
+    if s["policy"] != "paper" or s["failures"] or s["repairs"]:  # (beyond the paper)
         lines.append(f"  allocation: {s['policy']}; failures {s['failures']}, repairs "
                      f"{s['repairs']}, robots failed at the end {s['robots_by_state']['failed']}, "
                      f"carried items dropped by failures {s['items_dropped']}")
-    if s["closed_loop"]:  # (issue 16: the controller fed by a camera, docs/controller.md)
+    if s["closed_loop"]:  # (the controller fed by a camera, docs/controller.md)
         lines.append(f"  closed loop: grips missed {s['grip_misses']}, robots lost from view "
                      f"{s['tracks_lost']}")
     if trace is not None:

@@ -7,7 +7,8 @@ import inspect
 import sys
 
 from cli import commands, control
-from cli.commands import DEFAULT_SERIES, UsageError
+from cli.commands import DEFAULT_SERIES
+from cli.options import UsageError
 from model.errors import InputError, MesaVersionError
 
 EXIT_USAGE = 2
@@ -44,11 +45,7 @@ def _add_runner_options(p) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="fleet", description="Simulator of a fleet of upside-down robots "
-                     "picking items off a conveyor belt (Formigli et al.).")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-
+def _run(sub) -> None:
     run = _command(sub, "run", commands.cmd_run)
     run.add_argument("--robots", type=int, metavar="N", help="number of robots (n_robots)")
     run.add_argument("--seed", type=int, metavar="S",
@@ -63,6 +60,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--frames", metavar="FILE", help="closed loop: write the frames the "
                      "controller got as JSON lines, for fleet control --replay (docs/bridge.md)")
 
+
+def _sweep(sub) -> None:
     sweep = _command(sub, "sweep", commands.cmd_sweep)
     sweep.add_argument("--config", metavar="FILE.toml", help="experiment file (see "
                        "experiments/paper_fig4.toml)")
@@ -81,10 +80,14 @@ def build_parser() -> argparse.ArgumentParser:
                        "file's `out`, else results/NAME)")
     sweep.add_argument("--name", help="experiment name")
 
+
+def _report(sub) -> None:
     report = _command(sub, "report", commands.cmd_report)
     report.add_argument("folder", metavar="DIR")
     report.add_argument("--no-fig4c", action="store_true", help="skip the Fig. 4c replay")
 
+
+def _reproduce(sub) -> None:
     reproduce = _command(sub, "reproduce", commands.cmd_reproduce)
     reproduce.add_argument("--out", metavar="DIR", help="results folder (default "
                            "results/paper_fig4, or results/paper_fig4_quick with --quick)")
@@ -92,6 +95,8 @@ def build_parser() -> argparse.ArgumentParser:
                            "replicates, 180 s) for a first look and the tests")
     _add_runner_options(reproduce)
 
+
+def _sensitivity(sub) -> None:
     sens = _command(sub, "sensitivity", commands.cmd_sensitivity)
     sens.add_argument("--config", metavar="FILE.toml", required=True, help="sensitivity design "
                       "(see experiments/sensitivity_morris.toml)")
@@ -101,15 +106,21 @@ def build_parser() -> argparse.ArgumentParser:
                       "else results/NAME)")
     _add_runner_options(sens)
 
+
+def _study(sub) -> None:
+    from analysis.studies import STUDY_NAMES  # the studies' registry (it imports no pandas)
+
     study = _command(sub, "study", commands.cmd_study)
-    study.add_argument("study", choices=commands.STUDY_NAMES, metavar="NAME",
-                       help="the study: " + ", ".join(commands.STUDY_NAMES))
+    study.add_argument("study", choices=STUDY_NAMES, metavar="NAME",
+                       help="the study: " + ", ".join(STUDY_NAMES))
     study.add_argument("--out", metavar="DIR", help="results folder (default results/study_NAME, "
                        "or results/study_NAME_quick with --quick)")
     study.add_argument("--quick", action="store_true", help="a reduced study (few sizes, 2 "
                        "replicates, 120 s) for a first look and the tests")
     _add_runner_options(study)
 
+
+def _app(sub) -> None:
     app = _command(sub, "app", commands.cmd_app)
     app.add_argument("--host", default="127.0.0.1", help="interface to listen on (default "
                      "127.0.0.1: this machine only)")
@@ -117,6 +128,8 @@ def build_parser() -> argparse.ArgumentParser:
     app.add_argument("--status", metavar="FILE", help="write the server's sessions, models "
                      "(steps) and memory to FILE as JSON every 0.5 s (docs/app.md)")
 
+
+def _control(sub) -> None:
     ctl = _command(sub, "control", control.cmd_control)
     ctl.add_argument("--replay", metavar="TRACE", help="read the frame lines from this file "
                      "(e.g. from fleet run --frames) instead of stdin")
@@ -130,7 +143,21 @@ def build_parser() -> argparse.ArgumentParser:
                      "docs/parameters.md")
     ctl.add_argument("--config", metavar="FILE.toml", help="parameter file (TOML)")
 
+
+def _params(sub) -> None:
     _command(sub, "params", commands.cmd_params)
+
+
+#: the sub-commands, in the order of ``fleet --help``
+COMMANDS = (_run, _sweep, _report, _reproduce, _sensitivity, _study, _app, _control, _params)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="fleet", description="Simulator of a fleet of upside-down robots "
+                     "picking items off a conveyor belt (Formigli et al.).")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    for add in COMMANDS:
+        add(sub)
     return parser
 
 

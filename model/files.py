@@ -1,4 +1,8 @@
-"""Writing files so that a kill at any moment leaves either the old file or the new one, whole."""
+"""Writing files so that a kill at any moment leaves either the old file or the new one, whole.
+
+Results folders (batch), tables, figures and summaries (analysis), traces (cli, control) and the
+app's status file are written through it. It sits in ``model/``, the lowest package all of them
+import, and depends on nothing of the simulator."""
 
 from __future__ import annotations
 
@@ -6,10 +10,6 @@ import os
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
-
-#: the file of a sensitivity results folder that says what was sampled (written by
-#: batch.sensitivity, read by analysis.sensitivity)
-SENSITIVITY_DESIGN = "sensitivity.json"
 
 
 def atomic_write(path: str | Path, write: Callable[[str], None]) -> None:

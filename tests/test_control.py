@@ -1,4 +1,4 @@
-"""``fleet control``, the controller as a bridge (issue 16, docs/bridge.md), end to end in
+"""``fleet control``, the controller as a bridge (docs/bridge.md), end to end in
 subprocesses: frame lines in, command lines out; bad lines reported in one stderr line each and
 skipped without changing the controller; ``fleet run --frames`` traces replayed to the run's own
 commands; exit statuses; no traceback, no NaN."""
@@ -14,10 +14,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cli.commands import UsageError
-from cli.control import Bridge, check_frames_output, command_line, command_record, parse_line
+from cli.control import Bridge
+from cli.options import UsageError, writable_file
+from control import model_class
+from control.bridge import command_line, command_record, parse_line
 from control.controller import FleetController, Frame
-from model.fleet import FleetModel
 from model.parameters import Parameters
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -194,17 +195,18 @@ def recorded(tmp_path_factory):
     out = subprocess.run([FLEET, "run", *sets, "--seed", str(SEED), "--frames", str(trace)],
                          capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
-    model = FleetModel(Parameters(**RUN), rng=SEED)
+    p = Parameters(**RUN)
+    model = model_class(p)(p, rng=SEED)
     commands, lines = [], []
-    tick = control.controller.tick
+    tick = model.controller.tick
 
     def recording_tick(frame):
         answer = tick(frame)
         commands.append(answer)
-        lines.append(command_line(control.controller, answer)[0])
+        lines.append(command_line(model.controller, answer)[0])
         return answer
 
-    control.controller.tick = recording_tick
+    model.controller.tick = recording_tick
     model.run()
     return trace, commands, lines
 
@@ -358,9 +360,9 @@ def test_fleet_run_frames_refuses_what_it_cannot_write(tmp_path):
     assert out.returncode == 2 and "add --set closed_loop=true" in out.stderr, out.stderr
     assert "Traceback" not in out.stderr and not (tmp_path / "f.jsonl").exists()
     with pytest.raises(UsageError, match="does not exist"):
-        check_frames_output(str(tmp_path / "no" / "f.jsonl"))
+        writable_file("--frames", str(tmp_path / "no" / "f.jsonl"))
     with pytest.raises(UsageError, match="is a folder"):
-        check_frames_output(str(tmp_path))
+        writable_file("--frames", str(tmp_path))
 
 
 def test_ctrl_c_exits_quietly():

@@ -302,6 +302,13 @@ def test_the_sobol_report_says_how_wide_and_how_noisy(tmp_path):
     assert "An ST above 1 (impossible for converged estimates)" in diverged
 
 
+def test_the_analysis_reads_the_design_file_the_sweep_writes():
+    from analysis import sensitivity as analysis
+    from batch import sensitivity as batch
+
+    assert analysis.DESIGN_FILE == batch.DESIGN_FILE == "sensitivity.json"
+
+
 def test_a_folder_without_its_runs_is_refused_with_the_reason(tmp_path):
     from analysis.sensitivity import load
 
