@@ -1,4 +1,4 @@
-"""Which item a free robot engages: the paper's local rule, or a central allocator (issue 15).
+"""Which item a free robot engages: the paper's local rule, or a central allocator (beyond the paper).
 
 The paper's robots choose for themselves (§2.2): an s1 robot engages the nearest item within r_ea
 below it that fewer than n_eng_max robots engage (``Robot.choose_item``). Its fleet is tracked by

@@ -5,7 +5,8 @@ A function marked ``@compilable`` stays an ordinary Python function: the referen
 compiled kernels (``model/kernels.py``) call the very same function, and numba compiles it into them
 (``numba.extending.register_jitable``). So each equation and each guard of the state machine is
 written once. Such a function takes plain numbers (floats, ints, the ``State`` and ``Area`` enums),
-small sequences (a wall's six numbers) or the ``Motion`` constants, and uses ``math`` only.
+small sequences (a wall's six numbers), the ``Motion`` constants or numpy arrays (positions, a
+buffer of limits), and uses ``math`` only.
 
 Without numba the marker does nothing and the kernels run as plain Python, with the same results.
 """

@@ -3,10 +3,11 @@
 Each function works on one robot (one pair of robots, one wall) in plain numbers and returns a force
 (fx, fy) or a velocity. Both paths of the simulator call these same functions (``@compilable``):
 the reference path from Python (``Robot.plan_move``), the fast path compiled into its whole-fleet
-loop (``model/kernels.py``). ``motion`` puts one robot's terms together in the one order both paths
-use, so that they give the same run bit for bit: the robots it perceives (Eq. 1, added one by one
-by the caller in ascending robot order), then the walls of its area (Eq. 2), then its state's own
-force (Eq. 5, 7 or 8), then Eq. 4.
+loop (``model/kernels.py``). A robot's step is two calls, in the one order both paths use, so that
+they give the same run bit for bit: ``neighbour_forces`` sums Eq. 1 over the robots it perceives,
+in ascending robot order (and, under rigid contact, gathers the limits they set); ``motion`` adds
+the walls of its area (Eq. 2), then its state's own force (Eq. 5, 7 or 8), then Eq. 4. A robot that
+``stays`` makes neither.
 
 Lengths are in the model's units (multiples of L); see ``FleetModel`` for the constants per L.
 """
@@ -56,6 +57,46 @@ def add_repulsion(push_x, push_y, dx, dy, r):
         weight = 1.0 / (d * d)  # f(d, r) / d
         return push_x + weight * dx, push_y + weight * dy
     return push_x, push_y
+
+
+# -- failed robots (beyond the paper: parameters ``failure_rate``, ``failure_mode``) ----------
+# A failed robot stays where it is and commands nothing, whatever the forces. The others still
+# feel it (Eq. 1) and, under rigid contact, it blocks them, unless failed robots are taken off the
+# ceiling (``failure_mode = "remove"``): then no robot sees it.
+@compilable
+def stays(state):
+    """Whether a robot in ``state`` stays where it is this step, commanding nothing: a failed one."""
+    return state == State.FAILED
+
+
+@compilable
+def unseen(state, failed_taken_off):
+    """Whether the other robots neither feel nor meet a robot in ``state``: a failed one, when
+    failed robots are taken off the ceiling."""
+    return failed_taken_off and state == State.FAILED
+
+
+# -- the robots around one robot, the same on both paths --------------------------------------
+@compilable
+def neighbour_forces(x, y, xy, rows, count, states, failed_taken_off, r, footprint, reach, limits):
+    """The robots around a robot at (x, y): Eq. 1 summed over those within r (the first sum of
+    Eq. 3 / Eq. 6) and, under rigid contact (``footprint`` > 0), the limits they set
+    (``add_robot_limit``) in ``limits``. Returns (push_x, push_y, how many limits).
+
+    The others are at ``xy[rows[q]]`` in ``states[rows[q]]`` for q < ``count``, in ascending
+    robot order (the robot itself may be among them: it adds nothing); the ``unseen`` add nothing.
+    """
+    push_x = 0.0
+    push_y = 0.0
+    n_limits = 0
+    for q in range(count):
+        j = rows[q]
+        if not unseen(states[j], failed_taken_off):
+            push_x, push_y = add_repulsion(push_x, push_y, x - xy[j, 0], y - xy[j, 1], r)
+            if footprint > 0.0:
+                n_limits = add_robot_limit(limits, n_limits, xy[j, 0] - x, xy[j, 1] - y,
+                                           footprint, reach)
+    return push_x, push_y, n_limits
 
 
 @compilable
@@ -156,6 +197,14 @@ def add_robot_limit(limits, m, dx, dy, diameter, reach):
 
 
 @compilable
+def robot_limits(x, y, xy, rows, count, states, failed_taken_off, diameter, reach, limits):
+    """Only the limits of ``neighbour_forces`` (no robot is within r = 0): those the robots given
+    set on a robot at (x, y) into ``limits``; returns how many."""
+    return neighbour_forces(x, y, xy, rows, count, states, failed_taken_off, 0.0, diameter, reach,
+                            limits)[2]
+
+
+@compilable
 def add_wall_limit(limits, m, x, y, wall, radius, reach):
     """Append the limit one wall (``edge_repulsion``'s segment) sets on a footprint of ``radius``
     centred at (x, y), if it can bind this step; returns the new count of limits."""
@@ -223,10 +272,10 @@ def motion(state, x, y, push_x, push_y, walls, r_edge, target_x, goals, k, obsta
     its area in its state (``World.walls_for``), each adding Eq. 2 within ``r_edge``; then the
     state's ``own_force``. The robot commands v_c along R_i for ``k.dt`` seconds. Under rigid
     contact (``k.footprint`` > 0) ``limits[:m]`` holds the limits the other robots set
-    (``add_robot_limit``, added by the caller); those of the walls its footprint may not cross
+    (``neighbour_forces`` gathers them); those of the walls its footprint may not cross
     (``obstacles``: every wall of the region its state may use, ``World.obstacles_for``) are
-    added here, and the robot achieves ``closest_feasible``. Returns (new x, new y, commanded
-    speed: v_c or 0).
+    added here, and the robot achieves ``closest_feasible``. Returns (vx, vy, commanded speed:
+    v_c or 0), (vx, vy) the velocity it achieves.
     """
     ex = 0.0
     ey = 0.0

@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from agents.base import PlacedAgent
-from agents.forces import add_repulsion, add_robot_limit, motion
+from agents.forces import motion, neighbour_forces, stays
 from agents.item import Item
 from agents.machine import StateMachine
 from agents.state import Area, State
@@ -47,13 +47,14 @@ class Robot(StateMachine, PlacedAgent):
         """Where this robot goes this step (every robot plans from the same positions).
 
         It asks Mesa's space for the agents within its perception radius of this state (and,
-        under rigid contact, within the reach of contact) and adds Eq. 1 for each robot among
-        them, in ascending row order (the fast path's order), with the limit each sets under
-        rigid contact; the walls, its state's own force, Eq. 4 and contact are ``forces.motion``.
+        under rigid contact, within the reach of contact); the robots among them, in ascending
+        row order (the fast path's order), give Eq. 1 and the limits of rigid contact
+        (``forces.neighbour_forces``); the walls, its state's own force, Eq. 4 and contact are
+        ``forces.motion``. A robot that ``stays`` plans to stay.
         """
         m = self.model
         x, y, state = self.x, self.y, self.state
-        if state is State.FAILED:  # it stays, commanding nothing
+        if stays(state):
             m.commanded[self.row] = 0.0
             self._plan = (x, y, x, y)
             return
@@ -63,24 +64,20 @@ class Robot(StateMachine, PlacedAgent):
         rigid = k.footprint > 0.0
         search = max(r, k.footprint + 2 * reach) if rigid else r
         near, _ = self.get_neighbors_in_radius(search * (1 + 1e-9))  # a superset; exact tests below
+        others = sorted((a for a in near if isinstance(a, Robot)), key=lambda a: a.row)
+        xy = np.array([(a.x, a.y) for a in others]).reshape(-1, 2)
+        states = [a.state for a in others]
         walls = self.cell.walls_for(state, self.area)
         obstacles = self.cell.obstacles_for(state)
-        limits = np.empty((len(near) + len(obstacles) if rigid else 0, 3))
-        n_limits = 0
-        push_x = push_y = 0.0
-        hidden = m.p.failure_mode == "remove"  # failed robots are off the ceiling: unseen
-        for other in sorted((a for a in near if isinstance(a, Robot)), key=lambda a: a.row):
-            if hidden and other.state is State.FAILED:
-                continue
-            push_x, push_y = add_repulsion(push_x, push_y, x - other.x, y - other.y, r)
-            if rigid:
-                n_limits = add_robot_limit(limits, n_limits, other.x - x, other.y - y,
-                                           k.footprint, reach)
+        limits = np.empty((len(others) + len(obstacles) if rigid else 0, 3))
+        push_x, push_y, n_limits = neighbour_forces(x, y, xy, range(len(others)), len(others),
+                                                    states, m.p.failure_mode == "remove", r,
+                                                    k.footprint, reach, limits)
         vx, vy, m.commanded[self.row] = motion(state, x, y, push_x, push_y, walls, r_edge,
                                                self.target_x, self.cell.goals, k, obstacles,
                                                limits, n_limits)
         self._plan = (x, y, x + vx * k.dt, y + vy * k.dt)  # (one step at the velocity, as the
-        # fast path and a commanded real robot: ``FleetModel._apply``)
+        # fast path and a commanded real robot)
 
     def advance(self) -> None:
         """Move to the planned point, kept in the areas this state allows (``World.confine``)."""

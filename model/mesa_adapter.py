@@ -8,7 +8,8 @@ and they are here:
 * the seed a ``Model`` was built with (private ``_seed``), which every run reports;
 * the order in which ``AgentSet.shuffle_do`` calls its agents, so that the fast path can call
   only the robots with a decision to make, in exactly that order (the runs stay those of
-  ``shuffle_do``): Mesa 3.5.1 shuffles the list of the set's agents with ``random.shuffle``.
+  ``shuffle_do``): Mesa 3.5.1 shuffles the list of the set's agents with ``random.shuffle``,
+  which ``ShuffleOrder`` emulates, compiled, from the same random words.
 
 (The app's one reliance on SolaraViz's internals is ``viz/solara_adapter.py``.)
 
@@ -19,7 +20,9 @@ line that says what was found and what to do.
 from __future__ import annotations
 
 import mesa
+import numpy as np
 
+from model.compiling import compiled
 from model.errors import MesaVersionError
 
 #: the Mesa release (major, minor) this adapter was written for and checked against
@@ -61,3 +64,69 @@ def shuffle_do_order(random, n: int) -> list[int]:
     order = list(range(n))
     random.shuffle(order)
     return order
+
+
+# -- the same order for the fast path, compiled ----------------------------------------------------
+# CPython's Random.shuffle of [0, n) swaps item i with item j = _randbelow(i + 1), for i from
+# n - 1 down to 1; _randbelow(m) draws getrandbits(k), k = m.bit_length(), until the draw is
+# below m; and getrandbits(k <= 32) is the top k bits of the generator's next 32-bit word. So
+# from the generator's stream of 32-bit words the whole shuffle can be replayed in compiled code.
+@compiled
+def shuffled_awake(words, at, awake, order):
+    """CPython's ``random.shuffle`` of [0, n) from its stream of 32-bit words ``words[at:]``, then
+    the awake rows in that order, into ``order[:count]``. Returns (count, next word), or (0, -1)
+    if the words ran out."""
+    n = awake.shape[0]
+    for i in range(n):
+        order[i] = i
+    for i in range(n - 1, 0, -1):  # Random.shuffle: j = _randbelow(i + 1), swap
+        m = i + 1
+        k = 0
+        while (m >> k) != 0:  # k = m.bit_length()
+            k += 1
+        while True:  # _randbelow_with_getrandbits: getrandbits(k) until below m
+            if at >= words.shape[0]:
+                return 0, -1
+            r = np.int64(words[at] >> np.uint32(32 - k))
+            at += 1
+            if r < m:
+                break
+        order[i], order[r] = order[r], order[i]
+    count = 0
+    for q in range(n):
+        if awake[order[q]]:
+            order[count] = order[q]
+            count += 1
+    return count, at
+
+
+class ShuffleOrder:
+    """``shuffle_do_order`` for the agents that are awake, drawn from one ``random.Random``'s
+    32-bit words in blocks (the same permutations, bit for bit). The ``random`` must serve
+    nothing else: the words drawn ahead are its next draws."""
+
+    def __init__(self):
+        self._words = np.zeros(0, dtype=np.uint32)  # the generator's next 32-bit words
+        self._at = 0
+        self._order = np.empty(0, dtype=np.int64)  # reused call by call
+
+    def awake_in_order(self, random, awake) -> list[int]:
+        """The indices with ``awake`` set, in the order ``shuffle_do_order(random, len(awake))``
+        gives."""
+        if len(self._order) != len(awake):
+            self._order = np.empty(len(awake), dtype=np.int64)
+        while True:
+            if len(self._words) - self._at < 4 * len(awake) + 64:
+                self._refill(random, 8 * len(awake) + 1024)
+            count, at = shuffled_awake(self._words, self._at, awake, self._order)
+            if at >= 0:
+                self._at = at
+                return self._order[:count].tolist()
+            self._refill(random, 2 * len(self._words))  # (a long run of rejections: more words)
+
+    def _refill(self, random, count: int) -> None:
+        # getrandbits(32 k) is k successive 32-bit words, the first the least significant
+        fresh = np.frombuffer(random.getrandbits(32 * count).to_bytes(4 * count, "little"),
+                              dtype="<u4")
+        self._words = np.concatenate([self._words[self._at:], fresh])
+        self._at = 0

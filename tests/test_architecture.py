@@ -187,7 +187,7 @@ def test_the_adapters_order_is_the_order_shuffle_do_calls_the_agents(n):
 
 PROBE = """
 import hashlib, json, sys
-from model import kernels
+from model import compiling, kernels
 from model.fleet import FleetModel
 runs = {}
 for perception in ("vectorised", "reference"):
@@ -195,7 +195,7 @@ for perception in ("vectorised", "reference"):
     m.run()
     runs[perception] = hashlib.sha256(m.space.agent_positions.tobytes()).hexdigest()
 hits = sum(kernels.move.stats.cache_hits.values()) if hasattr(kernels.move, "stats") else None
-print(json.dumps({**runs, "cache": kernels._CACHE, "hits": hits}))
+print(json.dumps({**runs, "cache": compiling.CACHE, "hits": hits}))
 """
 
 

@@ -12,6 +12,7 @@ from agents import forces
 from agents.forces import Motion
 from agents.item import ItemStatus
 from agents.state import Area, State
+from model.coverage import Coverage
 from model.fleet import FleetModel
 from model.invariants import InvariantChecker
 
@@ -118,8 +119,8 @@ def put(m, robot, state, area, x, y):
         robot.item = item
     m.on_transition(robot, robot.state, state) if state is not robot.state else None
     robot.state = state
-    m._carry()
-    m._update_pairs()
+    m.conveyor.carry()
+    m.stats.count_pairs(m)
     m.checker = InvariantChecker(m)  # checks every step from here on
 
 
@@ -241,7 +242,7 @@ def test_coverage_of_the_idle_fleet():
     m = FleetModel(rng=0, n_robots=16, duration=1, **HAND_WORLD)
     groups = [(0.3, 0.4), (0.7, 0.9), (0.3, 1.7), (0.7, 2.2)]
     m.place_robots([(x + 0.001 * k, y) for x, y in groups for k in range(4)])
-    cover = type(m._coverage)(m)  # a fresh measure of this scene
+    cover = Coverage(m)  # a fresh measure of this scene
     cover.measure(m)
     # (measured at the centres of 0.05 L cells: a disc of radius 0.223 L covers 60 of its 62.5)
     assert cover.last == pytest.approx(0.25, rel=0.05)

@@ -86,7 +86,7 @@ def test_both_paths_give_the_same_run_under_rigid_contact(n, rule, seed, options
     assert ref.summary() == s  # the crowding read-outs too
 
 
-# issue 15: every allocation policy, failures of both modes with and without repair, Poisson
+# beyond the paper: every allocation policy, failures of both modes with and without repair, Poisson
 # arrivals: the allocator's costs and matching, the failed robots' stillness and (when taken off)
 # invisibility are the same operations on both paths
 BEYOND_CASES = [
