@@ -68,7 +68,7 @@ import numpy as np  # noqa: E402
 import pymunk  # noqa: E402
 import pymunk.batch as pb  # noqa: E402
 
-from agents.forces import CONTACT_SLACK, add_robot_limit, add_wall_limit, closest_feasible  # noqa: E402
+from agents.forces import CONTACT_SLACK, add_wall_limit, closest_feasible, robot_limits  # noqa: E402
 
 D = 0.1  # footprint diameter, L
 R = D / 2
@@ -168,20 +168,23 @@ def grid(P, w, h):
 
 # -- design A: the project's projection ---------------------------------------------------------
 @numba.njit(cache=False)
-def step_a(P, V, walls, w, h, limits, new):
-    """One step of design A for every robot, all from the frame P; returns nothing (into new)."""
+def step_a(P, V, walls, w, h, limits, new, rows, hidden):
+    """One step of design A for every robot, all from the frame P; returns nothing (into new).
+    The robots in the 3 x 3 cells around a robot set their limits through the project's own loop
+    (``robot_limits``), in cell order."""
     nx, ny, cx, cy, start, members = grid(P, w, h)
     for i in range(P.shape[0]):
         x = P[i, 0]
         y = P[i, 1]
-        m = 0
+        count = 0
         for gy in range(max(cy[i] - 1, 0), min(cy[i] + 2, ny)):
             for gx in range(max(cx[i] - 1, 0), min(cx[i] + 2, nx)):
                 c = gy * nx + gx
                 for q in range(start[c], start[c + 1]):
-                    j = members[q]
-                    if j != i:
-                        m = add_robot_limit(limits, m, P[j, 0] - x, P[j, 1] - y, D, REACH)
+                    if members[q] != i:
+                        rows[count] = members[q]
+                        count += 1
+        m = robot_limits(x, y, P, rows, count, hidden, D, REACH, limits)
         for k in range(walls.shape[0]):
             m = add_wall_limit(limits, m, x, y, walls[k], R, REACH)
         ux, uy = closest_feasible(V[i, 0] * DT, V[i, 1] * DT, limits, m, CONTACT_SLACK * D)
@@ -196,9 +199,12 @@ class Projection:
         self.walls = walls_of(w, h)
         self.w, self.h = w, h
         self.limits = np.empty((P0.shape[0] + 4, 3))
+        self.rows = np.empty(P0.shape[0], dtype=np.int64)  # one robot's neighbours
+        self.hidden = np.zeros(P0.shape[0], dtype=np.bool_)  # (no robot is hidden here)
 
     def step(self, V):
-        step_a(self.P, V, self.walls, self.w, self.h, self.limits, self.new)
+        step_a(self.P, V, self.walls, self.w, self.h, self.limits, self.new, self.rows,
+               self.hidden)
         self.P, self.new = self.new, self.P
         return self.P
 

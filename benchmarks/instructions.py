@@ -5,11 +5,12 @@ counts do not (the same code, inputs and environment give the same count). This 
 them for this checkout and, with ``--against REV``, for another commit checked out beside it
 (``git worktree``), the two under valgrind side by side, and prints the table and the ratios::
 
-    python benchmarks/instructions.py [--against a5a4606] [--robots 34] [--belts 1]
-                                      [--calls 1000] [--out docs/instructions.md]
+    python benchmarks/instructions.py [--against REV] [--robots 34] [--belts 1] [--calls 1000]
+                                      [--out FILE.md]
 
 Each count is for the fleet state after 400 steps of seed 1 (the same state on every commit that
-gives the same run), per call of each whole-fleet kernel and per ``FleetModel.step``. The counts
+gives the same run), per call of each whole-fleet kernel and per ``FleetModel.step``
+(``docs/build.py`` puts the tables of this checkout into docs/instructions.md). The counts
 include a small fixed cost of switching the counter on and off (a subprocess call), spread over
 ``--calls``. Needs ``valgrind`` (Debian's package).
 """
@@ -43,12 +44,13 @@ items = m.belt
 item_xy = m.space.agent_positions[n:n + len(items)].copy()
 item_belt = np.array([it.belt for it in items], dtype=np.int64)
 awake = np.ones(n, dtype=bool)
+pairs = (lambda: k.pairs(P)) if hasattr(k, "pairs") else (lambda: k.overlaps(P))  # (older commits)
 measured = [
     ("perception frame (perceive)", lambda: k.perceive(P, m.belt_codes, item_xy, item_belt,
                                                          m.r_ea, m.state_codes, m.area_codes)),
     ("robot order (awake_in_order)", lambda: k.awake_in_order(m.random, awake)),
     ("motion (move)", lambda: k.move(P, m.state_codes, m.area_codes, m.belt_codes, m.target_x)),
-    ("overlap count (overlaps)", lambda: k.overlaps(P)),
+    ("overlap and contact count (pairs)", pairs),
     ("one whole step (FleetModel.step)", m.step),
 ]
 for _, fn in measured:
@@ -119,6 +121,14 @@ def main() -> None:
             if args.against:
                 subprocess.run(["git", "worktree", "remove", "--force", str(tmp / "other")],
                                cwd=ROOT, check=False)
+    text = table(results, args)
+    print(text)
+    if args.out:
+        Path(args.out).write_text(text, encoding="utf-8")
+
+
+def table(results: dict[str, dict[str, float]], args) -> str:
+    """The counts as a markdown table, with their ratio when two trees were counted."""
     labels = list(results)
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
                             cwd=ROOT).stdout.strip()
@@ -134,10 +144,7 @@ def main() -> None:
         if len(labels) == 2:
             row += f" {values[1] / values[0]:.3f} |"
         lines.append(row)
-    text = "\n".join(lines) + "\n"
-    print(text)
-    if args.out:
-        Path(args.out).write_text(text, encoding="utf-8")
+    return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":

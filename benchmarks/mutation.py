@@ -1,6 +1,6 @@
 """Mutation testing by hand: how many planted bugs do the fast tests catch, per module?
 
-    python benchmarks/mutation.py                          # model/, agents/, metrics, report: all mutants
+    python benchmarks/mutation.py                          # every group (GROUPS): all mutants
     python benchmarks/mutation.py --sample 40 --seed 1     # 40 mutants per module group, seeded
     python benchmarks/mutation.py --modules agents/forces.py agents/state.py --sample 0
     python benchmarks/mutation.py --list                   # only count the mutants
@@ -20,18 +20,19 @@ functions and methods, as ``mutmut run`` does. What this script does differently
   exactly the ``@compilable`` rules and the ``@inline``/``@compiled`` kernels. The decorator itself is
   never mutated.
 
-Each mutant in ``agents/``, ``model/kernels.py`` or ``model/world.py`` changes the hash that keys the
-kernels' disk cache, so the kernels compile anew for it (~7 s). A mutant is *killed* when pytest
-fails (``-x``: at the first failing test), *timeout* when the run takes longer than
+Each mutant in ``agents/`` or in a file of ``model/`` compiled into the kernels
+(``model.compiling.COMPILED_IN``) changes the hash that keys the kernels' disk cache, so the
+kernels compile anew for it (~7 s). A mutant is *killed* when pytest fails (``-x``: at the first
+failing test), *timeout* when the run takes longer than
 ``--timeout-factor`` times the clean run (+30 s; an infinite loop planted by a mutant), *survived*
 when every test passes. The tests run per module group are in ``TESTS`` (fast unit-level files only,
 fastest first; not the browser, Dask, CLI or sweep tests).
 
 How long: about 10-20 s per killed mutant and 25-45 s per surviving one on 2 busy cores, so the
-full set (3,626 mutants when this was written) takes about 15 hours; ``--sample 14`` per group
-(56 mutants) took 13.6 minutes here. That is why it is not in CI: run it by hand after changing
-rules or tests, and read the survivors (docs/testing.md). One mutant runs at a time (``--jobs``
-to run more in parallel).
+full set (thousands of mutants: ``--list``) takes about a day, and ``--sample 14`` of four groups
+about a quarter of an hour. That is why it is not in CI: run it by hand after changing rules or
+tests, and read the survivors (docs/testing.md; ``--score FILE`` writes the table it shows). One
+mutant runs at a time (``--jobs`` to run more in parallel).
 
 Exit status 0 whatever the score (it is a measurement, not a gate); 2 if the clean tests fail.
 """
@@ -62,11 +63,11 @@ GROUPS = {
     "analysis/metrics.py": ["analysis/metrics.py"],
     "analysis/report.py": ["analysis/report.py"],
     "sensitivity": ["batch/sensitivity.py", "analysis/sensitivity.py"],
-    "beyond": ["agents/allocation.py", "model/failures.py"],  # issue 15
-    "studies": ["analysis/studies.py"],  # issue 15: fleet study's tables and answers
-    # issue 16: the controller of a real fleet, its camera, the state machine they share
+    "beyond": ["agents/allocation.py", "model/failures.py"],  # allocation policies, failures
+    "studies": ["analysis/studies"],  # fleet study's tables and answers
+    # the controller of a real fleet, its camera, the state machine they share
     "controller": ["control/controller.py", "control/camera.py", "agents/machine.py"],
-    "live": ["analysis/live.py", "analysis/snapshot.py"],  # issue 17: the app's pictures
+    "live": ["viz/live.py", "analysis/snapshot.py"],  # the app's pictures
 }
 _MODEL_TESTS = ["tests/test_forces.py", "tests/test_parameters.py", "tests/test_world.py",
                 "tests/test_fsm.py", "tests/test_compiled_equations.py", "tests/test_model.py",
@@ -196,31 +197,14 @@ def _wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     return max(0.0, c - h), min(1.0, c + h)
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--modules", nargs="+", default=list(GROUPS),
-                    help="groups (agents, model, analysis/metrics.py, analysis/report.py, "
-                    "sensitivity) or files in them")
-    ap.add_argument("--sample", type=int, default=0, help="mutants per group, seeded random sample (0: all)")
-    ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--jobs", type=int, default=1, help="mutants run at once (each in its own copy)")
-    ap.add_argument("--timeout-factor", type=float, default=3.0)
-    ap.add_argument("--list", action="store_true", help="count the mutants per file and stop")
-    ap.add_argument("--json", type=Path, help="write every mutant's result here")
-    args = ap.parse_args(argv)
-
-    try:
-        import mutmut
-    except ImportError:
-        sys.exit("needs mutmut 3.x: pip install mutmut==3.8.1")
-    print(f"mutmut {getattr(mutmut, '__version__', '?')}; tree {ROOT}")
-
-    # the files of each requested group
+def choose_files(modules: list[str]) -> dict[str, list[str]]:
+    """The source files of each requested group: a group's name gives its files, a file or folder
+    inside a group gives itself (a file named by a group, agents/allocation.py: "beyond", goes to
+    that group before its folder's)."""
     chosen: dict[str, list[str]] = {}
-    specs = [s.rstrip("/") for s in args.modules]
-    specs = [d for s in specs for d in (GROUPS[s] if s in GROUPS else [s])]  # a group: its files
+    specs = [s.rstrip("/") for s in modules]
+    specs = [d for s in specs for d in (GROUPS[s] if s in GROUPS else [s])]
     for spec in specs:
-        # a file named by a group itself (agents/allocation.py: "beyond") before a folder's group
         group = next((g for g, dirs in GROUPS.items() if spec in dirs), None) or next(
             (g for g, dirs in GROUPS.items() if any(spec.startswith(d + "/") for d in dirs)), None)
         if group is None:
@@ -231,18 +215,21 @@ def main(argv: list[str] | None = None) -> int:
             chosen.setdefault(own, [])
             if rel not in chosen[own]:
                 chosen[own].append(rel)
+    return chosen
 
-    # mutmut's configuration ([tool.mutmut] in pyproject.toml, if any: do_not_mutate,
-    # do_not_mutate_patterns) is honoured; without one, these source paths
+
+def collect_mutants(chosen: dict[str, list[str]]) -> dict[str, list[Mutant]]:
+    """Every mutant of the chosen files, by group, but in files mutmut's configuration
+    (``[tool.mutmut]`` in pyproject.toml: do_not_mutate, do_not_mutate_patterns) leaves alone."""
     from mutmut import configuration as mcfg
     here = os.getcwd()
     os.chdir(ROOT)
     try:
-        mcfg._guess_source_paths = lambda: ["model", "agents", "analysis", "batch"]
+        mcfg._guess_source_paths = lambda: ["model", "agents", "analysis", "batch", "control",
+                                            "viz"]
         cfg = mcfg.config()
     finally:
         os.chdir(here)
-
     mutants: dict[str, list[Mutant]] = {}
     for group, files in chosen.items():
         mutants[group] = []
@@ -253,23 +240,26 @@ def main(argv: list[str] | None = None) -> int:
             ms = make_mutants(group, rel)
             print(f"  {rel}: {len(ms)} mutants")
             mutants[group] += ms
-    if args.list:
-        print(f"total {sum(map(len, mutants.values()))}")
-        return 0
+    return mutants
 
-    rng = random.Random(args.seed)
+
+def sample(mutants: dict[str, list[Mutant]], size: int, seed: int) -> list[Mutant]:
+    """``size`` mutants of each group (0: all), seeded; only those that change the source."""
+    rng = random.Random(seed)
     todo: list[Mutant] = []
     for ms in mutants.values():
-        n = min(args.sample, len(ms)) if args.sample else len(ms)
-        pick = sorted(rng.sample(range(len(ms)), n)) if args.sample else range(n)
+        n = min(size, len(ms)) if size else len(ms)
+        pick = sorted(rng.sample(range(len(ms)), n)) if size else range(n)
         todo += [ms[i] for i in pick]
     for m in todo:
         materialize(m)
-    todo = [m for m in todo if m.code != m._make[3]]
+    return [m for m in todo if m.code != m._make[3]]
 
-    work = Path(tempfile.mkdtemp(prefix="fleet-mutation-"))
+
+def copy_trees(work: Path, jobs: int) -> list[Path]:
+    """One copy of the checkout per job, each importing its own packages."""
     trees = []
-    for j in range(max(1, args.jobs)):
+    for j in range(max(1, jobs)):
         tree = work / f"tree{j}"
         shutil.copytree(ROOT, tree, ignore=IGNORE)
         trees.append(tree)
@@ -279,22 +269,30 @@ def main(argv: list[str] | None = None) -> int:
     if not check.startswith(str(trees[0])):
         sys.exit(f"the copy's packages are not the ones imported ({check}); is the project installed "
                  "non-editable? Run from a source checkout.")
+    return trees
 
-    # clean runs: the tests must pass, and their time sets the timeout
-    started = time.perf_counter()
+
+def clean_runs(tree: Path, groups) -> dict[str, float] | None:
+    """The seconds of each group's tests on the unmutated copy (their time sets the timeout);
+    None if they fail."""
     baseline: dict[str, float] = {}
     clean: dict[str, float] = {}
-    for group in mutants:
+    for group in groups:
         key = " ".join(TESTS[group])
         if key not in clean:
-            status, secs, failed = _pytest(trees[0], TESTS[group], None)
+            status, secs, failed = _pytest(tree, TESTS[group], None)
             if status != "survived":
                 print(f"clean tests fail for {group} ({failed}); fix them first")
-                return 2
+                return None
             print(f"clean run of the tests for {group}: {secs:.0f} s")
             clean[key] = secs
         baseline[group] = clean[key]
+    return baseline
 
+
+def run_all(todo: list[Mutant], trees: list[Path], baseline: dict[str, float],
+            timeout_factor: float) -> list[Mutant]:
+    """Each mutant written into a free copy, its group's tests run there, the file restored."""
     free = list(trees)
     lock = threading.Lock()
     done = [0]
@@ -307,7 +305,7 @@ def main(argv: list[str] | None = None) -> int:
         try:
             target.write_text(m.code)
             m.status, m.seconds, m.failed_test = _pytest(
-                tree, TESTS[m.group], args.timeout_factor * baseline[m.group] + 30)
+                tree, TESTS[m.group], timeout_factor * baseline[m.group] + 30)
         finally:
             target.write_text(original)
             with lock:
@@ -317,29 +315,91 @@ def main(argv: list[str] | None = None) -> int:
                       f"{m.before!r} -> {m.after!r}", flush=True)
         return m
 
-    with ThreadPoolExecutor(max(1, args.jobs)) as pool:
-        results = list(pool.map(run, todo))
-    elapsed = time.perf_counter() - started
-    shutil.rmtree(work, ignore_errors=True)
+    with ThreadPoolExecutor(len(trees)) as pool:
+        return list(pool.map(run, todo))
 
-    print(f"\nmutation score (mutmut {getattr(mutmut, '__version__', '?')} operators, seed {args.seed}, "
-          f"sample {args.sample or 'all'} per group), {elapsed / 60:.1f} min:")
-    print(f"{'module':24s} {'mutants':>8s} {'run':>5s} {'killed':>7s} {'survived':>9s} {'timeout':>8s}"
-          f" {'killed share':>13s}  95% interval")
+
+#: the score table's columns (markdown), one row per group
+SCORE_HEADER = ["| group | mutants | run | killed | survived | timeout | killed share | 95% interval "
+                "(Wilson) |", "| --- | ---: | ---: | ---: | ---: | ---: | ---: | --- |"]
+
+
+def score(mutants: dict[str, list[Mutant]], results: list[Mutant]) -> list[tuple]:
+    """(group, mutants, run, killed, survived, timeout, caught, low, high) per group; a mutant
+    that hangs the tests is caught too (mutmut counts it apart)."""
+    rows = []
     for group, ms in mutants.items():
         rs = [m for m in results if m.group == group]
         k = sum(m.status.startswith("killed") for m in rs)
         s = sum(m.status == "survived" for m in rs)
         t = sum(m.status == "timeout" for m in rs)
-        caught = k + t  # a mutant that hangs the tests is caught too (mutmut counts it apart)
-        lo, hi = _wilson(caught, len(rs))
-        share = f"{caught}/{len(rs)} = {caught / len(rs):.0%}" if rs else "-"
-        print(f"{group:24s} {len(ms):8d} {len(rs):5d} {k:7d} {s:9d} {t:8d} {share:>13s}  "
-              f"{lo:.0%}-{hi:.0%}")
+        rows.append((group, len(ms), len(rs), k, s, t, k + t, *_wilson(k + t, len(rs))))
+    return rows
+
+
+def report(rows: list[tuple], results: list[Mutant], header: str, score_file: Path | None) -> None:
+    """Print the score and the survivors; with ``score_file``, write them there as JSON (the
+    markdown rows of the table and the survivors' lines, for docs/build.py)."""
+    print(f"\n{header}:")
+    print(f"{'group':24s} {'mutants':>8s} {'run':>5s} {'killed':>7s} {'survived':>9s} {'timeout':>8s}"
+          f" {'killed share':>13s}  95% interval")
+    markdown = []
+    for group, n, run, k, s, t, caught, lo, hi in rows:
+        share = f"{caught}/{run} = {caught / run:.0%}" if run else "-"
+        print(f"{group:24s} {n:8d} {run:5d} {k:7d} {s:9d} {t:8d} {share:>13s}  {lo:.0%}-{hi:.0%}")
+        markdown.append(f"| {group} | {n:,} | {run} | {k} | {s} | {t} | "
+                        f"{caught / run:.0%} | {lo:.0%}–{hi:.0%} |" if run else
+                        f"| {group} | {n:,} | 0 | 0 | 0 | 0 | – | – |")
     print("\nsurvivors:")
     for m in results:
         if m.status == "survived":
             print(f"  {m.name}: {m.before!r} -> {m.after!r}")
+    survivors = [f"`{m.path}`, `{m.function}`: `{m.before}` → `{m.after}`" for m in results
+                 if m.status == "survived"]
+    if score_file:
+        score_file.write_text(json.dumps({"header": SCORE_HEADER, "rows": markdown,
+                                          "survivors": survivors}, indent=1), encoding="utf-8")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--modules", nargs="+", default=list(GROUPS),
+                    help=f"groups ({', '.join(GROUPS)}) or files in them")
+    ap.add_argument("--sample", type=int, default=0, help="mutants per group, seeded random sample (0: all)")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--jobs", type=int, default=1, help="mutants run at once (each in its own copy)")
+    ap.add_argument("--timeout-factor", type=float, default=3.0)
+    ap.add_argument("--list", action="store_true", help="count the mutants per file and stop")
+    ap.add_argument("--json", type=Path, help="write every mutant's result here")
+    ap.add_argument("--score", type=Path, help="write the score's markdown rows and the survivors "
+                    "here (JSON, for docs/build.py)")
+    args = ap.parse_args(argv)
+
+    try:
+        import mutmut
+    except ImportError:
+        sys.exit("needs mutmut 3.x: pip install mutmut==3.8.1")
+    version = getattr(mutmut, "__version__", "?")
+    print(f"mutmut {version}; tree {ROOT}")
+    mutants = collect_mutants(choose_files(args.modules))
+    if args.list:
+        print(f"total {sum(map(len, mutants.values()))}")
+        return 0
+    todo = sample(mutants, args.sample, args.seed)
+    work = Path(tempfile.mkdtemp(prefix="fleet-mutation-"))
+    try:
+        trees = copy_trees(work, args.jobs)
+        started = time.perf_counter()
+        baseline = clean_runs(trees[0], mutants)
+        if baseline is None:
+            return 2
+        results = run_all(todo, trees, baseline, args.timeout_factor)
+        elapsed = time.perf_counter() - started
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    report(score(mutants, results), results,
+           f"mutation score (mutmut {version} operators, seed {args.seed}, sample "
+           f"{args.sample or 'all'} per group), {elapsed / 60:.1f} min", args.score)
     if args.json:
         args.json.write_text(json.dumps([{k: v for k, v in asdict(m).items() if k != "code"}
                                          for m in results], indent=1))

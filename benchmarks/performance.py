@@ -10,11 +10,12 @@ One command (by hand; CI runs ``--quick`` as a smoke test of the script)::
 * steps per second for 4, 16, 34, 100 robots in the paper's world and 100, 300, 1000 robots in the
   scaled world (``belts`` = robots / 16, the paper's 16-robot density), on the fast path (the
   compiled kernels) and the reference path, and their ratio, all in this one run;
-* the allocation policies (issue 15): steps per second under the paper's local rule, the greedy
-  and the assignment allocator at 16 and 34 robots, and their cost against the paper's rule;
+* the allocation policies: steps per second under the paper's local rule, the greedy and the
+  assignment allocator at 16 and 34 robots, and their cost against the paper's rule;
 * where a step's time goes at 34 robots;
 * all-pairs against grid neighbour search by fleet size (where the switch pays off);
-* the wall time of the full ``fleet reproduce`` and the peak memory of runs.
+* the peak memory of runs, and of the full ``fleet reproduce`` (its time on a clean clone is the
+  README's).
 
 Figures are medians over ``--repeats`` seeds; the paths alternate within each repeat so that a
 noisy machine affects them alike. Nothing here asserts a time.
@@ -147,8 +148,23 @@ def allocator_us(n, steps, seed, policy) -> float:
     return spent[0] / m.steps * 1e6
 
 
+#: the parts of a step that ``phases`` times: (label, the object that holds the call, its name)
+PHASES = [
+    ("belt: move items, arrivals, losses", lambda m: m.conveyor, "run"),
+    ("frame: robots' and items' positions", lambda m: m, "_frame"),
+    ("perception frame (kernel)", lambda m: m.kernel, "perceive"),
+    ("robot order (as shuffle_do)", lambda m: m.kernel, "awake_in_order"),
+    ("motion: Eq. 1-8, Eq. 4 (kernel)", lambda m: m.kernel, "move"),
+    ("confinement, carried items, crowding counts", lambda m: m, "apply_moves"),
+    ("end of step: overlap count, coverage", lambda m: m.stats, "end_step"),
+    ("DataCollector (every 20 steps)", lambda m: m.datacollector, "collect"),
+]
+
+
 def phases(n=34, steps=6000, seed=1):
     """Time per step in each phase (perf_counter around each call; adds ~1 µs per phase)."""
+    from agents.robot import Robot
+
     m = FleetModel(rng=seed, n_robots=n, duration=steps / 20)
     spent = collections.Counter()
     clock = time.perf_counter
@@ -161,14 +177,11 @@ def phases(n=34, steps=6000, seed=1):
             return out
         return wrapper
 
-    m._run_belt = timed("belt: move items, arrivals, losses", m._run_belt)
-    m._frame = timed("frame: robots' and items' positions", m._frame)
-    m.kernel.perceive = timed("perception frame (kernel)", m.kernel.perceive)
-    m.kernel.awake_in_order = timed("robot order (as shuffle_do)", m.kernel.awake_in_order)
-    m._move_fleet = timed("motion: Eq. 1-8, Eq. 4, confinement, carried items", m._move_fleet)
-    m._update_pairs = timed("overlap count", m._update_pairs)
-    m.datacollector.collect = timed("DataCollector (every 20 steps)", m.datacollector.collect)
-    from agents.robot import Robot
+    for label, owner, attr in PHASES:
+        if hasattr(owner(m), attr):  # a phase the model no longer has is left out, and said so
+            setattr(owner(m), attr, timed(label, getattr(owner(m), attr)))
+        else:
+            print(f"  phases: the model has no {attr}, '{label}' not timed", flush=True)
     original = Robot.step
     Robot.step = timed("FSM: Robot.step of awake robots", original)
     try:
@@ -247,79 +260,95 @@ def _fmt(v, digits=0):
     return "–" if v != v else f"{v:,.{digits}f}"
 
 
+def measure(args) -> dict:
+    """Every table's figures, in one run (``--quick``: a few short runs)."""
+    quick = args.quick
+    repeats = 1 if quick else args.repeats
+    out = {}
+    print("steps per second ...", flush=True)
+    out["table"] = step_table(QUICK if quick else FULL, repeats)
+    print("contact ...", flush=True)
+    out["contact"] = contact_table(CONTACT_QUICK if quick else CONTACT, repeats)
+    print("policies ...", flush=True)
+    out["policies"] = policy_table(POLICIES_QUICK if quick else POLICIES, repeats)
+    print("phases ...", flush=True)
+    out["total"], out["split"] = phases(steps=400 if quick else 6000)
+    print("crossover ...", flush=True)
+    out["cross"] = crossover([50, 300] if quick else CROSSOVER, 1 if quick else 3)
+    print("memory ...", flush=True)
+    out["secs_1000"] = 5 if quick else 60
+    out["mem"] = (peak_rss_mb("import model.fleet"),
+                  peak_rss_mb("from model.fleet import FleetModel\n"
+                              "FleetModel(rng=1, n_robots=16, duration=600).run()"),
+                  peak_rss_mb("from model.fleet import FleetModel\n"
+                              f"FleetModel(rng=1, n_robots=1000, belts=62, duration="
+                              f"{out['secs_1000']}).run()"))
+    out["repro"] = None
+    if not (quick or args.no_reproduce):
+        print("fleet reproduce ...", flush=True)
+        out["repro"] = reproduce()
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--out", default=str(ROOT / "docs" / "performance.md"))
-    ap.add_argument("--no-reproduce", action="store_true", help="skip timing `fleet reproduce`")
+    ap.add_argument("--no-reproduce", action="store_true", help="skip `fleet reproduce`")
     ap.add_argument("--quick", action="store_true", help="a few short runs (a smoke test)")
     args = ap.parse_args()
-    repeats = 1 if args.quick else args.repeats
     started = time.perf_counter()
-
-    print("steps per second ...", flush=True)
-    table = step_table(QUICK if args.quick else FULL, repeats)
-    print("contact ...", flush=True)
-    contact = contact_table(CONTACT_QUICK if args.quick else CONTACT, repeats)
-    print("policies ...", flush=True)
-    policies = policy_table(POLICIES_QUICK if args.quick else POLICIES, repeats)
-    print("phases ...", flush=True)
-    total, split = phases(steps=400 if args.quick else 6000)
-    print("crossover ...", flush=True)
-    cross = crossover([50, 300] if args.quick else CROSSOVER, 1 if args.quick else 3)
-    print("memory ...", flush=True)
-    mem_import = peak_rss_mb("import model.fleet")
-    mem16 = peak_rss_mb("from model.fleet import FleetModel\n"
-                        "FleetModel(rng=1, n_robots=16, duration=600).run()")
-    secs = 5 if args.quick else 60
-    mem1000 = peak_rss_mb("from model.fleet import FleetModel\n"
-                          f"FleetModel(rng=1, n_robots=1000, belts=62, duration={secs}).run()")
-    repro = None
-    if not (args.quick or args.no_reproduce):
-        print("fleet reproduce ...", flush=True)
-        repro = reproduce()
-
-    text = render(args, table, contact, policies, total, split, cross,
-                  (mem_import, mem16, mem1000), repro, time.perf_counter() - started)
+    results = measure(args)
+    text = render(args, results, time.perf_counter() - started)
     Path(args.out).write_text(text, encoding="utf-8")
     print(text)
     print(f"written to {args.out}")
 
 
-def render(args, table, contact, policies, total, split, cross, mem, repro, elapsed) -> str:
+def render(args, r: dict, elapsed: float) -> str:
+    """docs/performance.md: every section, each from this run's figures."""
+    sections = [header(args, elapsed), steps_section(r["table"]), contact_section(r["contact"]),
+                policies_section(r["policies"]), phases_section(r["total"], r["split"]),
+                crossover_section(r["cross"], 1 if args.quick else 3),
+                memory_section(r["mem"], r["secs_1000"], r["repro"]), CONTROLLER]
+    return "\n\n".join(s.strip("\n") for s in sections) + "\n"
+
+
+def header(args, elapsed: float) -> str:
     import mesa
     import numpy
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
                             cwd=ROOT).stdout.strip() or "unknown"
-    cpu = next((line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
-                if line.startswith("model name")), platform.processor()) if Path("/proc/cpuinfo").exists() \
+    info = Path("/proc/cpuinfo")
+    cpu = next((line.split(":", 1)[1].strip() for line in info.read_text().splitlines()
+                if line.startswith("model name")), platform.processor()) if info.exists() \
         else platform.processor()
     versions = (f"Python {platform.python_version()}, numpy {numpy.__version__}, mesa {mesa.__version__}, "
                 f"numba {kernels.numba.__version__ if kernels.numba else 'not installed'}")
     flags = " --quick" if args.quick else f" --repeats {args.repeats}"
     flags += " --no-reproduce" if args.no_reproduce and not args.quick else ""
-    L = [
-        "# Performance",
-        "",
+    return "\n".join([
+        "# Performance", "",
         f"Written by `python benchmarks/performance.py{flags}` on {datetime.date.today()} (commit "
-        f"{commit}, {os.cpu_count()} cores, {cpu}; {versions}; {elapsed / 60:.1f} min). Medians of "
-        f"{1 if args.quick else args.repeats} seeds per row, paths alternating within each seed, "
-        f"timed after a {WARMUP}-step warm-up. The machine is noisy: compare figures of one run.",
-        "",
-        "## Steps per second: fast path and reference path",
-        "",
-        "The **fast path** is `perception=\"vectorised\"`: the compiled kernels of `model/kernels.py` "
-        "(numba) ask each question once per step for the whole fleet; the **reference** path "
-        "(`perception=\"reference\"`) is the plain Mesa way, each robot asking the continuous space "
-        "for its neighbours (`get_neighbors_in_radius`) and summing its own forces in Python. Both "
-        "call the same functions of `agents/` for every equation and guard and give the same run bit "
-        "for bit (`tests/test_reference.py`). Paper world: one belt (Fig. 2a, at most 288 robots); "
-        "scaled world: `belts` copies of it side by side with 16 robots per belt.",
-        "",
-        "| robots | world | fast steps/s | µs/step | µs per robot-step | reference steps/s "
-        "| fast / reference |",
-        "|---:|---|---:|---:|---:|---:|---:|",
-    ]
+        f"{commit}, {os.cpu_count()} cores, {cpu}; {versions}; {elapsed / 60:.1f} min); every "
+        "section below comes from that one run (`python docs/build.py --only performance`). "
+        f"Medians of {1 if args.quick else args.repeats} seeds per row, the settings compared "
+        f"alternating within each seed, timed after a {WARMUP}-step warm-up. The machine is noisy: "
+        "compare figures of one run."])
+
+
+def steps_section(table) -> str:
+    L = ["## Steps per second: fast path and reference path", "",
+         "The **fast path** is `perception=\"vectorised\"`: the compiled kernels of `model/kernels.py` "
+         "(numba) ask each question once per step for the whole fleet; the **reference** path "
+         "(`perception=\"reference\"`) is the plain Mesa way, each robot asking the continuous space "
+         "for its neighbours (`get_neighbors_in_radius`) and summing its own forces in Python. Both "
+         "call the same functions of `agents/` for every equation and guard and give the same run bit "
+         "for bit (`tests/test_reference.py`). Paper world: one belt (Fig. 2a, at most 288 robots); "
+         "scaled world: `belts` copies of it side by side with 16 robots per belt.", "",
+         "| robots | world | fast steps/s | µs/step | µs per robot-step | reference steps/s "
+         "| fast / reference |",
+         "|---:|---|---:|---:|---:|---:|---:|"]
     for n, belts, f, ref in table:
         world = "paper (1 belt)" if belts == 1 else f"scaled ({belts} belts)"
         L.append(f"| {n} | {world} | {_fmt(f)} | {_fmt(1e6 / f, 1)} | {_fmt(1e6 / f / n, 2)} | "
@@ -331,92 +360,106 @@ def render(args, table, contact, policies, total, split, cross, mem, repro, elap
               f"({1e6 / by[(100, 6)] / 100:.2f} → {1e6 / by[(1000, 62)] / 1000:.2f} µs per robot-step); "
               f"1000 robots run {by[(1000, 62)]:,.0f} steps/s, "
               f"{by[(1000, 62)] / 20:.0f}× real time at 20 steps per simulated second."]
-    L += ["", "## Rigid contact against soft footprints", "",
-          "`contact=\"rigid\"` adds, for every robot, the limits its neighbours within reach and "
-          "the walls of its region set, and the nearest feasible displacement (`agents/forces.py`, "
-          "compiled into the same `move` kernel). Steps per second of the fast path, both settings "
-          "alternating within each seed; scaled world from 1000 robots (16 per belt). Under rigid "
-          "contact at the defaults the fleet may jam, so a step's work differs too: this is the "
-          "cost of the model as it runs, not of the projection alone.", "",
-          "| robots | belts | none steps/s | rigid steps/s | rigid / none | rigid × real time |",
-          "|---:|---:|---:|---:|---:|---:|"]
+    return "\n".join(L)
+
+
+def contact_section(contact) -> str:
+    L = ["## Rigid contact against soft footprints", "",
+         "`contact=\"rigid\"` adds, for every robot, the limits its neighbours within reach and "
+         "the walls of its region set, and the nearest feasible displacement (`agents/forces.py`, "
+         "compiled into the same `move` kernel). Steps per second of the fast path, both settings "
+         "alternating within each seed; scaled world from 1000 robots (16 per belt). Under rigid "
+         "contact at the defaults the fleet may jam, so a step's work differs too: this is the "
+         "cost of the model as it runs, not of the projection alone.", "",
+         "| robots | belts | none steps/s | rigid steps/s | rigid / none | rigid × real time |",
+         "|---:|---:|---:|---:|---:|---:|"]
     L += [f"| {n} | {b} | {_fmt(a, 1)} | {_fmt(r, 1)} | {r / a:.2f} | {r / 20:.1f}× |"
           for n, b, a, r in contact]
-    L += ["", "## Allocation policies", "",
-          "`policy=\"paper\"` is the local rule of §2.2; `greedy` and `assignment` are the central "
-          "allocators of `agents/allocation.py` (issue 15): each step the intercept times of every "
-          "free robot for every free item (one compiled call), then the greedy matching (compiled) "
-          "or `scipy.optimize.linear_sum_assignment`. Fast path, paper world; the three policies "
-          "alternate within each seed. A policy also changes what the fleet does (how many robots "
-          "are engaged, carrying, jammed), so this is the cost of the model as it runs.", "",
-          "| robots | paper steps/s | greedy steps/s | assignment steps/s | greedy cost / paper's "
-          "| assignment cost / paper's | greedy allocator µs/step | assignment allocator µs/step |",
-          "|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    return "\n".join(L)
+
+
+def policies_section(policies) -> str:
+    L = ["## Allocation policies", "",
+         "`policy=\"paper\"` is the local rule of §2.2; `greedy` and `assignment` are the central "
+         "allocators of `agents/allocation.py`: each step the intercept times of every free robot "
+         "for every free item (one compiled call), then the greedy matching (compiled) or "
+         "`scipy.optimize.linear_sum_assignment`. Fast path, paper world; the three policies "
+         "alternate within each seed. A policy also changes what the fleet does (how many robots "
+         "are engaged, carrying, jammed), so this is the cost of the model as it runs.", "",
+         "| robots | paper steps/s | greedy steps/s | assignment steps/s | greedy cost / paper's "
+         "| assignment cost / paper's | greedy allocator µs/step | assignment allocator µs/step |",
+         "|---:|---:|---:|---:|---:|---:|---:|---:|"]
     L += [f"| {n} | {_fmt(r['paper'], 1)} | {_fmt(r['greedy'], 1)} | {_fmt(r['assignment'], 1)} | "
           f"{r['paper'] / r['greedy']:.2f}× | {r['paper'] / r['assignment']:.2f}× | "
           f"{a['greedy']:.1f} | {a['assignment']:.1f} |" for n, r, a in policies]
     L += ["", "The allocator's own time (a timer around `rules.allocate_free`, the same seeds) is "
           "what a central policy adds to a step; the rest of the difference is the fleet doing "
           "other things."]
-    L += ["", "## Where a step's time goes (fast path, 34 robots, paper world)", "",
-          f"{total:.1f} µs per step in all (`phases()` in the script: a timer around each phase, "
-          "which adds about 1 µs per phase).", "", "| phase | µs per step |", "|---|---:|"]
+    return "\n".join(L)
+
+
+def phases_section(total, split) -> str:
+    L = ["## Where a step's time goes (fast path, 34 robots, paper world)", "",
+         f"{total:.1f} µs per step in all (`phases()` in the script: a timer around each phase, "
+         "which adds about 1 µs per phase).", "", "| phase | µs per step |", "|---|---:|"]
     L += [f"| {name} | {us:.1f} |" for name, us in split]
-    L += [
-        "",
-        "What made it fast (each measured with the profile at hand, cProfile and the phase timers):",
-        "",
-        "* one compiled call per phase instead of ~60 small numpy calls (numpy's per-call overhead of "
-        "1-2 µs on small arrays dominated: the numpy version of this path, kept until commit "
-        "a5a4606, ran 5.9× slower at 16 robots and 5.8× at 34 in that commit's `--repeats 5`);",
-        "* the rules are compiled into the kernels from `agents/` (numba's `register_jitable`), not "
-        "called: a kernel is one loop over the fleet with no call per robot or pair;",
-        "* `move` and the robot order write into arrays the kernel object keeps instead of returning "
-        "new ones: numba hands each returned array to Python through a Python call (2,300-3,100 "
-        "instructions each, counted with valgrind's callgrind; Eq. 1 adds a perceived robot to the "
-        "running sum instead of returning a zero force for the others, another ~4,000 per step at "
-        "34 robots);",
-        "* robots with nothing to decide this step (s1 with no engageable item, s3 outside the unload "
-        "area, s4 outside the working area) skip `Robot.step`, which would do nothing;",
-        "* the robots' random order is exactly the permutation Mesa's `shuffle_do` draws from "
-        "`model.random` (same 32-bit words, same rejection sampling), computed in the kernel from "
-        "words drawn in blocks: the runs are bit-identical to those of the previous release;",
-        "* the perception frame lists each robot's engageable items per belt (sparse), not a "
-        "robots × items matrix; distances are measured when a robot asks;",
-        "* the belt moves all item rows as one slice; carried items are then put on their robots.",
-        "",
-        "What remains is Python: Mesa's step machinery (the event list behind `Model.step`), "
-        "the FSM of the awake robots, Mesa's agent bookkeeping for arriving and leaving items, and the "
-        "model's step body. Going further would mean leaving Mesa's `Model.step`/`Agent` per-step "
-        "protocol, which the design keeps.",
-        "",
-        "## Neighbour search: all pairs against a grid",
-        "",
-        "Scaled world, 16 robots per belt; steps/s (medians of 3). The grid is uniform, its cells as "
-        "wide as the largest interaction radius; neighbours are visited in ascending robot order "
-        "either way, so the results are the same bits.",
-        "",
-        "| robots | belts | all pairs | grid |",
-        "|---:|---:|---:|---:|",
-    ]
+    return "\n".join(L) + "\n\n" + FAST
+
+
+#: why the fast path is fast (not measured by this run; each was measured when it was made)
+FAST = """What makes it fast:
+
+* one compiled call per phase instead of many small numpy calls (numpy's per-call overhead of 1-2 µs
+  on small arrays would dominate);
+* the rules are compiled into the kernels from `agents/` (numba's `register_jitable`), not called:
+  a kernel is one loop over the fleet with no call per robot or pair;
+* `move` and the robot order write into arrays the kernel object keeps instead of returning new
+  ones: numba hands each returned array to Python through a Python call (`docs/instructions.md`);
+* robots with nothing to decide this step (s1 with no engageable item, s3 outside the unload area,
+  s4 outside the working area) skip `Robot.step`, which would do nothing;
+* the robots' random order is exactly the permutation Mesa's `shuffle_do` draws from `model.random`
+  (same 32-bit words, same rejection sampling), computed in the kernel from words drawn in blocks,
+  so the runs are those of `shuffle_do`, bit for bit;
+* the perception frame lists each robot's engageable items per belt (sparse), not a robots × items
+  matrix; distances are measured when a robot asks;
+* the belt moves all item rows as one slice; carried items are then put on their robots.
+
+What remains is Python: Mesa's step machinery (the event list behind `Model.step`), the FSM of the
+awake robots, Mesa's agent bookkeeping for arriving and leaving items, and the model's step body.
+Going further would mean leaving Mesa's `Model.step`/`Agent` per-step protocol, which the design
+keeps."""
+
+
+def crossover_section(cross, repeats: int) -> str:
+    L = ["## Neighbour search: all pairs against a grid", "",
+         f"Scaled world, 16 robots per belt; steps/s (medians of {repeats}). The grid is uniform, "
+         "its cells as wide as the largest interaction radius; neighbours are visited in ascending "
+         "robot order either way, so the results are the same bits.", "",
+         "| robots | belts | all pairs | grid |", "|---:|---:|---:|---:|"]
     L += [f"| {r[0]} | {r[1]} | " + " | ".join(_fmt(v) for v in r[2:]) + " |" for r in cross]
     L += ["", f"The model switches to the grid from `model.kernels.GRID_FROM` = {kernels.GRID_FROM} "
-          "robots, near where the grid starts to win in this table.", ""]
-    L += ["## Peak memory", "",
-          "Peak resident set (VmHWM) of a fresh Python process:", "",
-          "| what | peak MB |", "|---|---:|",
-          f"| importing the model (Python, numpy, scipy, Mesa, numba) | {mem[0]:.0f} |",
-          f"| one 600 s run, 16 robots | {mem[1]:.0f} |",
-          f"| one {5 if args.quick else 60} s run, 1000 robots on 62 belts | {mem[2]:.0f} |"]
+          "robots, near where the grid starts to win in this table."]
+    return "\n".join(L)
+
+
+def memory_section(mem, secs_1000, repro) -> str:
+    L = ["## Peak memory", "", "Peak resident set (VmHWM) of a fresh Python process:", "",
+         "| what | peak MB |", "|---|---:|",
+         f"| importing the model (Python, numpy, scipy, Mesa, numba) | {mem[0]:.0f} |",
+         f"| one 600 s run, 16 robots | {mem[1]:.0f} |",
+         f"| one {secs_1000} s run, 1000 robots on 62 belts | {mem[2]:.0f} |"]
     if repro is not None:
         L += [f"| `fleet reproduce`, all its processes together (sampled) | {repro[1]:.0f} |", "",
-              "## The full Fig. 4 reproduction", "",
-              f"`fleet reproduce` (224 runs: 16 fleet sizes × 7 replicates × 2 rules, 600 s each, on "
-              f"{os.cpu_count()} processes, with the report and figures): **{repro[0]:.0f} s** wall time. "
-              "The independent pure-numpy prototype of `../shared/calibration-notes.md` needed 289 s "
-              f"for the sweep alone: {289 / repro[0]:.1f}× that."]
-    L.append("")
+              "How long `fleet reproduce` takes on a clean clone of this machine is in the README "
+              "(\"Two commands on a fresh machine\")."]
     return "\n".join(L)
+
+
+CONTROLLER = """## The controller and the closed loop
+
+The controller's tick, the bridge's answer per frame, what `fleet control` sustains and what the
+closed loop costs against `fleet run` are measured by `python benchmarks/controller.py`:
+`docs/controller.md`, "Speed"."""
 
 
 if __name__ == "__main__":

@@ -117,55 +117,54 @@ class Parameters:
     arrival_process: str = _p("normal", "", "'normal': the gaps between arrivals are Normal(mu, "
                               "sigma) kept above min_interarrival (Table 1, §3); 'poisson': exponential "
                               "gaps of mean mu (a Poisson stream, sigma and min_interarrival unused)",
-                              "beyond the paper (issue 15)", choices=("normal", "poisson"))
+                              "beyond the paper", choices=("normal", "poisson"))
     duration: float = _p(600.0, "s", "simulated run length", "open", lo=0, lo_open=True)
 
-    # --- Beyond the paper: allocation, failures (issue 15; docs/studies.md) ------------------------
+    # --- Beyond the paper: allocation, failures (docs/studies.md) ----------------------------------
     policy: str = _p("paper", "", "which item a free (s1) robot engages: 'paper': the local rule of "
                      "§2.2 (an item within r_ea below it, fewer than n_eng_max engaging it, nearest "
                      "first); 'greedy': central, the free robots take items in order of earliest "
                      "intercept, one robot per item; 'assignment': central, the assignment of free "
                      "robots to items that minimises the sum of intercept times "
-                     "(agents/allocation.py)", "beyond the paper (issue 15)",
+                     "(agents/allocation.py)", "beyond the paper",
                      choices=("paper", "greedy", "assignment"))
     failure_rate: float = _p(0.0, "1/h", "failures per robot-hour: each working robot fails after "
                              "an exponential time of mean 3600 / failure_rate s (0: never)",
-                             "beyond the paper (issue 15)", lo=0, hi=3.6e6)
+                             "beyond the paper", lo=0, hi=3.6e6)
     failure_mode: str = _p("stop", "", "'stop': a failed robot halts where it is and stays an "
                            "obstacle (the others still see it, Eq. 1, and under rigid contact it "
                            "blocks); 'remove': it is taken off the ceiling at once", "beyond the "
-                           "paper (issue 15)", choices=("stop", "remove"))
+                           "paper", choices=("stop", "remove"))
     repair_time: float = _p(0.0, "s", "how long a failed robot is out before it works again (0: "
-                            "never repaired)", "beyond the paper (issue 15)", lo=0)
+                            "never repaired)", "beyond the paper", lo=0)
 
-    # --- Beyond the paper: the controller and its camera (issue 16; docs/controller.md) ----------
+    # --- Beyond the paper: the controller and its camera (docs/controller.md) --------------------
     closed_loop: bool = _p(False, "", "run the fleet as a real one is run: each step the simulator "
                            "gives a camera frame of its true positions to a FleetController "
                            "(control/controller.py), which answers each robot's velocity and state; "
-                           "with an ideal camera the same run bit for bit", "beyond the paper "
-                           "(issue 16)")
+                           "with an ideal camera the same run bit for bit", "beyond the paper")
     camera_noise: float = _p(0.0, "L", "tracking noise: each position in a frame is off by a "
                              "normal error of this standard deviation in x and in y (closed loop "
-                             "only)", "beyond the paper (issue 16)", lo=0, hi=1)
+                             "only)", "beyond the paper", lo=0, hi=1)
     camera_latency: int = _p(0, "steps", "a frame reaches the controller this many steps after "
-                             "it was taken (closed loop only)", "beyond the paper (issue 16)",
+                             "it was taken (closed loop only)", "beyond the paper",
                              lo=0, hi=10_000)
     camera_drop: float = _p(0.0, "", "probability that a robot or an item is missing from a frame "
-                            "(each independently; closed loop only)", "beyond the paper (issue 16)",
+                            "(each independently; closed loop only)", "beyond the paper",
                             lo=0, hi=1, hi_open=True)
     camera_every: int = _p(1, "steps", "the camera takes a frame every this many steps (1: at the "
                            "control rate, steps_per_second); between frames the controller "
-                           "predicts (closed loop only)", "beyond the paper (issue 16)",
+                           "predicts (closed loop only)", "beyond the paper",
                            lo=1, hi=10_000)
     grip_margin: float = _p(0.0, "L", "the controller grips (s2 -> s3) once it sees the item within "
                             "grasp_radius - grip_margin; the gripper reaches grasp_radius (a margin "
                             "for the camera's error: with noise, a grip fired at the edge of the "
-                            "grasping area misses about half the time)", "open (issue 16)", lo=0)
+                            "grasping area misses about half the time)", "open", lo=0)
     track_timeout: float = _p(1.0, "s", "how long the controller keeps predicting a robot or an "
                               "item the camera no longer sees before it forgets it",
-                              "open (issue 16)", lo=0, lo_open=True)
+                              "open", lo=0, lo_open=True)
 
-    # --- The scaled world (beyond the paper, issue 5) -----------------------------------------------
+    # --- The scaled world (beyond the paper) --------------------------------------------------------
     belts: int = _p(1, "", "copies of the Fig. 2a world side by side, each with its own belt, arrivals "
                     "(mu, sigma each), unload area and corridor; n_robots is the whole fleet, spread "
                     "evenly. belts = B with n_robots = 16 B keeps the paper's 16-robot density",
