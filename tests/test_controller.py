@@ -1,4 +1,4 @@
-"""The controller of a real fleet (issue 16, control/controller.py, docs/controller.md).
+"""The controller of a real fleet (control/controller.py, docs/controller.md).
 
 * The closed loop with an ideal camera is ``fleet run`` bit for bit: the simulation's robots and
   the controller's take their decisions and velocities from the same code.

@@ -1,4 +1,4 @@
-"""learning/env.py: the PettingZoo environment over the closed loop (issue 16), an optional extra.
+"""learning/env.py: the PettingZoo environment over the closed loop, an optional extra.
 
 PettingZoo's own API test; the zero action is the closed loop (and with an ideal camera
 ``fleet run``) bit for bit; a correction acts in the step it is given; rewards add up to

@@ -1,4 +1,4 @@
-"""Robot failures and repairs (issue 15, model/failures.py): the failure times' distribution, a
+"""Robot failures and repairs (beyond the paper, model/failures.py): the failure times' distribution, a
 failed robot that never moves nor engages and is counted, what happens to its item, the two
 failure modes, repairs, a failure rate of 0 that changes nothing, and bad values refused."""
 

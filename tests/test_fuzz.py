@@ -10,8 +10,7 @@ Two kinds of run:
   step is at most half the corridor's width, its grasping area wider than its step and well
   inside its engaging area, 2-5 robots may engage one item (a robot releases one that another
   picked), and the pulls to U and I are strong enough to get robots through the openings;
-* ``wide_runs``: every parameter independently over the ranges this test drew from before
-  issue 12; only the duration (long enough, at most MAX_STEPS steps) and the floor of the arrival
+* ``wide_runs``: every parameter independently over wide ranges; only the duration (long enough, at most MAX_STEPS steps) and the floor of the arrival
   mean (at most MAX_ITEMS items on the belts) depend on the others. Many of them never lose an
   item, or jam.
 
@@ -190,7 +189,7 @@ def wide_runs(draw) -> Run:
 
 @st.composite
 def beyond_runs(draw) -> Run:
-    """A machine or wide run with the options of issue 15 drawn too: any allocation policy,
+    """A machine or wide run with the options beyond the paper drawn too: any allocation policy,
     Poisson arrivals, failures (up to several per robot and run) of either mode, with or
     without repair."""
     run = draw(machine_runs() | wide_runs())

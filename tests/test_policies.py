@@ -1,4 +1,4 @@
-"""The allocation policies of issue 15 (agents/allocation.py): the intercept time by hand and
+"""The central allocation policies, beyond the paper (agents/allocation.py): the intercept time by hand and
 against a brute-force simulation of the motion it models, greedy and optimal matchings on
 hand-made cost matrices and against brute force, and hand-placed scenes in which each policy must
 choose a known robot-item pairing."""
