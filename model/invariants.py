@@ -49,14 +49,25 @@ class InvariantChecker:
             raise InvariantViolation(f"step {model.steps}: " + "; ".join(problems))
 
     def problems(self, model) -> list[str]:
+        """Every invariant this step breaks, one sentence each (none: an empty list)."""
+        out = self._belt_problems(model)
+        engaged = self._robot_problems(model, out)
+        out += self._item_problems(model, engaged)
+        if [int(r.state) for r in model.fleet] != model.state_codes.tolist() or \
+                [int(r.area) for r in model.fleet] != model.area_codes.tolist():
+            out.append("the model's state/area arrays disagree with the robots")
+        if model.p.contact == "rigid":
+            out += self.contact_problems(model)
+        return out + self._count_problems(model)
+
+    def _belt_problems(self, model) -> list[str]:
+        """Every item is counted once; positions are numbers; items on the belt are on it."""
         out: list[str] = []
-        world, p = model.world, model.p  # (allowed areas are the same on every belt)
         total = model.items_collected + model.items_lost + len(model.belt) + len(model.carried)
         if model.items_total != total:
             out.append(f"items_total {model.items_total} != collected + lost + on belt + carried "
                        f"{total}")
-        pos = model.space.agent_positions
-        if not np.isfinite(pos).all():
+        if not np.isfinite(model.space.agent_positions).all():
             out.append("a position is NaN or infinite")
         for item in model.belt:
             if item.status is not ItemStatus.ON_BELT:
@@ -65,6 +76,13 @@ class InvariantChecker:
                 out.append(f"item {item.unique_id} is back on the belt after being picked or lost")
             if not model.floor.cells[item.belt].belt.contains(*item.position):
                 out.append(f"item {item.unique_id} at {item.position} is off the belt")
+        return out
+
+    def _robot_problems(self, model, out: list[str]) -> dict:
+        """Each robot is in an area its state allows and changed state along Fig. 2c; a failed
+        one stays put and holds nothing; an s3 robot carries its item. Returns how many robots
+        engage each item."""
+        world, p = model.world, model.p  # (allowed areas are the same on every belt)
         engaged: dict = {}
         # in the closed loop a camera's error may leave a robot, for a while, in an
         # area its state does not allow, and a grip may miss (the robot goes on in s3, empty)
@@ -97,8 +115,13 @@ class InvariantChecker:
             if robot.state is State.UNLOAD and (robot.item is None and ideal or robot.item
                                                 is not None and robot.item.carrier is not robot):
                 out.append(f"robot {robot.unique_id} in s3 carries no item")
+        return engaged
+
+    def _item_problems(self, model, engaged: dict) -> list[str]:
+        """Condition 2 of §2.2 and the engagement counts; carried items are on their robots."""
+        out: list[str] = []
         for item, count in engaged.items():
-            if count > p.n_eng_max:
+            if count > model.p.n_eng_max:
                 out.append(f"item {item.unique_id} engaged by {count} > n_eng_max robots")
             if item.on_belt and item.n_engaged != count:
                 out.append(f"item {item.unique_id} counts {item.n_engaged} engaging robots, "
@@ -112,11 +135,11 @@ class InvariantChecker:
                 out.append(f"item {item.unique_id} carried again after being collected")
             self._picked.add(item.unique_id)
         self._finished |= self._picked - {item.unique_id for item in model.carried}
-        if [int(r.state) for r in model.fleet] != model.state_codes.tolist() or \
-                [int(r.area) for r in model.fleet] != model.area_codes.tolist():
-            out.append("the model's state/area arrays disagree with the robots")
-        if p.contact == "rigid":
-            out += self.contact_problems(model)
+        return out
+
+    def _count_problems(self, model) -> list[str]:
+        """The model's counts of robots by state agree with the robots and the failures."""
+        out: list[str] = []
         counts = {s: 0 for s in State}
         for robot in model.fleet:
             counts[robot.state] += 1
