@@ -194,26 +194,16 @@ def frame_costs(robots: int, repeats: int = 25) -> None:
         print(f"frame part: {name}: {1000 * statistics.median(times):.1f} ms", flush=True)
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--robots", type=int, default=16)
-    ap.add_argument("--seconds", type=float, default=20.0, help="wall seconds of Play measured")
-    ap.add_argument("--sessions", type=int, default=6, help="sessions playing at once")
-    ap.add_argument("--cycles", type=int, default=20, help="sessions opened and closed in turn")
-    ap.add_argument("--checkout", metavar="DIR", help="serve DIR/app.py (another version)")
-    ap.add_argument("--frame-costs", action="store_true", help="part 0 only (no server)")
-    args = ap.parse_args()
-    if not args.checkout:
-        frame_costs(args.robots)
-    if args.frame_costs:
-        return
+def start_server(checkout: str | None):
+    """``fleet app`` (or Solara on another checkout's app.py) on a free port of 127.0.0.1, once it
+    answers: the process, its URL and the status file of its models (None for a checkout)."""
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     bin_dir = Path(sys.executable).parent
     log = open(os.environ.get("APP_LOAD_LOG", os.devnull), "w")
-    if args.checkout:  # as fleet app runs Solara, on the other checkout's modules
-        root = str(Path(args.checkout).resolve())
+    if checkout:  # as fleet app runs Solara, on the other checkout's modules
+        root = str(Path(checkout).resolve())
         cmd = [str(bin_dir / "solara"), "run", f"{root}/app.py", "--host", "127.0.0.1", "--port",
                str(port), "--no-open", "--production", "--no-check-version"]
         env = {**os.environ, "PYTHONPATH": root, "SOLARA_TELEMETRY_MIXPANEL_ENABLE": "False",
@@ -233,73 +223,110 @@ def main() -> None:
                 break
             except OSError:
                 time.sleep(0.3)
+    except BaseException:  # (interrupted while it starts: stop it)
+        os.killpg(proc.pid, signal.SIGTERM)
+        raise
+    return proc, url, status
+
+
+def one_session(browser, url, robots: int, seconds: float) -> None:
+    """1. One session's Play rate, and how far it moves after Pause."""
+    context, page = open_session(browser, url, robots)
+    (rate,) = play_rates([page], seconds)
+    (moved,) = pause_all([page])
+    print(f"1 session, {robots} robots: {rate:.2f} simulated s per wall s "
+          f"(after Pause it moved {moved:.2f} s)", flush=True)
+    context.close()
+
+
+def several_sessions(browser, url, proc, robots: int, seconds: float, n: int) -> None:
+    """2. n sessions playing at once: their rates and the server's memory per session."""
+    time.sleep(2)
+    before = rss_mb(proc.pid)
+    sessions = [open_session(browser, url, robots) for _ in range(n)]
+    pages = [pg for _, pg in sessions]
+    time.sleep(2)
+    opened = rss_mb(proc.pid)
+    rates = play_rates(pages, seconds)
+    played = rss_mb(proc.pid)
+    moved = pause_all(pages)
+    print(f"{n} sessions at once: " + ", ".join(f"{r:.2f}" for r in rates)
+          + f" simulated s per wall s (median {statistics.median(rates):.2f}, min "
+          f"{min(rates):.2f}, sum {sum(rates):.2f}); after Pause they moved "
+          + ", ".join(f"{m:.2f}" for m in moved), flush=True)
+    print(f"memory per open session: {(opened - before) / n:.1f} MB opened, "
+          f"{(played - before) / n:.1f} MB after {seconds:g} s of Play "
+          f"(RSS {before:.0f} -> {opened:.0f} -> {played:.0f} MB)", flush=True)
+    for context, _ in sessions:
+        context.close()
+
+
+def session_cycles(browser, url, proc, status, cycles: int) -> None:
+    """3. Memory: sessions opened, stepped and closed one after another, then a minute idle."""
+    time.sleep(5)
+    after = []
+    for _ in range(cycles):
+        context, page = open_session(browser, url, 16)
+        page.get_by_role("button", name="Step").click()
+        page.wait_for_function("() => !document.body.innerText.includes('Simulated time: 0.00')")
+        context.close()
+        after.append(rss_mb(proc.pid))
+    print(f"RSS after each of {cycles} sessions opened and closed: "
+          + ", ".join(f"{m:.0f}" for m in after) + " MB", flush=True)
+    trail = []
+    for _ in range(12):
+        time.sleep(5)
+        trail.append(rss_mb(proc.pid))
+    print("RSS every 5 s after the last closed: " + ", ".join(f"{m:.0f}" for m in trail)
+          + " MB", flush=True)
+    if status is not None:
+        models = json.loads(status.read_text())["models"]
+        print(f"models alive on the server 60 s after the last closed: {len(models)}")
+    print(f"memory: after the first session {after[0]:.0f} MB, after the last "
+          f"{after[-1]:.0f} MB ({(after[-1] - after[0]) / max(1, cycles - 1):.1f} MB "
+          f"per session), 60 s later {trail[-1]:.0f} MB ({trail[-1] - after[0]:+.0f} MB "
+          f"from after the first)", flush=True)
+
+
+def closed_while_playing(browser, url, proc) -> None:
+    """4. The server's CPU after two pages were closed while playing (their loops must stop)."""
+    for _ in range(2):
+        context, page = open_session(browser, url, 16)
+        page.get_by_role("button", name="▶").click()
+        time.sleep(3)
+        context.close()
+    windows = []
+    for _ in range(4):
+        c0, t0 = cpu_s(proc.pid), time.monotonic()
+        time.sleep(15)
+        windows.append((cpu_s(proc.pid) - c0) / (time.monotonic() - t0))
+    print("server CPU after 2 pages were closed while playing, per 15 s window: "
+          + ", ".join(f"{w:.2f}" for w in windows) + " CPU-s per s", flush=True)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--robots", type=int, default=16)
+    ap.add_argument("--seconds", type=float, default=20.0, help="wall seconds of Play measured")
+    ap.add_argument("--sessions", type=int, default=6, help="sessions playing at once")
+    ap.add_argument("--cycles", type=int, default=20, help="sessions opened and closed in turn")
+    ap.add_argument("--checkout", metavar="DIR", help="serve DIR/app.py (another version)")
+    ap.add_argument("--frame-costs", action="store_true", help="part 0 only (no server)")
+    args = ap.parse_args()
+    if not args.checkout:
+        frame_costs(args.robots)
+    if args.frame_costs:
+        return
+    proc, url, status = start_server(args.checkout)
+    try:
         print(f"server up: RSS {rss_mb(proc.pid):.0f} MB", flush=True)
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=CHROMIUM, headless=True,
                                         args=["--no-sandbox", "--disable-gpu"])
-            # 1. one session
-            context, page = open_session(browser, url, args.robots)
-            (rate,) = play_rates([page], args.seconds)
-            (moved,) = pause_all([page])
-            print(f"1 session, {args.robots} robots: {rate:.2f} simulated s per wall s "
-                  f"(after Pause it moved {moved:.2f} s)", flush=True)
-            context.close()
-            # 2. several at once
-            time.sleep(2)
-            before = rss_mb(proc.pid)
-            sessions = [open_session(browser, url, args.robots) for _ in range(args.sessions)]
-            pages = [pg for _, pg in sessions]
-            time.sleep(2)
-            opened = rss_mb(proc.pid)
-            rates = play_rates(pages, args.seconds)
-            played = rss_mb(proc.pid)
-            moved = pause_all(pages)
-            print(f"{args.sessions} sessions at once: " + ", ".join(f"{r:.2f}" for r in rates)
-                  + f" simulated s per wall s (median {statistics.median(rates):.2f}, min "
-                  f"{min(rates):.2f}, sum {sum(rates):.2f}); after Pause they moved "
-                  + ", ".join(f"{m:.2f}" for m in moved), flush=True)
-            print(f"memory per open session: {(opened - before) / args.sessions:.1f} MB opened, "
-                  f"{(played - before) / args.sessions:.1f} MB after {args.seconds:g} s of Play "
-                  f"(RSS {before:.0f} -> {opened:.0f} -> {played:.0f} MB)", flush=True)
-            for context, _ in sessions:
-                context.close()
-            # 3. memory: sessions opened and closed one after another
-            time.sleep(5)
-            after = []
-            for _ in range(args.cycles):
-                context, page = open_session(browser, url, 16)
-                page.get_by_role("button", name="Step").click()
-                page.wait_for_function("() => !document.body.innerText.includes('Simulated time: 0.00')")
-                context.close()
-                after.append(rss_mb(proc.pid))
-            print(f"RSS after each of {args.cycles} sessions opened and closed: "
-                  + ", ".join(f"{m:.0f}" for m in after) + " MB", flush=True)
-            trail = []
-            for _ in range(12):
-                time.sleep(5)
-                trail.append(rss_mb(proc.pid))
-            print("RSS every 5 s after the last closed: " + ", ".join(f"{m:.0f}" for m in trail)
-                  + " MB", flush=True)
-            if status is not None:
-                models = json.loads(status.read_text())["models"]
-                print(f"models alive on the server 60 s after the last closed: {len(models)}")
-            print(f"memory: after the first session {after[0]:.0f} MB, after the last "
-                  f"{after[-1]:.0f} MB ({(after[-1] - after[0]) / max(1, args.cycles - 1):.1f} MB "
-                  f"per session), 60 s later {trail[-1]:.0f} MB ({trail[-1] - after[0]:+.0f} MB "
-                  f"from after the first)", flush=True)
-            # 4. pages closed while playing
-            for _ in range(2):
-                context, page = open_session(browser, url, 16)
-                page.get_by_role("button", name="▶").click()
-                time.sleep(3)
-                context.close()
-            windows = []
-            for _ in range(4):
-                c0, t0 = cpu_s(proc.pid), time.monotonic()
-                time.sleep(15)
-                windows.append((cpu_s(proc.pid) - c0) / (time.monotonic() - t0))
-            print("server CPU after 2 pages were closed while playing, per 15 s window: "
-                  + ", ".join(f"{w:.2f}" for w in windows) + " CPU-s per s", flush=True)
+            one_session(browser, url, args.robots, args.seconds)
+            several_sessions(browser, url, proc, args.robots, args.seconds, args.sessions)
+            session_cycles(browser, url, proc, status, args.cycles)
+            closed_while_playing(browser, url, proc)
             browser.close()
     finally:
         os.killpg(proc.pid, signal.SIGTERM)

@@ -230,6 +230,18 @@ def test_crowding_counts_achieved_against_commanded_speed_and_stalls():
     assert run.tolist() == [0, 5, 0] and longest == 5
 
 
+def test_a_robot_is_stalled_below_a_tenth_of_its_commanded_speed():
+    """The threshold itself: 0.09 and 0.11 of the commanded step on either side of 0.1, and 0.3,
+    which a threshold of a half would count as stalled too."""
+    from model import kernels
+
+    P = np.zeros((3, 2))
+    new = np.array([[0.09, 0.0], [0.11, 0.0], [0.3, 0.0]])  # commanded steps of 1 (0.1 x 10 s)
+    run = np.zeros(3, dtype=np.int64)
+    _, moving, stalled, longest = kernels.crowding(P, new, np.full(3, 0.1), 10.0, run)
+    assert (moving, stalled, longest) == (3, 1, 1) and run.tolist() == [1, 0, 0]
+
+
 def test_pairs_count_overlaps_and_contacts():
     m = FleetModel(rng=0, n_robots=4, duration=1, **HAND_WORLD)
     P = np.array([[0.2, 0.5], [0.29, 0.5], [0.5, 0.5], [0.604, 0.5]])  # 0.09, 0.104 apart

@@ -109,6 +109,10 @@ def test_a_carried_item_is_lost_and_an_engaged_item_stays_on_the_belt():
     m.step()
     assert carrier.state is State.FAILED and carried.status is ItemStatus.LOST
     assert m.items_dropped == 1 and m.items_lost == lost + 1
+    # Eq. 9 counts the dropped item among the lost: n_lost / (n_lost + collected + carried)
+    decided = m.items_lost + m.items_collected + m.items_carried
+    assert m.lost_ratio == pytest.approx(m.items_lost / decided)
+    assert m.lost_ratio > (m.items_lost - m.items_dropped) / decided
     until(m, lambda: any(r.state is State.ENGAGE for r in m.fleet))
     engager = next(r for r in m.fleet if r.state is State.ENGAGE)
     item = engager.item

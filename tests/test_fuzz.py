@@ -56,7 +56,10 @@ TRIP = K1 + K2  # an item's trip from its arrival to where it is lost (L)
 STEP = K4 / 2  # longest step of a robot in "machine" runs: half the corridor's width
 #: what random placement says when it cannot fit a dense fleet (model/spawning.py)
 PLACEMENT = "could not place that many robots without overlap"
-DENSE = 0.4  # share of the working area the footprints cover, from which placement may fail
+#: share of the area their centres are drawn from ([r, 1 - r] x [r, k1 - r]) that a belt's
+#: footprints cover, from which random sequential placement may give up (its jamming limit in the
+#: plane is 0.547; with 5,000 tries a robot it gives up earlier, and more so near the walls)
+DENSE = 0.4
 
 
 @dataclass(frozen=True)
@@ -210,7 +213,8 @@ def build(run: Run) -> FleetModel:
     try:
         model = FleetModel(p, rng=run.seed)
     except ParameterError as error:
-        covered = p.n_robots // p.belts * math.pi * (p.footprint_diameter / 2) ** 2 / p.k1
+        d = p.footprint_diameter  # (the working area is [0, 1] x [0, k1], model/world.py)
+        covered = -(-p.n_robots // p.belts) * math.pi * (d / 2) ** 2 / ((1 - d) * (p.k1 - d))
         if PLACEMENT not in str(error) or covered < DENSE:
             raise
         event("random placement could not fit the fleet")
