@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import matplotlib.pyplot as plt
+import numpy as np
 import pandas as pd
 
 from model.files import atomic_write
@@ -14,6 +15,8 @@ from model.files import atomic_write
 FORMATS = ("png", "svg", "pdf")
 COLOURS = {False: "#f4a582", True: "#92c5de"}
 TITLES = {False: "without the corridor rule", True: "with the corridor rule (§4)"}
+#: the seed of the replicates' sideways jitter, so that the same runs draw the same figure
+JITTER_SEED = 0
 
 
 def _paper_theme() -> None:
@@ -30,8 +33,14 @@ def _box(ax, runs: pd.DataFrame, sizes: list[int], colour: str) -> None:
     data = runs.assign(lost_pct=100 * runs["lost_ratio"])
     sns.boxplot(data=data, x="n_robots", y="lost_pct", order=sizes, ax=ax, color=colour,
                 width=0.6, linewidth=0.8, fliersize=0, whis=1.5)
-    sns.stripplot(data=data, x="n_robots", y="lost_pct", order=sizes, ax=ax, color="k", size=2.5,
-                  alpha=0.6, jitter=0.15)
+    # seaborn jitters the points with numpy's global generator: seed it for this plot alone
+    state = np.random.get_state()
+    np.random.seed(JITTER_SEED)
+    try:
+        sns.stripplot(data=data, x="n_robots", y="lost_pct", order=sizes, ax=ax, color="k",
+                      size=2.5, alpha=0.6, jitter=0.15)
+    finally:
+        np.random.set_state(state)
     ax.set_xlabel("number of robots")
     ax.set_ylabel("lost items (% of items picked or lost)")
     ax.grid(axis="y", lw=0.4, alpha=0.5)

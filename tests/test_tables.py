@@ -122,3 +122,21 @@ def test_a_write_that_fails_leaves_the_old_file_whole_and_no_tmp_file(tmp_path):
         atomic_write(target, broken)
     assert target.read_text() == "old"
     assert [p.name for p in tmp_path.iterdir()] == ["runs.csv"]
+
+
+def test_the_same_runs_draw_the_same_fig4_and_leave_numpy_alone(tmp_path):
+    """The replicates' sideways jitter is seeded: the same table gives the same PNG bytes, and the
+    caller's global numpy generator is where it was."""
+    import numpy as np
+
+    from analysis.figures import boxplot_figures
+
+    np.random.seed(7)
+    expected = np.random.random()
+    np.random.seed(7)
+    first = {p.name: p.read_bytes() for p in boxplot_figures(hand_runs(), tmp_path)
+             if p.suffix == ".png"}
+    assert np.random.random() == expected
+    second = {p.name: p.read_bytes() for p in boxplot_figures(hand_runs(), tmp_path)
+              if p.suffix == ".png"}
+    assert first.keys() == {"fig4a.png", "fig4b.png", "fig4ab.png"} and first == second
