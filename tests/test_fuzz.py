@@ -38,7 +38,7 @@ from agents.state import FAILURE_TRANSITIONS, FSM_STATES, TRANSITIONS, State
 from model import kernels
 from model.fleet import FleetModel
 from model.invariants import InvariantChecker
-from model.parameters import ParameterError, Parameters
+from model.parameters import ParameterError, Parameters, fleet_capacity
 
 PROFILE = os.environ.get("HYPOTHESIS_PROFILE", "ci")
 RUNS = {"ci": 20, "long": 1000}[PROFILE]
@@ -56,10 +56,7 @@ TRIP = K1 + K2  # an item's trip from its arrival to where it is lost (L)
 STEP = K4 / 2  # longest step of a robot in "machine" runs: half the corridor's width
 #: what random placement says when it cannot fit a dense fleet (model/spawning.py)
 PLACEMENT = "could not place that many robots without overlap"
-#: share of the area their centres are drawn from ([r, 1 - r] x [r, k1 - r]) that a belt's
-#: footprints cover, from which random sequential placement may give up (its jamming limit in the
-#: plane is 0.547; with 5,000 tries a robot it gives up earlier, and more so near the walls)
-DENSE = 0.4
+DENSE = 0.4  # share of the working area the footprints cover, from which placement may fail
 
 
 @dataclass(frozen=True)
@@ -152,10 +149,17 @@ def _wide(draw, belts: int) -> dict:
 
 def _common(draw) -> tuple[dict, int]:
     belts, per_belt = draw(st.integers(1, 3)), draw(st.integers(1, 60))
+    rule = draw(st.booleans())
+    r_perc_ea, r_perc_ea_mode = draw(st.floats(0.01, 0.8)), draw(st.sampled_from(["fixed", "capped"]))
+    footprint = draw(st.floats(0.02, 0.15))
+    # no more robots than the densest packing fits (Parameters refuses more; 59 footprints of
+    # 0.147 L on one belt were drawn once), drawn in the same order as before so that every
+    # other draw gives the same run
+    per_belt = min(per_belt, fleet_capacity(K1, footprint))
     return dict(
-        n_robots=per_belt * belts, belts=belts, corridor_rule=draw(st.booleans()),
-        r_perc_ea=draw(st.floats(0.01, 0.8)), r_perc_ea_mode=draw(st.sampled_from(["fixed", "capped"])),
-        footprint_diameter=draw(st.floats(0.02, 0.15)), contact=draw(st.sampled_from(CONTACTS)),
+        n_robots=per_belt * belts, belts=belts, corridor_rule=rule,
+        r_perc_ea=r_perc_ea, r_perc_ea_mode=r_perc_ea_mode,
+        footprint_diameter=footprint, contact=draw(st.sampled_from(CONTACTS)),
         layout=draw(st.sampled_from(["upper_unload", "lower_unload"])),
         edge_walls=draw(st.sampled_from(["area", "region"])),
         arrival_floor=draw(st.sampled_from(["truncate", "clip"])),
@@ -213,8 +217,7 @@ def build(run: Run) -> FleetModel:
     try:
         model = FleetModel(p, rng=run.seed)
     except ParameterError as error:
-        d = p.footprint_diameter  # (the working area is [0, 1] x [0, k1], model/world.py)
-        covered = -(-p.n_robots // p.belts) * math.pi * (d / 2) ** 2 / ((1 - d) * (p.k1 - d))
+        covered = p.n_robots // p.belts * math.pi * (p.footprint_diameter / 2) ** 2 / p.k1
         if PLACEMENT not in str(error) or covered < DENSE:
             raise
         event("random placement could not fit the fleet")
