@@ -373,6 +373,23 @@ MUTATION = {"agents model analysis/metrics.py analysis/report.py": 14, "sensitiv
             "beyond": 30, "studies": 20, "controller": 24, "live": 24}
 
 
+def mutation_group(survivor: str) -> str:
+    """The group of a survivor's file (benchmarks/mutation.py's GROUPS). A run of some groups
+    also samples the files in them that other groups own (agents/machine.py is the controller's):
+    each group's row and survivors are taken from the run that names it."""
+    import importlib.util
+
+    tool = sys.modules.get("mutation_tool")
+    if tool is None:
+        spec = importlib.util.spec_from_file_location("mutation_tool",
+                                                      ROOT / "benchmarks" / "mutation.py")
+        tool = sys.modules["mutation_tool"] = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(tool)
+    path = survivor.split("`")[1]
+    return next((g for g, files in tool.GROUPS.items() if path in files), None) or next(
+        g for g, files in tool.GROUPS.items() if any(path.startswith(f + "/") for f in files))
+
+
 def mutation(b: Build) -> dict:
     """benchmarks/mutation.py: the killed share of a seeded sample of each group's mutants."""
     groups = {"analysis/metrics.py": 2} if b.quick else MUTATION
@@ -382,8 +399,8 @@ def mutation(b: Build) -> dict:
         run("benchmarks/mutation.py", "--modules", *modules.split(), "--sample", sample,
             "--seed", "1", "--score", table)
         score = json.loads(table.read_text(encoding="utf-8"))
-        rows += score["rows"]
-        survivors += score["survivors"]
+        rows += [r for r in score["rows"] if r.split("|")[1].strip() in modules.split()]
+        survivors += [s for s in score["survivors"] if mutation_group(s) in modules.split()]
     header = score["header"]
     return {"mutation-scores": "\n".join(header + rows),
             "mutation-survivors": "\n".join(f"- {s}" for s in survivors) or "- none"}

@@ -264,6 +264,14 @@ def test_finding_4_holds_and_its_evidence():
                           "the lost ratio 1.00")
 
 
+def test_finding_4_has_no_correlation_when_every_crowded_run_loses_the_same():
+    r = runs([(30, OFF, 0.0, 3), (32, OFF, 0.0, 5), (14, OFF, 0.0, 0), (24, OFF, 0.0, 0)])
+    f = finding(4, table({}, {}), r)
+    assert f.holds is False
+    assert f.evidence.endswith("mean s3 corridor entries per run 4.0, correlation with the lost "
+                               "ratio nan")
+
+
 def test_finding_4_fails_on_a_small_range():
     r = runs([(30, OFF, 0.0, 0), (32, OFF, 0.03125, 1), (14, OFF, 0.0, 0), (24, OFF, 0.0, 0)])
     f = finding(4, table({}, {}), r)

@@ -19,6 +19,7 @@ from analysis.sensitivity import (
     check_outputs,
     morris_indices,
     point_values,
+    ranking_markdown,
     sobol_indices,
     summary_markdown,
 )
@@ -205,6 +206,40 @@ def test_the_summary_ranks_in_words_and_names_noise_and_no_effect():
     assert "Parameters that decide none of them in these ranges" in text and "a, c, d." in text
 
 
+def test_the_ranking_table_names_the_top_parameters_and_pads_the_rest():
+    """One row per output and group: the parameters with mu* > 0, highest first, with their
+    half-widths; "–" for the places left, "(all 0)" in the first when no parameter has an effect."""
+    design = {"method": "morris", "groups": ["n_robots"], "outputs": ["g_e"]}
+    t = pd.DataFrame({"output": "g_e", "n_robots": [16, 16, 32, 32], "parameter": ["a", "b"] * 2,
+                      "mu_star": [0.3, 0.0, 0.0, 0.0], "mu_star_conf": [0.05, 0.0, 0.0, 0.0],
+                      "noise_floor": 0.03})
+    assert ranking_markdown(t, design) == (
+        "| output | n_robots | #1 | #2 | #3 | noise floor |\n"
+        "|---|---|---|---|---|---|\n"
+        "| g_e | 16 | a 0.3 ± 0.05 | – | – | 0.03 |\n"
+        "| g_e | 32 | (all 0) | – | – | 0.03 |\n")
+
+
+def test_the_summary_says_how_many_trajectories_are_complete():
+    design = {"name": "t", "method": "morris", "groups": [], "outputs": ["g_e"],
+              "parameters": [{"name": "a"}], "samples": 10, "unit_sample": [[0]] * 20,
+              "seeds": [1, 2]}
+    t = pd.DataFrame({"output": "g_e", "method": "morris", "parameter": ["a"], "trajectories": 8,
+                      "mu_star": [0.2], "mu_star_conf": [0.01], "sigma": [0.1], "mu": [0.0],
+                      "noise_floor": 0.03})
+    assert "(8 of 10 trajectories complete.)" in summary_markdown(t, design)
+    assert "trajectories complete" not in summary_markdown(t.assign(trajectories=10), design)
+
+
+def test_a_design_keeps_its_confidence_level_and_names_the_methods_it_allows():
+    data = {"method": "morris", "samples": 2, "seeds": [1], "parameters": {"k_a": [30.0, 200.0]}}
+    assert design_from_dict(data).confidence == 0.95
+    assert design_from_dict({**data, "confidence": 0.9}).confidence == 0.9
+    with pytest.raises(ConfigError, match=r"not a method SALib offers here \(allowed: morris, "
+                                          r"sobol\)"):
+        design_from_dict({**data, "method": "bogus"})
+
+
 def test_a_design_keeps_its_duration_and_quick_renames_it():
     data = {"name": "d", "method": "morris", "samples": 2, "seeds": [1], "duration": 20,
             "out": "results/d", "parameters": {"k_a": [30.0, 200.0]},
@@ -268,6 +303,7 @@ def test_the_report_of_a_folder_with_known_effects(tmp_path):
     assert "- **8 robots**: decided by k_a (0.3 ± " in text and "then c_ua (0.1 ± " in text
     assert "Parameters that decide at least one output" in text and "k_a (4), c_ua (4)" in text
     assert "No effect at all (mu* = 0): c_ic." in text
+    assert result["figures"] == [tmp_path / "sensitivity.png", tmp_path / "sensitivity.svg"]
     assert (tmp_path / "sensitivity.png").stat().st_size > 20_000
     assert (tmp_path / "sensitivity.svg").read_text().startswith("<?xml")
 

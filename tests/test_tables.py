@@ -82,10 +82,10 @@ def test_fig4c_replays_only_the_run_that_runs_parquet_names(tmp_path, monkeypatc
     monkeypatch.setattr(report, "pick_run", lambda runs: chosen)
     replayed = []
     monkeypatch.setattr(report, "render_congestion",
-                        lambda params, seed, path: replayed.append((params, seed)) or {})
+                        lambda params, seed, path: replayed.append((params, seed, path)) or {})
     if matches:
         assert report._fig4c(tmp_path, pd.DataFrame())["run_id"] == 5
-        assert replayed == [({"n_robots": 16}, 3)]
+        assert replayed == [({"n_robots": 16}, 3, tmp_path / "fig4c.png")]
     else:
         with pytest.raises(InputError, match="run 5 does not match runs.parquet"):
             report._fig4c(tmp_path, pd.DataFrame())
