@@ -563,3 +563,27 @@ def test_a_folder_that_is_not_a_study(tmp_path):
         write_study("bogus", tmp_path)
     with pytest.raises(ReportError, match="not a results folder"):
         write_study("policies", tmp_path)
+
+
+def test_the_failures_figure_has_a_panel_for_each_way_of_failing(failures):
+    import matplotlib.pyplot as plt
+
+    from analysis.studies.failures import PANEL_TITLES, failures_figure
+
+    _, folder = failures
+    fig = failures_figure(pd.read_csv(folder / "summary.csv"))
+    assert [ax.get_title() for ax in fig.axes] == [PANEL_TITLES["stop"], PANEL_TITLES["remove"]]
+    plt.close(fig)
+
+
+def test_the_camera_table_names_each_configuration():
+    from analysis.studies.camera import camera_markdown
+
+    rows = [("ideal", 0.0), ("noise", 0.0025), ("noise, grip margin 2σ", 0.005), ("latency", 4.0),
+            ("drops", 0.5), ("frame interval", 20.0), ("mixed", 1.0)]
+    table = pd.DataFrame({"n_robots": 16, "factor": [f for f, _ in rows],
+                          "level": [lv for _, lv in rows], "replicates": 3, "g_e": 0.01,
+                          "median": 0.01, "min": 0.0, "max": 0.02})
+    cameras = [line.split("|")[2].strip() for line in camera_markdown(table).splitlines()[2:]]
+    assert cameras == ["ideal", "noise σ = 0.0025 L", "noise σ = 0.005 L (margin 0.01 L)",
+                       "latency 4 steps", "drops 50 %", "frame interval every 20 steps", "mixed"]
