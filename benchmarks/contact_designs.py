@@ -69,6 +69,7 @@ import pymunk  # noqa: E402
 import pymunk.batch as pb  # noqa: E402
 
 from agents.forces import CONTACT_SLACK, add_wall_limit, closest_feasible, robot_limits  # noqa: E402
+from agents.state import State  # noqa: E402
 
 D = 0.1  # footprint diameter, L
 R = D / 2
@@ -168,7 +169,7 @@ def grid(P, w, h):
 
 # -- design A: the project's projection ---------------------------------------------------------
 @numba.njit(cache=False)
-def step_a(P, V, walls, w, h, limits, new, rows, hidden):
+def step_a(P, V, walls, w, h, limits, new, rows, states):
     """One step of design A for every robot, all from the frame P; returns nothing (into new).
     The robots in the 3 x 3 cells around a robot set their limits through the project's own loop
     (``robot_limits``), in cell order."""
@@ -184,7 +185,7 @@ def step_a(P, V, walls, w, h, limits, new, rows, hidden):
                     if members[q] != i:
                         rows[count] = members[q]
                         count += 1
-        m = robot_limits(x, y, P, rows, count, hidden, D, REACH, limits)
+        m = robot_limits(x, y, P, rows, count, states, False, D, REACH, limits)
         for k in range(walls.shape[0]):
             m = add_wall_limit(limits, m, x, y, walls[k], R, REACH)
         ux, uy = closest_feasible(V[i, 0] * DT, V[i, 1] * DT, limits, m, CONTACT_SLACK * D)
@@ -200,11 +201,12 @@ class Projection:
         self.w, self.h = w, h
         self.limits = np.empty((P0.shape[0] + 4, 3))
         self.rows = np.empty(P0.shape[0], dtype=np.int64)  # one robot's neighbours
-        self.hidden = np.zeros(P0.shape[0], dtype=np.bool_)  # (no robot is hidden here)
+        # every robot in s1, none taken off the ceiling (none unseen)
+        self.states = np.full(P0.shape[0], int(State.COVER), dtype=np.int64)
 
     def step(self, V):
         step_a(self.P, V, self.walls, self.w, self.h, self.limits, self.new, self.rows,
-               self.hidden)
+               self.states)
         self.P, self.new = self.new, self.P
         return self.P
 

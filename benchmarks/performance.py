@@ -44,8 +44,10 @@ from model.fleet import FleetModel  # noqa: E402
 WARMUP = 100  # steps before timing (items have arrived, robots are at work)
 
 # (robots, belts, timed steps: fast, reference)
-FULL = [(4, 1, 4000, 1000), (16, 1, 4000, 800), (34, 1, 4000, 400), (100, 1, 2000, 150),
-        (100, 6, 2000, 150), (300, 19, 1000, 40), (1000, 62, 500, 10)]
+# (the paper's world holds up to 34 robots: random placement gives up at about 67 on one belt of
+# the defaults' working area, 1 x 1.1 L; larger fleets are on the scaled world, 16 a belt)
+FULL = [(4, 1, 4000, 1000), (16, 1, 4000, 800), (34, 1, 4000, 400), (100, 6, 2000, 150),
+        (300, 19, 1000, 40), (1000, 62, 500, 10)]
 QUICK = [(4, 1, 200, 50), (16, 1, 200, 50), (100, 6, 100, 10)]
 CROSSOVER = [50, 100, 200, 300, 500, 1000]
 
