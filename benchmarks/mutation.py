@@ -197,6 +197,13 @@ def _wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     return max(0.0, c - h), min(1.0, c + h)
 
 
+def group_of(path: str) -> str | None:
+    """The group a source file or folder belongs to: the group that names it, else the one whose
+    folder holds it (None: no group)."""
+    return next((g for g, dirs in GROUPS.items() if path in dirs), None) or next(
+        (g for g, dirs in GROUPS.items() if any(path.startswith(d + "/") for d in dirs)), None)
+
+
 def choose_files(modules: list[str]) -> dict[str, list[str]]:
     """The source files of each requested group: a group's name gives its files, a file or folder
     inside a group gives itself (a file named by a group, agents/allocation.py: "beyond", goes to
@@ -205,8 +212,7 @@ def choose_files(modules: list[str]) -> dict[str, list[str]]:
     specs = [s.rstrip("/") for s in modules]
     specs = [d for s in specs for d in (GROUPS[s] if s in GROUPS else [s])]
     for spec in specs:
-        group = next((g for g, dirs in GROUPS.items() if spec in dirs), None) or next(
-            (g for g, dirs in GROUPS.items() if any(spec.startswith(d + "/") for d in dirs)), None)
+        group = group_of(spec)
         if group is None:
             sys.exit(f"unknown module {spec!r}; choose within {list(GROUPS)}")
         for f in _source_files(spec):

@@ -374,7 +374,7 @@ MUTATION = {"agents model analysis/metrics.py analysis/report.py": 14, "sensitiv
 
 
 def mutation_group(survivor: str) -> str:
-    """The group of a survivor's file (benchmarks/mutation.py's GROUPS). A run of some groups
+    """The group of a survivor's file (``group_of`` of benchmarks/mutation.py). A run of some groups
     also samples the files in them that other groups own (agents/machine.py is the controller's):
     each group's row and survivors are taken from the run that names it."""
     import importlib.util
@@ -385,9 +385,7 @@ def mutation_group(survivor: str) -> str:
                                                       ROOT / "benchmarks" / "mutation.py")
         tool = sys.modules["mutation_tool"] = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(tool)
-    path = survivor.split("`")[1]
-    return next((g for g, files in tool.GROUPS.items() if path in files), None) or next(
-        g for g, files in tool.GROUPS.items() if any(path.startswith(f + "/") for f in files))
+    return tool.group_of(survivor.split("`")[1])
 
 
 def mutation(b: Build) -> dict:
