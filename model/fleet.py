@@ -19,6 +19,9 @@ Phases 2-4 run one of two ways with the same result bit for bit: each robot on i
 Mesa (``perception = "reference"``), or the whole fleet at once in compiled kernels (the default).
 A third, the closed loop (a controller fed by a camera decides for the robots), is
 ``control.ClosedLoopModel``.
+
+What the model reads out (the items' counts of Eq. 9, the run's statistics) is ``ReadOuts``
+(``model/recording.py``); the robots are placed by ``spawning.spawn_robots``.
 """
 
 from __future__ import annotations
@@ -35,29 +38,13 @@ from model.failures import Failures
 from model.kernels import Kernel
 from model.parameters import ParameterError, Parameters
 from model.perception import Perception, ReferencePerception, sees
-from model.recording import AGENT_REPORTERS, MODEL_REPORTERS
+from model.recording import AGENT_REPORTERS, MODEL_REPORTERS, ReadOuts
 from model.rules import allocate_free, configure, decide
-from model.spawning import place_fleet
+from model.spawning import spawn_robots
 from model.statistics import RunStatistics, summary
 
 
-class _Of:
-    """A figure that a part of the model keeps: ``model.<name>`` is ``model.<part>.<attr>``."""
-
-    def __init__(self, part: str, attr: str | None = None):
-        self.part, self.attr = part, attr
-
-    def __set_name__(self, owner, name: str) -> None:
-        self.attr = self.attr or name
-
-    def __get__(self, model, owner=None):
-        return self if model is None else getattr(getattr(model, self.part), self.attr)
-
-    def __set__(self, model, value) -> None:  # (a scene set up by hand, e.g. in a test)
-        setattr(getattr(model, self.part), self.attr, value)
-
-
-class FleetModel(Model):
+class FleetModel(ReadOuts, Model):
     """A fleet of upside-down robots picking items off a conveyor belt.
 
     ``FleetModel(rng=1, n_robots=16, corridor_rule=False)``: keyword arguments are the fields of
@@ -80,7 +67,7 @@ class FleetModel(Model):
         self.n_steps = max(1, round(p.duration * p.steps_per_second))
         self.space = ContinuousSpace(self.floor.dimensions, torus=False, random=self.random,
                                      n_agents=p.n_robots + 64 * p.belts)
-        self.fleet: list[Robot] = self._place_fleet()
+        self.fleet: list[Robot] = spawn_robots(self)  # (model/spawning.py)
         self.robots = self.agents_by_type[Robot]
         # each robot's state, area and belt as arrays for the kernels (kept by on_transition and
         # moved; the invariant checker compares them with the robots' own attributes)
@@ -105,60 +92,6 @@ class FleetModel(Model):
         self.datacollector = DataCollector(model_reporters=MODEL_REPORTERS,
                                            agent_reporters=AGENT_REPORTERS if p.trace else None)
         self.datacollector.collect(self)
-
-    def _place_fleet(self) -> list[Robot]:
-        """The robots spread evenly over the belts, rows belt by belt, each belt's share placed at
-        random in its working area (``spawning.place_fleet``)."""
-        p, fleet = self.p, []
-        for cell in self.floor.cells:
-            share = p.n_robots // p.belts + (cell.index < p.n_robots % p.belts)
-            wa = cell.rects[Area.WA]
-            start = place_fleet(self.rng, share, wa.x1 - wa.x0, wa.y1 - wa.y0, self.footprint)
-            for x, y in start:
-                fleet.append(Robot(self.space, self, cell.x0 + x, y, cell, len(fleet)))
-        # the robots are the space's first agents: rows 0..n-1, before any item arrives
-        assert mesa_adapter.rows(self.space, fleet) == list(range(p.n_robots))
-        return fleet
-
-    # -- read-outs: the items' counts (Eq. 9) and the run's statistics ------------------------------
-    items_total = _Of("conveyor", "total")
-    items_collected = _Of("conveyor", "collected")
-    items_lost = _Of("conveyor", "lost")
-    items_dropped = _Of("conveyor", "dropped")  # (beyond the paper: in items_lost)
-    lost_ratio = _Of("conveyor")
-    overlap_pairs, overlap_pairs_mean, overlap_pairs_max = (_Of("stats") for _ in range(3))
-    contacts, contacts_mean, contacts_max = (_Of("stats") for _ in range(3))
-    speed_ratio_mean, stalled, stalled_share = (_Of("stats") for _ in range(3))
-    stall_steps, longest_stall_steps, longest_stall_s = (_Of("stats") for _ in range(3))
-    coverage, coverage_mean, s1_lower_share = (_Of("stats") for _ in range(3))
-    corridor_incursions, grip_misses, tracks_lost = (_Of("stats") for _ in range(3))
-
-    @property
-    def sim_time(self) -> float:
-        """Simulated seconds since the start."""
-        return self.steps / self.p.steps_per_second
-
-    @property
-    def items_on_belt(self) -> int:
-        return len(self.belt)
-
-    @property
-    def items_carried(self) -> int:
-        return len(self.carried)
-
-    @property
-    def items_in_flight(self) -> int:
-        """Items on the belt or carried by a robot."""
-        return len(self.belt) + len(self.carried)
-
-    @property
-    def failures(self) -> int:
-        """How many times a robot failed so far (beyond the paper)."""
-        return self.failure_times.count if self.failure_times is not None else 0
-
-    @property
-    def repairs(self) -> int:
-        return self.failure_times.repairs if self.failure_times is not None else 0
 
     def summary(self) -> dict:
         """The run's final figures (what ``fleet run --json`` prints)."""

@@ -1,5 +1,7 @@
-"""What a run records: the model variables its ``DataCollector`` collects every ``record_every``
-steps (and at the last step), the per-agent trace (parameter ``trace``), and the trace as a table."""
+"""What a run reads out and records: the model's read-outs (``ReadOuts``: the items' counts of
+Eq. 9 and the run's statistics, each kept by the part of the model that counts it), the model
+variables its ``DataCollector`` collects every ``record_every`` steps (and at the last step), the
+per-agent trace (parameter ``trace``), and the trace as a table."""
 
 from __future__ import annotations
 
@@ -12,6 +14,67 @@ def _state_count(state: State):
 
     count.__name__ = f"robots_{state.label}"
     return count
+
+
+class _Of:
+    """A figure that a part of the model keeps: ``model.<name>`` is ``model.<part>.<attr>``."""
+
+    def __init__(self, part: str, attr: str | None = None):
+        self.part, self.attr = part, attr
+
+    def __set_name__(self, owner, name: str) -> None:
+        self.attr = self.attr or name
+
+    def __get__(self, model, owner=None):
+        return self if model is None else getattr(getattr(model, self.part), self.attr)
+
+    def __set__(self, model, value) -> None:  # (a scene set up by hand, e.g. in a test)
+        setattr(getattr(model, self.part), self.attr, value)
+
+
+class ReadOuts:
+    """The read-outs of ``FleetModel``: the items' counts (Eq. 9) from its ``conveyor``, the run's
+    statistics from its ``stats`` (``model.statistics.RunStatistics``), the failures from its
+    ``failure_times``."""
+
+    items_total = _Of("conveyor", "total")
+    items_collected = _Of("conveyor", "collected")
+    items_lost = _Of("conveyor", "lost")
+    items_dropped = _Of("conveyor", "dropped")  # (beyond the paper: in items_lost)
+    lost_ratio = _Of("conveyor")
+    overlap_pairs, overlap_pairs_mean, overlap_pairs_max = (_Of("stats") for _ in range(3))
+    contacts, contacts_mean, contacts_max = (_Of("stats") for _ in range(3))
+    speed_ratio_mean, stalled, stalled_share = (_Of("stats") for _ in range(3))
+    stall_steps, longest_stall_steps, longest_stall_s = (_Of("stats") for _ in range(3))
+    coverage, coverage_mean, s1_lower_share = (_Of("stats") for _ in range(3))
+    corridor_incursions, grip_misses, tracks_lost = (_Of("stats") for _ in range(3))
+
+    @property
+    def sim_time(self) -> float:
+        """Simulated seconds since the start."""
+        return self.steps / self.p.steps_per_second
+
+    @property
+    def items_on_belt(self) -> int:
+        return len(self.belt)
+
+    @property
+    def items_carried(self) -> int:
+        return len(self.carried)
+
+    @property
+    def items_in_flight(self) -> int:
+        """Items on the belt or carried by a robot."""
+        return len(self.belt) + len(self.carried)
+
+    @property
+    def failures(self) -> int:
+        """How many times a robot failed so far (beyond the paper)."""
+        return self.failure_times.count if self.failure_times is not None else 0
+
+    @property
+    def repairs(self) -> int:
+        return self.failure_times.repairs if self.failure_times is not None else 0
 
 
 #: model variable -> FleetModel attribute (or function of the model)

@@ -5,6 +5,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.special import ndtr, ndtri
 
+from agents.robot import Robot
+from agents.state import Area
+from model import mesa_adapter
 from model.parameters import ParameterError
 
 
@@ -30,6 +33,21 @@ def place_fleet(rng: np.random.Generator, n: int, width: float, length: float,
                 f"n_robots = {n}: could not place that many robots without overlap in the "
                 f"{width:g} x {length:g} working area (placed {i}); use fewer robots")
     return placed
+
+
+def spawn_robots(model) -> list[Robot]:
+    """The model's robots, spread evenly over the belts, rows belt by belt, each belt's share
+    placed at random in its working area (``place_fleet``)."""
+    p, fleet = model.p, []
+    for cell in model.floor.cells:
+        share = p.n_robots // p.belts + (cell.index < p.n_robots % p.belts)
+        wa = cell.rects[Area.WA]
+        start = place_fleet(model.rng, share, wa.x1 - wa.x0, wa.y1 - wa.y0, model.footprint)
+        for x, y in start:
+            fleet.append(Robot(model.space, model, cell.x0 + x, y, cell, len(fleet)))
+    # the robots are the space's first agents: rows 0..n-1, before any item arrives
+    assert mesa_adapter.rows(model.space, fleet) == list(range(p.n_robots))
+    return fleet
 
 
 def interarrival(rng: np.random.Generator, mean: float, sd: float, lowest: float,
