@@ -329,9 +329,11 @@ def controller(b: Build) -> dict:
 
 
 def app(b: Build) -> dict:
-    """benchmarks/app_load.py: the app under a lab's load, in headless Chromium."""
+    """benchmarks/app_load.py: the app under a lab's load, in headless Chromium; and the README's
+    picture of the app (benchmarks/app_screenshot.py)."""
     quick = ["--seconds", "3", "--sessions", "2", "--cycles", "3"] if b.quick else []
     text, _ = run("benchmarks/app_load.py", *quick)
+    run("benchmarks/app_screenshot.py", "--out", b.out / "docs" / "app.png")
     return {"app-load": "\n".join(f"- {line}" for line in text.splitlines() if line.strip())}
 
 
