@@ -146,6 +146,19 @@ def test_grip_unload_and_rejoin_on_hand_made_frames():
     assert out.states == [State.COVER] and [e.kind for e in out.events] == ["rejoin"]
 
 
+def test_a_robot_lost_from_view_while_carrying_gives_its_item_up():
+    """An s3 robot unseen for longer than ``track_timeout``: its carried item is lost (out of
+    sight, nobody can deliver it) and the controller holds it no longer."""
+    c = FleetController(seed=1, n_robots=2, track_timeout=0.5, **HAND_WORLD)
+    c.tick(Frame.of(0.05, robots=[(7, 0.5, 1.0), (8, 0.2, 2.0)], items=[("a", 0.6, 0.8)]))
+    out = c.tick(Frame.of(0.10, robots=[(7, 0.55, 1.0), (8, 0.2, 2.0)], items=[("a", 0.6, 0.95)]))
+    assert out.states[0] is State.UNLOAD
+    item = c.items["a"]
+    out = c.tick(Frame.of(0.80, robots=[(8, 0.2, 2.0)]))
+    assert out.ids == [8] and [(e.kind, e.robot) for e in out.events] == [("lost", 7)]
+    assert item.status is ItemStatus.LOST and c.items == {}
+
+
 def test_the_grip_margin_holds_the_grip_until_the_item_is_well_inside():
     c = controller(grip_margin=0.03)  # grips within 0.1 - 0.03 = 0.07 L
     c.tick(Frame.of(0.05, robots=[(7, 0.5, 1.0)], items=[("a", 0.6, 0.8)]))

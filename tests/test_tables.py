@@ -46,6 +46,17 @@ def test_the_g_e_table_in_markdown_exactly():
         "| 50 | 16 | on | 3 | 2.00 | 2.00 | 1.00–3.00 | 0.00–4.00 | 0.10 | 0.0 |\n")
 
 
+def test_each_varied_parameter_has_its_own_column_before_the_fleet_size():
+    runs = hand_runs().assign(belt_speed=0.05)
+    md = summary_markdown(global_evaluation(runs, by=["k_a", "belt_speed", "n_robots",
+                                                      "corridor_rule"])).splitlines()
+    assert md[0].startswith("| k_a | belt_speed | robots | rule | replicates |")
+    assert md[1].startswith("|---:|---:|---:|:---:|")
+    assert md[2].startswith("| 50 | 0.05 | 16 | off | 2 |")
+    assert md[3].startswith("| 50 | 0.05 | 16 | on | 3 |")
+    assert len({line.count("|") for line in md}) == 1  # every row has the header's cells
+
+
 def test_crowding_columns_appear_where_the_runs_have_them():
     runs = hand_runs().assign(speed_ratio_mean=[0.9, 0.7, 1.0, 1.0, 0.4],
                               stalled_share=[0.01, 0.03, 0.0, 0.0, 0.3])

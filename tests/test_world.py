@@ -116,6 +116,28 @@ def test_a_robot_may_slide_along_a_wall_and_through_the_end_of_a_portal(world):
     assert area is Area.IC and x == pytest.approx(1.145) and y == pytest.approx(1.996)
 
 
+def test_a_move_past_a_corner_leaves_by_the_side_it_crosses_first(world):
+    """Near the working area's top right corner (x = 1, y = 2.5) an s3 robot's move up and right
+    crosses both sides; the first crossing decides (t = distance to the side / the move's
+    component along its normal)."""
+    # from 0.004 left of x = 1 and 0.001 below the top: the top first (t = 0.2 against 0.8), a
+    # wall for s3, so it stops in the corner
+    assert world.confine(Area.WA, State.UNLOAD, 0.996, 2.499, 1.001, 2.504) == (Area.WA, 1.0, 2.5)
+    # from 0.001 left and 0.004 below: x = 1 first (t = 0.2), at y = 2.497, in the opening to
+    # the unload area, so it enters it (and stays under its top)
+    assert world.confine(Area.WA, State.UNLOAD, 0.999, 2.496, 1.004, 2.501) == (Area.UA, 1.004, 2.5)
+
+
+def test_a_move_past_the_corridors_corner_leaves_by_the_side_it_crosses_first(world):
+    """The same on a left side: an s4 robot near the corridor's bottom left corner (x = 1,
+    y = 1.3) moving down and left; its opening into the working area is x = 1, y in 1.3-1.65."""
+    # the bottom first (t = 0.2 against 0.8): a wall, it stops in the corner
+    assert world.confine(Area.IC, State.RETURN, 1.004, 1.301, 0.999, 1.296) == (Area.IC, 1.0, 1.3)
+    # x = 1 first, at y = 1.303, in the opening: it enters the working area
+    assert world.confine(Area.IC, State.RETURN, 1.001, 1.304, 0.996, 1.299) == (Area.WA, 0.996,
+                                                                                 1.299)
+
+
 def test_the_kernel_reports_exactly_the_rows_whose_move_leaves_their_area():
     """``move``'s bounds check agrees with ``Rect.contains`` of each robot's area, on every belt."""
     m = FleetModel(rng=0, n_robots=60, belts=3, duration=1, **HAND_WORLD)
