@@ -1,11 +1,12 @@
 """The README's picture of the app (docs/app.png), taken as a user would get it.
 
 ``python benchmarks/app_screenshot.py [--out docs/app.png] [--rate 4] [--until 120]``
-starts ``fleet app`` on a free 127.0.0.1 port, opens it in headless Chromium (/usr/bin/chromium)
-at 1400 x 1000, sets the failure slider to ``--rate`` failures per robot-hour (seed 1, every other
-control at its default), presses Reset, then Play until the page shows ``--until`` simulated
-seconds, then Pause, and saves the whole page. Play's frames arrive as fast as the machine
-steps, so the time in the picture is the first frame at or after ``--until``.
+starts ``fleet app`` on a free 127.0.0.1 port, opens it in headless Chromium (``FLEET_CHROMIUM``,
+else /usr/bin/chromium) at 1400 x 1000, sets the failure slider to ``--rate`` failures per
+robot-hour (0-60; seed 1, every other control at its default), presses Reset, then Play until the
+page shows ``--until`` simulated seconds, then Pause, and saves the 1400 x 1000 view (the page
+scrolls inside it). Play's frames arrive as fast as the machine steps, so the time in the picture
+is the first frame at or after ``--until``.
 """
 
 from __future__ import annotations
@@ -55,6 +56,8 @@ def main() -> None:
     ap.add_argument("--rate", type=int, default=4, help="failures per robot-hour (0-60)")
     ap.add_argument("--until", type=float, default=120.0, help="simulated seconds of Play")
     args = ap.parse_args()
+    if not 0 <= args.rate <= 60:
+        ap.error(f"--rate {args.rate}: the app's failure slider goes from 0 to 60 per robot-hour")
     proc, url, _ = start_server(None)
     try:
         with sync_playwright() as p:
@@ -64,7 +67,7 @@ def main() -> None:
             set_failure_rate(page, args.rate)
             stopped = play_until(page, args.until)
             args.out.parent.mkdir(parents=True, exist_ok=True)
-            page.screenshot(path=str(args.out), full_page=True)
+            page.screenshot(path=str(args.out))
             robots = page.get_by_text(re.compile("^Robots:")).first.inner_text()
             print(f"{args.out}: {stopped:g} simulated s at {args.rate} failures per robot-hour; "
                   f"{robots}", flush=True)

@@ -329,8 +329,7 @@ def controller(b: Build) -> dict:
 
 
 def app(b: Build) -> dict:
-    """benchmarks/app_load.py: the app under a lab's load, in headless Chromium; and the README's
-    picture of the app (benchmarks/app_screenshot.py)."""
+    """benchmarks/app_load.py and app_screenshot.py: the app under load, and its picture."""
     quick = ["--seconds", "3", "--sessions", "2", "--cycles", "3"] if b.quick else []
     text, _ = run("benchmarks/app_load.py", *quick)
     run("benchmarks/app_screenshot.py", "--out", b.out / "docs" / "app.png")
@@ -413,7 +412,7 @@ PARTS = {"params": (params, "instant"), "reproduce": (reproduce, "3-4 min; --qui
          "performance": (performance, "3 min; --quick 30 s"),
          "instructions": (instructions, "15 min, needs valgrind; --quick 5 min"),
          "controller": (controller, "2 min; --quick 30 s"),
-         "app": (app, "6 min, needs Chromium; --quick 2 min"),
+         "app": (app, "7 min, needs Chromium; --quick 3 min"),
          "contact": (contact, "3 min, needs pymunk; --quick 30 s"),
          "memory": (memory, "4 min; --quick 1 min"), "fuzz": (fuzz, "7 min; --quick 20 s"),
          "mutation": (mutation, "3 hours, needs mutmut; --quick 2 min")}

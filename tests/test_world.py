@@ -129,13 +129,17 @@ def test_a_move_past_a_corner_leaves_by_the_side_it_crosses_first(world):
 
 
 def test_a_move_past_the_corridors_corner_leaves_by_the_side_it_crosses_first(world):
-    """The same on a left side: an s4 robot near the corridor's bottom left corner (x = 1,
-    y = 1.3) moving down and left; its opening into the working area is x = 1, y in 1.3-1.65."""
+    """The same on a left side: an s4 robot near the corridor's corners (x = 1, y = 1.3 and
+    y = 2); its openings are x = 1, y in 1.3-1.65 (into the working area) and its top."""
     # the bottom first (t = 0.2 against 0.8): a wall, it stops in the corner
     assert world.confine(Area.IC, State.RETURN, 1.004, 1.301, 0.999, 1.296) == (Area.IC, 1.0, 1.3)
     # x = 1 first, at y = 1.303, in the opening: it enters the working area
     assert world.confine(Area.IC, State.RETURN, 1.001, 1.304, 0.996, 1.299) == (Area.WA, 0.996,
                                                                                  1.299)
+    # at the corridor's top left corner (x = 1, y = 2), where the top is its opening into the
+    # unload area: an s4 robot moving up and left crosses the top first (t = 0.2 against
+    # 0.8) and enters the unload area, stopped at its left wall
+    assert world.confine(Area.IC, State.RETURN, 1.004, 1.999, 0.999, 2.004) == (Area.UA, 1.0, 2.004)
 
 
 def test_the_kernel_reports_exactly_the_rows_whose_move_leaves_their_area():
