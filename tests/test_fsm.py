@@ -7,7 +7,7 @@ import pytest
 from conftest import HAND_WORLD
 
 from agents.item import ItemStatus
-from agents.state import TRANSITIONS, Area, State
+from agents.state import TRANSITIONS, Area, State, may_engage
 from model.fleet import FleetModel
 from model.invariants import InvariantChecker
 
@@ -51,6 +51,12 @@ def test_does_not_engage_an_item_already_above_the_robot():
     m, _ = scene([(0.5, 1.0)], [(0.55, 1.05)])
     m.step()
     assert m.fleet[0].state is State.COVER
+
+
+def test_an_item_level_with_the_robot_is_not_below_it():
+    """Only an item strictly below the robot may be engaged (``may_engage``, our reading of
+    §2.2): one level with it (y_i = y_m) may not."""
+    assert may_engage(0.1, 0.999, 1.0, 0.3) and not may_engage(0.1, 1.0, 1.0, 0.3)
 
 
 def test_engages_the_nearest_eligible_item():
