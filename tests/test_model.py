@@ -11,6 +11,7 @@ from agents.state import State
 from model import kernels
 from model.fleet import FleetModel
 from model.invariants import InvariantChecker
+from model.recording import trace_frame
 from model.spawning import interarrival, place_fleet
 
 
@@ -159,6 +160,22 @@ def test_data_collector_reports_the_named_variables():
     last = df.iloc[-1]
     assert last["items_total"] == last["items_collected"] + last["items_lost"] + \
         last["items_in_flight"]
+
+
+def test_the_trace_is_one_row_per_agent_and_recorded_step():
+    m = FleetModel(rng=1, n_robots=4, duration=2, trace=True, record_every=10)
+    m.run()
+    t = trace_frame(m)
+    assert list(t.columns) == ["step", "time_s", "agent_id", "kind", "state", "x", "y"]
+    robots = t[t["kind"] == "robot"]
+    assert sorted(robots["step"].unique().tolist()) == [0, 10, 20, 30, 40]
+    assert (robots.groupby("step").size() == 4).all()
+    assert (t["time_s"] == t["step"] / 20).all() and set(robots["state"]) <= {"s1", "s2", "s3", "s4"}
+
+
+def test_a_simulated_run_reports_no_closed_loop_misses():
+    s = FleetModel(rng=1, n_robots=4, duration=2).run()
+    assert (s["grip_misses"], s["tracks_lost"]) == (0, 0)
 
 
 def test_overlapping_pairs_are_counted():
