@@ -396,7 +396,7 @@ def mutation(b: Build) -> dict:
     for modules, sample in groups.items():
         table = b.results / "mutation.json"
         run("benchmarks/mutation.py", "--modules", *modules.split(), "--sample", sample,
-            "--seed", "1", "--score", table)
+            "--seed", "1", "--jobs", os.cpu_count() or 1, "--score", table)
         score = json.loads(table.read_text(encoding="utf-8"))
         rows += [r for r in score["rows"] if r.split("|")[1].strip() in modules.split()]
         survivors += [s for s in score["survivors"] if mutation_group(s) in modules.split()]
@@ -415,7 +415,7 @@ PARTS = {"params": (params, "instant"), "reproduce": (reproduce, "3-4 min; --qui
          "app": (app, "7 min, needs Chromium; --quick 3 min"),
          "contact": (contact, "3 min, needs pymunk; --quick 30 s"),
          "memory": (memory, "4 min; --quick 1 min"), "fuzz": (fuzz, "7 min; --quick 20 s"),
-         "mutation": (mutation, "3 hours, needs mutmut; --quick 2 min")}
+         "mutation": (mutation, "about 2 hours, needs mutmut; --quick 2 min")}
 
 
 # -- writing the blocks ---------------------------------------------------------------------------
