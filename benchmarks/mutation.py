@@ -364,6 +364,7 @@ def report(rows: list[tuple], results: list[Mutant], header: str, score_file: Pa
     survivors = [f"`{m.path}`, `{m.function}`: `{m.before}` → `{m.after}`" for m in results
                  if m.status == "survived"]
     if score_file:
+        score_file.parent.mkdir(parents=True, exist_ok=True)  # (a fresh results folder)
         score_file.write_text(json.dumps({"header": SCORE_HEADER, "rows": markdown,
                                           "survivors": survivors}, indent=1), encoding="utf-8")
 
@@ -408,6 +409,7 @@ def main(argv: list[str] | None = None) -> int:
            f"mutation score (mutmut {version} operators, seed {args.seed}, sample "
            f"{args.sample or 'all'} per group), {elapsed / 60:.1f} min", args.score)
     if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps([{k: v for k, v in asdict(m).items() if k != "code"}
                                          for m in results], indent=1))
     return 0

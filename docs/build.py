@@ -415,7 +415,7 @@ PARTS = {"params": (params, "instant"), "reproduce": (reproduce, "3-4 min; --qui
          "app": (app, "7 min, needs Chromium; --quick 3 min"),
          "contact": (contact, "3 min, needs pymunk; --quick 30 s"),
          "memory": (memory, "4 min; --quick 1 min"), "fuzz": (fuzz, "7 min; --quick 20 s"),
-         "mutation": (mutation, "about 2 hours, needs mutmut; --quick 2 min")}
+         "mutation": (mutation, "2 hours, needs mutmut; --quick 2 min")}
 
 
 # -- writing the blocks ---------------------------------------------------------------------------
