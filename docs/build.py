@@ -412,7 +412,7 @@ PARTS = {"params": (params, "instant"), "reproduce": (reproduce, "3-4 min; --qui
          "performance": (performance, "3 min; --quick 30 s"),
          "instructions": (instructions, "15 min, needs valgrind; --quick 5 min"),
          "controller": (controller, "2 min; --quick 30 s"),
-         "app": (app, "7 min, needs Chromium; --quick 3 min"),
+         "app": (app, "7 min, needs Chromium; --quick 4 min"),
          "contact": (contact, "3 min, needs pymunk; --quick 30 s"),
          "memory": (memory, "4 min; --quick 1 min"), "fuzz": (fuzz, "7 min; --quick 20 s"),
          "mutation": (mutation, "2 hours, needs mutmut; --quick 2 min")}
