@@ -113,6 +113,9 @@ def morris_indices(problem: dict, X: np.ndarray, Y: np.ndarray, *, levels: int =
                    se: np.ndarray | None = None) -> pd.DataFrame:
     """SALib's Morris analysis of the values ``Y`` at the sample ``X``, one row per parameter.
 
+    ``seed`` fixes the bootstrap of the confidence intervals; its default is a design's default
+    ``sample_seed``, so the indices of a default ``fleet sensitivity`` come out the same here.
+
     Trajectories with a missing value (NaN in ``Y``) are left out; no complete trajectory gives NaN
     indices. ``se``: each point's standard error over its replicates (for the noise floor)."""
     from SALib.analyze import morris
@@ -147,7 +150,8 @@ def sobol_indices(problem: dict, Y: np.ndarray, *, second_order: bool = False,
                   confidence: float = 0.95, resamples: int = 1000, seed: int = 1,
                   se: np.ndarray | None = None) -> pd.DataFrame:
     """SALib's Sobol' analysis of the values ``Y`` (in the order of SALib's sample), one row per
-    parameter; NaN indices if a value is missing (Sobol's estimators need every point)."""
+    parameter; NaN indices if a value is missing (Sobol's estimators need every point). ``seed``:
+    as for ``morris_indices``."""
     from SALib.analyze import sobol
 
     out = pd.DataFrame({"parameter": problem["names"]})
@@ -391,8 +395,19 @@ def ranking_markdown(table: pd.DataFrame, design: dict, top: int = 3) -> str:
 
 # -- figures ---------------------------------------------------------------------------------------
 def figure(table: pd.DataFrame, design: dict, path: Path, label_top: int = 6) -> Path:
+    """The figure of ``draw``, written to ``path`` (its suffix is the format)."""
+    import matplotlib.pyplot as plt
+
+    fig = draw(table, design, label_top)
+    atomic_write(path, lambda tmp: fig.savefig(tmp, format=path.suffix[1:]))
+    plt.close(fig)
+    return path
+
+
+def draw(table: pd.DataFrame, design: dict, label_top: int = 6):
     """Morris: mu* against sigma, one panel per output (rows) and group (columns), the noise
-    floor dashed. Sobol': S1 and ST bars with their confidence intervals."""
+    floor dashed, the ``label_top`` largest mu* named. Sobol': S1 and ST bars with their
+    confidence intervals. A matplotlib Figure, to adjust in a notebook before saving."""
     import matplotlib.pyplot as plt
 
     groups, outputs = design["groups"], design["outputs"]
@@ -417,9 +432,7 @@ def figure(table: pd.DataFrame, design: dict, path: Path, label_top: int = 6) ->
             else:
                 _sobol_panel(ax, part)
     fig.tight_layout()
-    atomic_write(path, lambda tmp: fig.savefig(tmp, format=path.suffix[1:]))
-    plt.close(fig)
-    return path
+    return fig
 
 
 def _morris_panel(ax, part: pd.DataFrame, label_top: int) -> None:

@@ -98,6 +98,23 @@ def test_noise_share_and_floor_from_the_replicates_standard_error():
     assert ts["noise_share"].iloc[0] == pytest.approx(0.01 / np.var(Ys))
 
 
+def test_without_a_seed_the_indices_are_those_of_a_default_design():
+    # a notebook that analyses the runs of a default `fleet sensitivity` gets its intervals
+    from batch.sensitivity import Design
+
+    default = Design.__dataclass_fields__["sample_seed"].default
+    problem = unit_problem(2)
+    X = morris_sample.sample(problem, 6, num_levels=4, seed=1)
+    Y = X[:, 0] ** 2 + 0.5 * X[:, 1]
+    pd.testing.assert_frame_equal(morris_indices(problem, X, Y),
+                                  morris_indices(problem, X, Y, seed=default))
+    assert not morris_indices(problem, X, Y).equals(morris_indices(problem, X, Y, seed=default + 1))
+    Ys = Ishigami.evaluate(sobol_sample.sample(unit_problem(3), 64, calc_second_order=False,
+                                               seed=1))
+    pd.testing.assert_frame_equal(sobol_indices(unit_problem(3), Ys),
+                                  sobol_indices(unit_problem(3), Ys, seed=default))
+
+
 def test_point_values_over_the_replicates_on_a_hand_made_table():
     runs = pd.DataFrame({"n_robots": [8] * 6, "point": [0, 0, 0, 1, 1, 1],
                          "lost_ratio": [0.1, 0.3, 0.2, 0.0, 0.5, 0.4],
@@ -336,6 +353,28 @@ def test_the_sobol_report_says_how_wide_and_how_noisy(tmp_path):
     diverged = summary_markdown(wide.assign(ST=[1.7, 0.2], ST_conf=[300.0, 200.0]), design)
     assert "no parameter has ST above both 0.05 and its half-width" in diverged
     assert "An ST above 1 (impossible for converged estimates)" in diverged
+
+
+def test_the_figure_names_the_top_parameters_in_small_type_over_hairline_error_bars(tmp_path):
+    from analysis.sensitivity import draw, indices
+
+    design = fake_folder(tmp_path, "morris")
+    fig = draw(indices(tmp_path), design, label_top=1)
+    ax = fig.axes[0]  # g_e at 8 robots: k_a has the largest mu*
+    assert ax.get_title() == "g_e: 8 robots"
+    assert [t.get_text() for t in ax.texts] == ["k_a"]
+    fig = draw(indices(tmp_path), design)
+    ax = fig.axes[0]
+    assert [t.get_text() for t in ax.texts] == ["k_a", "c_ua"]  # c_ic has mu* = 0: not named
+    assert max(t.get_fontsize() for t in ax.texts) < ax.xaxis.label.get_fontsize()
+    bars = [w for c in ax.collections for w in c.get_linewidths()]
+    assert bars and max(bars) < 1.0  # the confidence bars are hairlines: points stay readable
+    sobol = fake_folder(tmp_path / "s", "sobol")
+    fig = draw(indices(tmp_path / "s"), sobol)
+    ax = fig.axes[0]
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["k_a", "c_ua", "c_ic"]  # by ST
+    bars = [w for c in ax.collections for w in c.get_linewidths()]
+    assert len(ax.collections) == 2 and max(bars) < 1.0  # S1's and ST's
 
 
 def test_the_analysis_reads_the_design_file_the_sweep_writes():
