@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from agents.state import State
+from model.kernels import coverage
 
 #: spacing of the points at which coverage is measured, in L
 CELL = 0.05
@@ -28,15 +28,15 @@ class Coverage:
         L = model.p.L
         self.cell = CELL * L
         cells = model.floor.cells
-        self.x0 = [c.x0 for c in cells]
         self.width = L
         self.length = model.p.k1 * L
         self.nx = max(1, round(self.width / self.cell))
         self.ny = max(1, round(self.length / self.cell))
         self.r = model.r_perc
-        reach = math.ceil(self.r / self.cell) + 1
-        di, dj = np.meshgrid(np.arange(-reach, reach + 1), np.arange(-reach, reach + 1))
-        self._di, self._dj = di.ravel(), dj.ravel()
+        self.reach = math.ceil(self.r / self.cell) + 1  # cells from a robot's to its disc's edge
+        self._x0 = np.array([c.x0 for c in cells], dtype=float)
+        self._marks = np.zeros(len(cells) * self.nx * self.ny, dtype=np.int64)
+        self._stamp = 0
         self.samples = 0
         self._covered_sum = 0.0
         self._lower = 0
@@ -44,26 +44,15 @@ class Coverage:
         self.last = 0.0
 
     def measure(self, model) -> None:
-        n = model.p.n_robots
-        idle = np.flatnonzero(model.state_codes == int(State.COVER))
-        P = model.space.agent_positions[:n][idle]
-        belts = model.belt_codes[idle]
-        covered = 0
-        if len(idle):
-            x0 = np.asarray(self.x0)[belts]
-            ci = np.floor((P[:, 0] - x0) / self.cell).astype(np.int64)
-            cj = np.floor(P[:, 1] / self.cell).astype(np.int64)
-            i = ci[:, None] + self._di[None, :]
-            j = cj[:, None] + self._dj[None, :]
-            cx = x0[:, None] + (i + 0.5) * self.cell
-            cy = (j + 0.5) * self.cell
-            near = ((cx - P[:, 0:1]) ** 2 + (cy - P[:, 1:2]) ** 2 <= self.r * self.r) \
-                & (i >= 0) & (i < self.nx) & (j >= 0) & (j < self.ny)
-            keys = (belts[:, None] * self.ny + j) * self.nx + i
-            covered = len(np.unique(keys[near]))
-            self._lower += int(np.count_nonzero(P[:, 1] < self.length / 2))
-            self._s1 += len(idle)
-        self.last = covered / (self.nx * self.ny * len(self.x0))
+        """Measure both where the fleet stands now (one compiled call: ``kernels.coverage``)."""
+        self._stamp += 1
+        covered, lower, idle = coverage(model.space.agent_positions[:model.p.n_robots],
+                                        model.state_codes, model.belt_codes, self._x0, self.cell,
+                                        self.nx, self.ny, self.r, self.reach, self.length,
+                                        self._stamp, self._marks)
+        self._lower += lower
+        self._s1 += idle
+        self.last = covered / (self.nx * self.ny * len(self._x0))
         self._covered_sum += self.last
         self.samples += 1
 

@@ -11,6 +11,7 @@ Each step the model asks the fleet a few questions, each answered by one compile
   then calls ``World.confine``);
 * ``pairs``: how many robot pairs' footprints intersect, and how many touch;
 * ``crowding``: how fast the fleet moved against what Eq. 4 commanded (stalls);
+* ``coverage``: how much of the working area the s1 robots' perception discs cover (§2.1);
 * ``allocate``: under a central policy (beyond the paper), the item each free robot engages
   (``agents/allocation.py``);
 * ``contact_filter``: in the closed loop, under rigid contact, what the robots achieve of the
@@ -299,6 +300,39 @@ def crowding(P, new, commanded, dt, stall_run):
             stall_run[i] = 0
         longest = max(longest, stall_run[i])
     return ratio_sum, moving, stalled, longest
+
+
+@compiled
+def coverage(P, states, belts, x0s, cell, nx, ny, r, reach, length, stamp, marks):
+    """(covered, lower, idle): how many points of the measuring grid (cells ``cell`` wide, ``nx``
+    across and ``ny`` up on each belt, their centres the points) lie within ``r`` of an s1 robot,
+    how many s1 robots are in the lower half of the working area (``length`` long), and how many
+    s1 robots there are (``model/coverage.py``). ``marks[key] == stamp`` marks a point counted
+    already (``stamp``: new for every call, so ``marks`` needs no clearing)."""
+    covered = 0
+    lower = 0
+    idle = 0
+    r2 = r * r
+    for q in range(P.shape[0]):
+        if states[q] != State.COVER:
+            continue
+        idle += 1
+        px, py, b = P[q, 0], P[q, 1], belts[q]
+        x0 = x0s[b]
+        ci = np.int64(math.floor((px - x0) / cell))
+        cj = np.int64(math.floor(py / cell))
+        for j in range(max(cj - reach, 0), min(cj + reach + 1, ny)):
+            dy = (j + 0.5) * cell - py
+            for i in range(max(ci - reach, 0), min(ci + reach + 1, nx)):
+                dx = (x0 + (i + 0.5) * cell) - px
+                if dx * dx + dy * dy <= r2:
+                    key = (b * ny + j) * nx + i
+                    if marks[key] != stamp:
+                        marks[key] = stamp
+                        covered += 1
+        if py < length / 2:
+            lower += 1
+    return covered, lower, idle
 
 
 @compiled

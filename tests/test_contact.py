@@ -248,6 +248,44 @@ def test_pairs_count_overlaps_and_contacts():
     assert m.kernel.pairs(P) == (1, 2)  # one overlap; two in contact (within 5 % of D)
 
 
+def coverage_by_numpy(cover, model):
+    """The coverage count of ``cover``'s grid written out in numpy: every grid point within r of
+    an s1 robot, counted once (the oracle of the compiled ``kernels.coverage``)."""
+    idle = np.flatnonzero(model.state_codes == int(State.COVER))
+    P = model.space.agent_positions[:model.p.n_robots][idle]
+    belts = model.belt_codes[idle]
+    x0 = cover._x0[belts]
+    k = np.arange(-cover.reach, cover.reach + 1)
+    i = np.floor((P[:, 0] - x0) / cover.cell).astype(np.int64)[:, None, None] + k[None, None, :]
+    j = np.floor(P[:, 1] / cover.cell).astype(np.int64)[:, None, None] + k[None, :, None]
+    cx, cy = x0[:, None, None] + (i + 0.5) * cover.cell, (j + 0.5) * cover.cell
+    near = ((cx - P[:, 0, None, None]) ** 2 + (cy - P[:, 1, None, None]) ** 2 <= cover.r ** 2) \
+        & (i >= 0) & (i < cover.nx) & (j >= 0) & (j < cover.ny)
+    keys = (belts[:, None, None] * cover.ny + j) * cover.nx + i
+    return len(np.unique(keys[near])), int((P[:, 1] < cover.length / 2).sum()), len(idle)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_compiled_coverage_counts_what_numpy_counts(seed):
+    rng = np.random.default_rng(seed)
+    belts = 1 + seed % 3
+    m = FleetModel(rng=seed, n_robots=8 * belts, belts=belts, duration=1, **HAND_WORLD)
+    for _ in range(3):
+        for robot in m.fleet:  # some robots engaged, some near the edges or outside the area
+            m.state_codes[robot.row] = rng.choice([State.COVER, State.COVER, State.ENGAGE])
+            cell = robot.cell
+            m.space.agent_positions[robot.row] = (cell.x0 + rng.uniform(-0.1, 1.1),
+                                                  rng.uniform(-0.1, 2.6))
+        cover = Coverage(m)
+        cover.measure(m)
+        covered, lower, idle = coverage_by_numpy(cover, m)
+        assert covered > 0 and idle > 0
+        assert cover.last == covered / (cover.nx * cover.ny * belts)
+        assert (cover._lower, cover._s1) == (lower, idle)
+        cover.measure(m)  # a second measurement of the same scene counts the same
+        assert cover.mean == cover.last
+
+
 def test_coverage_of_the_idle_fleet():
     """16 robots (r_perc^2 pi = WA / 16) in four tight groups: four discs inside the working
     area cover 4/16 of it; two groups in its lower half."""
