@@ -29,7 +29,8 @@ from __future__ import annotations
 
 from agents.forces import footprint_inside
 from agents.item import ItemStatus
-from agents.state import ALLOWED_TRANSITIONS, Area, State, has_decision
+from agents.state import (ALLOWED_TRANSITIONS, Area, State, has_decision, may_choose, may_grasp,
+                          must_release)
 
 
 class StateMachine:
@@ -86,7 +87,7 @@ class StateMachine:
         (condition 2), or None."""
         n_max = self.model.p.n_eng_max
         for item in items:
-            if item.status is ItemStatus.ON_BELT and item.n_engaged < n_max:
+            if item.status is ItemStatus.ON_BELT and may_choose(item.n_engaged, n_max):
                 return item
         return None
 
@@ -106,8 +107,8 @@ class StateMachine:
     def can_grasp(self) -> bool:
         """s2 -> s3: the engaged item is still on the belt and inside the grasping area."""
         item = self.item
-        return item.on_belt and (self.model.perception.distance(self.row, item)
-                                 <= self.model.grasp_radius)
+        return item.on_belt and may_grasp(self.model.perception.distance(self.row, item),
+                                          self.model.grasp_radius)
 
     def grasp(self, caught: bool = True) -> None:
         """s2 -> s3: pick the item: it leaves the belt and moves with this robot (``model.pick``).
@@ -128,7 +129,8 @@ class StateMachine:
         item = self.item
         if not item.on_belt:
             return True
-        return self.model.perception.item_y(item) > self.model.perception.robot_y(self.row)
+        return must_release(self.model.perception.item_y(item),
+                            self.model.perception.robot_y(self.row))
 
     def release(self) -> None:
         """s2 -> s1: stop engaging the item."""

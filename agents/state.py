@@ -70,6 +70,24 @@ def may_engage(distance, item_y, robot_y, r_ea):
 
 
 @compilable
+def may_choose(n_engaged, n_eng_max):
+    """s1 -> s2, condition 2 of §2.2: fewer than n_eng_max robots engage the item already."""
+    return n_engaged < n_eng_max
+
+
+@compilable
+def may_grasp(distance, grasp_radius):
+    """s2 -> s3 (§2.2): the engaged item is inside the grasping area."""
+    return distance <= grasp_radius
+
+
+@compilable
+def must_release(item_y, robot_y):
+    """s2 -> s1 (§2.2): the item passed above the robot (y_m > y_i) before it was intercepted."""
+    return item_y > robot_y
+
+
+@compilable
 def has_decision(state, area, sees_item, arrived):
     """Whether a robot's step can make a transition of Fig. 2c this step:
 
@@ -93,3 +111,17 @@ def has_decision(state, area, sees_item, arrived):
     if state == State.UNLOAD:
         return area == Area.UA and arrived
     return area == Area.WA and arrived
+
+
+@compilable
+def makes_transition(state, free_item, grasps, releases):
+    """Whether a robot that ``has_decision`` makes its transition this step, from what the frame
+    shows it (``StateMachine.step`` does it): s1 if one of the items it may engage is free
+    (``may_choose``), s2 if it may grasp its item or must release it, s3 and s4 always (they
+    have arrived). The compiled fast path asks this to know which steps leave every robot's
+    state as it was (``kernels.quiet_step``)."""
+    if state == State.COVER:
+        return free_item
+    if state == State.ENGAGE:
+        return grasps or releases
+    return state != State.FAILED

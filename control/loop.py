@@ -35,6 +35,7 @@ class ClosedLoopModel(FleetModel):
     """
 
     runs_closed_loop = True
+    quiet_steps = False  # (the controller decides every step)
 
     def __init__(self, parameters=None, *, rng=None, **overrides):
         super().__init__(parameters, rng=rng, **{"closed_loop": True, **overrides})

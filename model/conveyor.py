@@ -8,6 +8,8 @@ first), the ones robots carry (``carried``), and the counts of Eq. 9. It is what
 
 from __future__ import annotations
 
+import numpy as np
+
 from agents.item import Item, ItemStatus
 from agents.state import Area
 from model import mesa_adapter
@@ -26,6 +28,31 @@ class Conveyor:
         self.lost = 0
         self.dropped = 0  # carried items lost because their robot failed (in ``lost``)
         self._next_arrival = [self._gap() for _ in model.floor.cells]  # one process per belt
+        self._frame = None  # what ``frame`` gives, until an item or an engagement changes
+
+    def frame(self) -> tuple:
+        """(rows, belts, ids, engaged counts) of the items on the belts, in belt order, and the
+        rows of the carried items and of their carriers, as arrays (the compiled step's input,
+        ``kernels.quiet_step``); kept until an item arrives, leaves, is picked or dropped, or a
+        robot changes state (``changed``)."""
+        if self._frame is None:
+            space = self.model.space
+            on, carried = self.items, self.carried
+            self._frame = (np.array(mesa_adapter.rows(space, on), dtype=np.int64),
+                           np.array([it.belt for it in on], dtype=np.int64),
+                           np.array([it.unique_id for it in on], dtype=np.int64),
+                           np.array([it.n_engaged for it in on], dtype=np.int64),
+                           np.array(mesa_adapter.rows(space, carried), dtype=np.int64),
+                           np.array([it.carrier.row for it in carried], dtype=np.int64))
+        return self._frame
+
+    def changed(self) -> None:
+        """Items, their rows or their engagement counts changed: ``frame`` is taken again."""
+        self._frame = None
+
+    def arrival_due(self, now: float) -> bool:
+        """Whether an item arrives on some belt this step (``run``)."""
+        return min(self._next_arrival) <= now + 1e-12
 
     # -- each step --------------------------------------------------------------------------------
     def run(self, now: float) -> None:
@@ -34,10 +61,11 @@ class Conveyor:
         # rows n.. of the positions are all items; carried ones move too, but ``carry`` puts them
         # back on their robots before anyone looks (one slice is cheaper than picking rows)
         m.space.agent_positions[m.p.n_robots:, 1] += m.belt_speed * m.dt
-        if min(self._next_arrival) <= now + 1e-12:
+        if self.arrival_due(now):
             self._arrive(now)
         top = m.world.rects[Area.WA].y1
         if self.items and self.items[0].position[1] > top:  # the oldest item is the highest
+            self.changed()
             for item in [it for it in self.items if it.position[1] > top]:
                 item.status = ItemStatus.LOST
                 self.items.remove(item)
@@ -53,6 +81,7 @@ class Conveyor:
     def _arrive(self, now: float) -> None:
         """Items whose arrival time has come start on their belts (§3: inter-arrival times from a
         normal of mean mu and sd sigma on each belt; x uniform across the belt)."""
+        self.changed()
         m = self.model
         arrivals = []
         for b, cell in enumerate(m.floor.cells):
@@ -76,6 +105,7 @@ class Conveyor:
     # -- what happens to an item ------------------------------------------------------------------
     def add(self, x: float, y: float, belt: int) -> Item:
         """Put an item on belt ``belt`` at (x, y) now (besides the random arrivals)."""
+        self.changed()
         m = self.model
         item = Item(m.space, m, x, y, m.sim_time, belt=belt)
         self.items.append(item)
@@ -85,6 +115,7 @@ class Conveyor:
 
     def pick(self, item: Item, robot) -> None:
         """``robot`` grasps ``item``: it leaves the belt and moves with the robot."""
+        self.changed()
         item.status = ItemStatus.CARRIED
         item.carrier = robot
         self.items.remove(item)
@@ -92,6 +123,7 @@ class Conveyor:
 
     def collect(self, item: Item) -> None:
         """The carried ``item`` is dropped in the unload area and counted."""
+        self.changed()
         item.status = ItemStatus.COLLECTED
         self.carried.remove(item)
         self.collected += 1
@@ -99,6 +131,7 @@ class Conveyor:
 
     def drop(self, item: Item) -> None:
         """The carried ``item`` falls: its robot failed (beyond the paper). It is lost."""
+        self.changed()
         item.status = ItemStatus.LOST
         self.carried.remove(item)
         self.lost += 1

@@ -52,6 +52,11 @@ class Failures:
         self.count = 0  #: failures so far
         self.repairs = 0  #: repairs so far
 
+    def due(self, model) -> bool:
+        """Whether a robot fails or is due for repair this step (``fail_due``, ``repair_due``)."""
+        now = model.sim_time + 1e-12
+        return bool(self.fails_at.min() <= now or self.repaired_at.min() <= now)
+
     def fail_due(self, model) -> None:
         """At the start of a step (before the vision frame): the robots due to fail fail."""
         now = model.sim_time + 1e-12  # (times are sums of steps: rounding is no reason to wait)

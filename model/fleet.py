@@ -35,7 +35,7 @@ from agents.state import Area, State
 from model import mesa_adapter
 from model.conveyor import Conveyor
 from model.failures import Failures
-from model.kernels import Kernel
+from model.kernels import CONFINE, NEEDS_PYTHON, Kernel
 from model.parameters import ParameterError, Parameters
 from model.perception import Perception, ReferencePerception, sees
 from model.recording import AGENT_REPORTERS, MODEL_REPORTERS, ReadOuts
@@ -54,6 +54,9 @@ class FleetModel(ReadOuts, Model):
 
     #: whether this class runs ``closed_loop = true`` (``control.ClosedLoopModel`` does)
     runs_closed_loop = False
+    #: whether steps in which Python decides nothing are one compiled call (``quiet_step``); set
+    #: per model from its parameters (a class whose steps decide otherwise sets it False)
+    quiet_steps = True
 
     def __init__(self, parameters: Parameters | None = None, *, rng=None, **overrides):
         base = parameters if parameters is not None else Parameters()
@@ -75,6 +78,7 @@ class FleetModel(ReadOuts, Model):
         self.area_codes = np.full(p.n_robots, int(Area.WA), dtype=np.int64)
         self.belt_codes = np.array([r.belt for r in self.fleet], dtype=np.int64)
         self.target_x = np.zeros(p.n_robots)  # x of the item each s2 robot engages (Eq. 5)
+        self.target_item = np.full(p.n_robots, -1, dtype=np.int64)  # and that item's unique_id
         self.commanded = np.zeros(p.n_robots)  # each robot's commanded speed this step (Eq. 4)
         self.state_counts = {s: 0 for s in State}
         self.state_counts[State.COVER] = p.n_robots
@@ -87,6 +91,9 @@ class FleetModel(ReadOuts, Model):
         self.transition_log: list | None = None  # set to a list to record (step, robot, old, new)
         self.checker = None  # set to a model.invariants.InvariantChecker to check every step
         self.stats = RunStatistics(self)
+        # the reference path and central policies decide in Python every step
+        self.quiet_steps = (self.quiet_steps and p.perception != "reference"
+                            and p.policy == "paper")
         self.stats.count_pairs(self)
         self.stats.measure_coverage(self)
         self.datacollector = DataCollector(model_reporters=MODEL_REPORTERS,
@@ -99,13 +106,15 @@ class FleetModel(ReadOuts, Model):
 
     # -- stepping -------------------------------------------------------------------------------------
     def step(self) -> None:
-        self.conveyor.run(self.sim_time)
-        if self.failure_times is not None:
-            self.failure_times.fail_due(self)
-        self.decide_and_move()
+        pairs = self.quiet_step() if self.quiet_steps else None
+        if pairs is None:
+            self.conveyor.run(self.sim_time)
+            if self.failure_times is not None:
+                self.failure_times.fail_due(self)
+            self.decide_and_move()
         if self.failure_times is not None:
             self.failure_times.repair_due(self)
-        self.stats.end_step(self)
+        self.stats.end_step(self, pairs or None)
         if self.checker is not None:
             self.checker(self)
         if self.steps >= self.n_steps:
@@ -137,6 +146,31 @@ class FleetModel(ReadOuts, Model):
             new, self.commanded, outside = self.kernel.move(P, self.state_codes, self.area_codes,
                                                             self.belt_codes, self.target_x)
             self.apply_moves(P, new, outside)
+
+    # Most steps change nothing that Python decides: no item arrives or is lost, no robot fails,
+    # and no robot makes a transition (the awake ones, mostly s2 robots closing in, check their
+    # guards and go on). Such a step is one compiled call (``kernels.quiet_step``): the same
+    # belt, frame, order, move and counts as the step below, with every robot's ``step`` left
+    # out, since each would do nothing. Any other step is the step below, as it always was.
+    def quiet_step(self) -> tuple | bool | None:
+        """Try this step as a quiet one: None if it is not quiet (nothing was changed), else the
+        step is done but for the repairs and the end of step: (overlapping, touching) pairs
+        counted, or False when the end of step must count them (robots left their areas)."""
+        now = self.sim_time
+        if self.conveyor.arrival_due(now) or (self.failure_times is not None
+                                              and self.failure_times.due(self)):
+            return None
+        what, n_out, ratio_sum, moving, stalled, longest, over, touching = \
+            self.kernel.quiet_step(self)
+        if what == NEEDS_PYTHON:
+            return None
+        self.perception = None  # (no frame for Python: no robot asked)
+        self.commanded = self.kernel.commanded
+        if what == CONFINE:
+            self.apply_moves(self.kernel.frame, self.kernel.new, self.kernel.outside[:n_out])
+            return False
+        self.stats.add_moves(ratio_sum, moving, stalled, longest)
+        return over, touching
 
     def apply_moves(self, P, new, outside) -> None:
         """Move the fleet from ``P`` to ``new``; the rows ``outside`` leave their area there and are
@@ -195,6 +229,8 @@ class FleetModel(ReadOuts, Model):
         self.state_codes[robot.row] = new
         if new is State.ENGAGE:
             self.target_x[robot.row] = robot.target_x
+            self.target_item[robot.row] = -1 if robot.item is None else robot.item.unique_id
+        self.conveyor.changed()  # (an engagement count may have changed)
         self.state_counts[old] -= 1
         self.state_counts[new] += 1
         if self.transition_log is not None:

@@ -38,11 +38,12 @@ from agents.allocation import choose, greedy_pairs, intercept_costs
 from agents.forces import (CONTACT_SLACK, Motion, add_wall_limit, closest_feasible, distance,
                            footprint_inside, motion, neighbour_forces, robot_limits, stays, unseen,
                            within_limits)
-from agents.state import FSM_STATES, ROBOT_AREAS, State, has_decision, may_engage
+from agents.state import (FSM_STATES, ROBOT_AREAS, Area, State, has_decision, makes_transition,
+                          may_choose, may_engage, may_grasp, must_release)
 from model.compiling import CACHE as _CACHE  # noqa: F401  (the architecture test reads it here)
 from model.compiling import compiled, inline
 from model.compiling import numba  # noqa: F401  (None without numba; the benchmarks report it)
-from model.mesa_adapter import ShuffleOrder
+from model.mesa_adapter import ShuffleOrder, shuffled_awake
 from model.world import combo_index
 
 N_STATES = len(FSM_STATES)
@@ -212,6 +213,79 @@ def move(P, states, areas, belts, target_x, walls, wall_start, obstacles, obstac
             outside[n_out] = i
             n_out += 1
     return n_out
+
+
+#: what ``quiet_step`` did: nothing (the step needs Python: an item is lost or a robot makes a
+#: transition), the whole step, or all but keeping the robots that left their area in the areas
+#: their state allows (``World.confine``, Python's)
+NEEDS_PYTHON, DONE, CONFINE = 0, 1, 2
+
+
+@compiled
+def quiet_step(pos, n, shift, top, belt_rows, item_belt, item_ids, item_engaged, carried_rows,
+               carrier_rows, n_eng_max, target_item, grasp_radius, n_belts, r_ea, states, areas,
+               belts, target_x, bounds, radius, words, at, order, walls, wall_start, obstacles,
+               obstacle_start, goals, radii, motion_k, grid, failed_taken_off, footprint, touch,
+               dt, stall_run, frame_xy, new, vel, commanded, outside):
+    """A step in which Python has nothing to decide, in one call: the belt moves ``shift`` up
+    (every item row of ``pos``: carried items are put back on their robots after the move), the
+    vision frame (``perceive``) into ``frame_xy``, the robots' order drawn as ``shuffle_do``
+    draws it (``shuffled_awake``), the fleet's move (``move``), the carried items on their
+    robots, the crowding counts (``crowding``) and the pairs (``pairs``). The step is quiet if
+    the oldest item on the belt stays below ``top`` and no robot ``makes_transition``: then
+    skipping every robot's ``step`` changes nothing, since each would do nothing. If it is not,
+    nothing is changed and the step is Python's (the model's ``step``, as the reference).
+
+    Returns (what, next word, rows outside, ratio sum, moving, stalled, longest stall,
+    overlapping, touching); ``outside[:rows outside]`` with ``CONFINE``."""
+    k_items = belt_rows.shape[0]
+    item_xy = np.empty((k_items, 2))
+    for q in range(k_items):
+        item_xy[q, 0] = pos[belt_rows[q], 0]
+        item_xy[q, 1] = pos[belt_rows[q], 1] + shift
+    if k_items > 0 and item_xy[0, 1] > top:  # (the oldest item is the highest: it is lost)
+        return NEEDS_PYTHON, at, 0, 0.0, 0, 0, 0, 0, 0
+    for i in range(n):
+        frame_xy[i, 0] = pos[i, 0]
+        frame_xy[i, 1] = pos[i, 1]
+    start, cols, awake = perceive(frame_xy, belts, item_xy, item_belt, n_belts, r_ea, states,
+                                  areas, bounds, radius)
+    for i in range(n):
+        if not awake[i]:
+            continue
+        free = False
+        for q in range(start[i], start[i + 1]):
+            free = free or may_choose(item_engaged[cols[q]], n_eng_max)
+        found = -1
+        for q in range(k_items):
+            if item_ids[q] == target_item[i]:
+                found = q
+        grasps = releases = found < 0  # (s2: an item no longer on the belt is released)
+        if found >= 0:
+            d = distance(frame_xy[i, 0], frame_xy[i, 1], item_xy[found, 0], item_xy[found, 1])
+            grasps = may_grasp(d, grasp_radius)
+            releases = must_release(item_xy[found, 1], frame_xy[i, 1])
+        if makes_transition(states[i], free, grasps, releases):
+            return NEEDS_PYTHON, at, 0, 0.0, 0, 0, 0, 0, 0
+    count, following = shuffled_awake(words, at, awake, order)
+    if following < 0:  # (the words ran out: Python draws more)
+        return NEEDS_PYTHON, at, 0, 0.0, 0, 0, 0, 0, 0
+    for r in range(n, pos.shape[0]):
+        pos[r, 1] += shift
+    n_out = move(frame_xy, states, areas, belts, target_x, walls, wall_start, obstacles,
+                 obstacle_start, bounds, goals, radii, motion_k, grid, failed_taken_off, new, vel,
+                 commanded, outside)
+    if n_out > 0:
+        return CONFINE, following, n_out, 0.0, 0, 0, 0, 0, 0
+    for i in range(n):
+        pos[i, 0] = new[i, 0]
+        pos[i, 1] = new[i, 1]
+    for q in range(carried_rows.shape[0]):
+        pos[carried_rows[q], 0] = pos[carrier_rows[q], 0]
+        pos[carried_rows[q], 1] = pos[carrier_rows[q], 1]
+    ratio_sum, moving, stalled, longest = crowding(frame_xy, new, commanded, dt, stall_run)
+    over, touching = pairs(pos[:n], states, footprint, touch, grid, failed_taken_off)
+    return DONE, following, 0, ratio_sum, moving, stalled, longest, over, touching
 
 
 @compiled
@@ -389,7 +463,10 @@ class Kernel:
                     self.allowed[s, a] = True
         self._order = ShuffleOrder()
         self._outside = np.empty(0, dtype=np.int64)  # outputs, reused step by step
-        self._new = self._vel = self._commanded = np.empty((0, 2))
+        self._new = self._vel = self._commanded = self._frame = np.empty((0, 2))
+        # the belt's move a step and the top of the working area (``Conveyor.run``)
+        self.belt_shift = model.belt_speed * model.dt
+        self.top = model.world.rects[Area.WA].y1
 
     def perceive(self, robot_xy, robot_belt, item_xy, item_belt, r_ea, states, areas):
         return perceive(robot_xy, robot_belt, item_xy, item_belt, self.n_belts, r_ea, states,
@@ -401,13 +478,59 @@ class Kernel:
         serves only the robots' order)."""
         return self._order.awake_in_order(rnd, awake)
 
+    def quiet_step(self, model) -> tuple:
+        """``quiet_step`` on ``model`` (its belt, frame, order, move, carried items, counts):
+        (what, rows outside, ratio sum, moving, stalled, longest stall, overlapping, touching);
+        with ``CONFINE`` ``frame`` and ``move``'s arrays hold the frame and the move."""
+        n = model.p.n_robots
+        if len(self._new) != n:
+            self._allocate(n)
+        belt_rows, item_belt, item_ids, item_engaged, carried_rows, carrier_rows = \
+            model.conveyor.frame()
+        words, at, order = self._order.ready(model.random, n)
+        what, at, n_out, *counts = quiet_step(
+            model.space.agent_positions, n, self.belt_shift, self.top, belt_rows, item_belt,
+            item_ids, item_engaged, carried_rows, carrier_rows, model.p.n_eng_max,
+            model.target_item, model.grasp_radius, self.n_belts, model.r_ea, model.state_codes,
+            model.area_codes, model.belt_codes, model.target_x, self.bounds, self.arrival_margin,
+            words, at, order, self.walls, self.wall_start, self.obstacles, self.obstacle_start,
+            self.goals, self.radii, self._motion, self._search, self.failed_taken_off,
+            self.footprint, self.footprint * (1 + TOUCH_MARGIN), self.dt, model.stats.stall_steps,
+            self._frame, self._new, self._vel, self._commanded, self._outside)
+        if what != NEEDS_PYTHON:
+            self._order.advance(at)
+        return what, n_out, *counts
+
+    @property
+    def frame(self) -> np.ndarray:
+        """The robots' positions in the frame of the last ``quiet_step``."""
+        return self._frame
+
+    @property
+    def new(self) -> np.ndarray:
+        """The next positions of the last ``move`` or ``quiet_step``."""
+        return self._new
+
+    @property
+    def outside(self) -> np.ndarray:
+        """The rows that left their area in the last ``move`` or ``quiet_step``."""
+        return self._outside
+
+    @property
+    def commanded(self) -> np.ndarray:
+        """The commanded speeds of the last ``move`` or ``quiet_step``."""
+        return self._commanded
+
+    def _allocate(self, n: int) -> None:
+        self._new, self._outside = np.empty((n, 2)), np.empty(n, dtype=np.int64)
+        self._vel, self._commanded, self._frame = np.empty((n, 2)), np.empty(n), np.empty((n, 2))
+
     def move(self, P, states, areas, belts, target_x):
         """(new, commanded, outside): the fleet's next positions, commanded speeds and the rows
         leaving their area, valid until the next call (the arrays are reused; the velocities
         are ``velocities``)."""
         if len(self._new) != len(P):
-            self._new, self._outside = np.empty((len(P), 2)), np.empty(len(P), dtype=np.int64)
-            self._vel, self._commanded = np.empty((len(P), 2)), np.empty(len(P))
+            self._allocate(len(P))
         n_out = move(P, states, areas, belts, target_x, self.walls, self.wall_start, self.obstacles,
                      self.obstacle_start, self.bounds, self.goals, self.radii, self._motion,
                      self._search, self.failed_taken_off, self._new, self._vel, self._commanded,

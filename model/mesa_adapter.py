@@ -113,16 +113,27 @@ class ShuffleOrder:
     def awake_in_order(self, random, awake) -> list[int]:
         """The indices with ``awake`` set, in the order ``shuffle_do_order(random, len(awake))``
         gives."""
-        if len(self._order) != len(awake):
-            self._order = np.empty(len(awake), dtype=np.int64)
         while True:
-            if len(self._words) - self._at < 4 * len(awake) + 64:
-                self._refill(random, 8 * len(awake) + 1024)
+            self.ready(random, len(awake))
             count, at = shuffled_awake(self._words, self._at, awake, self._order)
             if at >= 0:
                 self._at = at
                 return self._order[:count].tolist()
             self._refill(random, 2 * len(self._words))  # (a long run of rejections: more words)
+
+    def ready(self, random, n: int) -> tuple:
+        """(words, next word, order buffer) for a shuffle of ``n``, with the words that one
+        usually takes drawn ahead; a compiled caller of ``shuffled_awake`` then tells
+        ``advance`` where it stopped."""
+        if len(self._order) != n:
+            self._order = np.empty(n, dtype=np.int64)
+        if len(self._words) - self._at < 4 * n + 64:
+            self._refill(random, 8 * n + 1024)
+        return self._words, self._at, self._order
+
+    def advance(self, at: int) -> None:
+        """The words before ``at`` are used."""
+        self._at = at
 
     def _refill(self, random, count: int) -> None:
         # getrandbits(32 k) is k successive 32-bit words, the first the least significant

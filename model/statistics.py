@@ -40,27 +40,31 @@ class RunStatistics:
         self._steps = 0  # steps ended (the model's steps)
 
     # -- each step --------------------------------------------------------------------------------
-    def count_pairs(self, model) -> None:
-        """Overlapping and touching robot pairs where the fleet stands now."""
-        self.overlap_pairs, self.contacts = model.kernel.pairs(
+    def count_pairs(self, model, counted: tuple | None = None) -> None:
+        """Overlapping and touching robot pairs where the fleet stands now (``counted``: the two
+        counts, if the step counted them already)."""
+        self.overlap_pairs, self.contacts = counted if counted is not None else model.kernel.pairs(
             model.space.agent_positions[:model.p.n_robots], model.state_codes)
         self.overlap_pairs_max = max(self.overlap_pairs_max, self.overlap_pairs)
         self.contacts_max = max(self.contacts_max, self.contacts)
 
     def tally_moves(self, model, before, after) -> None:
         """The fleet moved from ``before`` to ``after`` commanding ``model.commanded``."""
-        ratio_sum, moving, stalled, longest = model.kernel.crowding(before, after, model.commanded,
-                                                                    self.stall_steps)
+        self.add_moves(*model.kernel.crowding(before, after, model.commanded, self.stall_steps))
+
+    def add_moves(self, ratio_sum: float, moving: int, stalled: int, longest: int) -> None:
+        """Add one step's crowding counts (``Kernel.crowding``)."""
         self._ratio_sum += ratio_sum
         self._moving += moving
         self._stalled += stalled
         self.stalled = stalled
         self.longest_stall_steps = max(self.longest_stall_steps, longest)
 
-    def end_step(self, model) -> None:
-        """After the step's moves: the pairs, their sums, and coverage once per second."""
+    def end_step(self, model, pairs: tuple | None = None) -> None:
+        """After the step's moves: the pairs (``pairs``: counted already), their sums, and
+        coverage once per second."""
         self._steps += 1
-        self.count_pairs(model)
+        self.count_pairs(model, pairs)
         self._overlap_sum += self.overlap_pairs
         self._contact_sum += self.contacts
         if model.steps % model.p.steps_per_second == 0:
