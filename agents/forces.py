@@ -45,6 +45,15 @@ def distance(x0, y0, x1, y1):
 
 
 @compilable
+def beyond(dx, dy, cutoff):
+    """Whether (dx, dy) is certainly longer than ``cutoff``: its squared length exceeds that of
+    a cutoff a billionth longer, so that ``distance`` (rounded) exceeds ``cutoff`` too and every
+    test ``d <= cutoff`` fails as it would. A shortcut that changes no result."""
+    far = cutoff * (1.0 + 1e-9)
+    return dx * dx + dy * dy > far * far
+
+
+@compilable
 def add_repulsion(push_x, push_y, dx, dy, r):
     """Eq. 1, added to the first sum of Eq. 3 / Eq. 6: returns push + F_il, with
     F_il = (P_i - P_l) / ||P_i - P_l|| f(d_il, r) and f(d, r) = 1/d if d <= r, else 0.
@@ -89,9 +98,14 @@ def neighbour_forces(x, y, xy, rows, count, states, failed_taken_off, r, footpri
     push_x = 0.0
     push_y = 0.0
     n_limits = 0
+    # a robot farther than both r and the reach of contact adds nothing to either: it is passed
+    # over on its squared distance, without a square root (``beyond``)
+    cutoff = max(r, footprint + 2.0 * reach) if footprint > 0.0 else r
     for q in range(count):
         j = rows[q]
         if not unseen(states[j], failed_taken_off):
+            if beyond(x - xy[j, 0], y - xy[j, 1], cutoff):
+                continue
             push_x, push_y = add_repulsion(push_x, push_y, x - xy[j, 0], y - xy[j, 1], r)
             if footprint > 0.0:
                 n_limits = add_robot_limit(limits, n_limits, xy[j, 0] - x, xy[j, 1] - y,
@@ -111,6 +125,8 @@ def edge_repulsion(x, y, wall, r):
     """
     dx = x - min(max(x, wall[0]), wall[1])
     dy = y - min(max(y, wall[2]), wall[3])
+    if beyond(dx, dy, r):  # (d > r: no force; the same as below, without the square root)
+        return 0.0, 0.0
     d = math.sqrt(dx * dx + dy * dy)
     touching = d < WALL_CONTACT
     if touching:
@@ -210,6 +226,8 @@ def add_wall_limit(limits, m, x, y, wall, radius, reach):
     centred at (x, y), if it can bind this step; returns the new count of limits."""
     dx = min(max(x, wall[0]), wall[1]) - x
     dy = min(max(y, wall[2]), wall[3]) - y
+    if beyond(dx, dy, radius + reach):  # (the gap exceeds the reach, as below)
+        return m
     d = math.sqrt(dx * dx + dy * dy)
     gap = max(d - radius, 0.0)
     if gap >= reach:

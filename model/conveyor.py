@@ -33,8 +33,9 @@ class Conveyor:
     def frame(self) -> tuple:
         """(rows, belts, ids, engaged counts) of the items on the belts, in belt order, and the
         rows of the carried items and of their carriers, as arrays (the compiled step's input,
-        ``kernels.quiet_step``); kept until an item arrives, leaves, is picked or dropped, or a
-        robot changes state (``changed``)."""
+        ``kernels.quiet_step``); kept until an item arrives, is lost or put on a belt by hand, or
+        a robot changes state (``changed``; every pick, unload and drop comes with a change of
+        state)."""
         if self._frame is None:
             space = self.model.space
             on, carried = self.items, self.carried
@@ -115,7 +116,6 @@ class Conveyor:
 
     def pick(self, item: Item, robot) -> None:
         """``robot`` grasps ``item``: it leaves the belt and moves with the robot."""
-        self.changed()
         item.status = ItemStatus.CARRIED
         item.carrier = robot
         self.items.remove(item)
@@ -123,7 +123,6 @@ class Conveyor:
 
     def collect(self, item: Item) -> None:
         """The carried ``item`` is dropped in the unload area and counted."""
-        self.changed()
         item.status = ItemStatus.COLLECTED
         self.carried.remove(item)
         self.collected += 1
@@ -131,7 +130,6 @@ class Conveyor:
 
     def drop(self, item: Item) -> None:
         """The carried ``item`` falls: its robot failed (beyond the paper). It is lost."""
-        self.changed()
         item.status = ItemStatus.LOST
         self.carried.remove(item)
         self.lost += 1

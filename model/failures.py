@@ -53,9 +53,8 @@ class Failures:
         self.repairs = 0  #: repairs so far
 
     def due(self, model) -> bool:
-        """Whether a robot fails or is due for repair this step (``fail_due``, ``repair_due``)."""
-        now = model.sim_time + 1e-12
-        return bool(self.fails_at.min() <= now or self.repaired_at.min() <= now)
+        """Whether a robot fails this step (``fail_due``)."""
+        return bool(self.fails_at.min() <= model.sim_time + 1e-12)
 
     def fail_due(self, model) -> None:
         """At the start of a step (before the vision frame): the robots due to fail fail."""
@@ -67,11 +66,12 @@ class Failures:
             if self.repair_time > 0:
                 self.repaired_at[row] = model.sim_time + self.repair_time
 
-    def repair_due(self, model) -> None:
+    def repair_due(self, model) -> int:
         """At the end of a step (after the moves): the robots due for repair work again, and
-        draw their next failure time. So a robot makes at most one change of state a step: it
-        fails before the robots decide, and is repaired after they moved."""
+        draw their next failure time; returns how many. So a robot makes at most one change of
+        state a step: it fails before the robots decide, and is repaired after they moved."""
         now = model.sim_time + 1e-12
+        repaired = 0
         for row in np.flatnonzero(self.repaired_at <= now).tolist():
             robot = model.fleet[row]
             if self.remove and not spot_is_free(model, robot):
@@ -80,6 +80,8 @@ class Failures:
             self.repaired_at[row] = math.inf
             self.fails_at[row] = model.sim_time + time_to_failure(self.rng, self.rate)
             self.repairs += 1
+            repaired += 1
+        return repaired
 
 
 def spot_is_free(model, robot) -> bool:

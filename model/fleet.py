@@ -17,6 +17,9 @@ One step (1 / steps_per_second simulated seconds):
 
 Phases 2-4 run one of two ways with the same result bit for bit: each robot on its own through
 Mesa (``perception = "reference"``), or the whole fleet at once in compiled kernels (the default).
+On the compiled path, a step in which Python has nothing to decide (no item arrives or is lost,
+no robot fails or makes a transition: most steps) is one compiled call, phases 1-5 but the
+repairs and the records (``quiet_step``).
 A third, the closed loop (a controller fed by a camera decides for the robots), is
 ``control.ClosedLoopModel``.
 
@@ -25,6 +28,8 @@ What the model reads out (the items' counts of Eq. 9, the run's statistics) is `
 """
 
 from __future__ import annotations
+
+from types import MethodType
 
 import numpy as np
 from mesa import DataCollector, Model
@@ -65,6 +70,7 @@ class FleetModel(ReadOuts, Model):
             raise ParameterError("closed_loop = true: the closed loop is control.ClosedLoopModel "
                                  "(control.model_class(parameters) gives the class to run)")
         super().__init__(rng=rng)
+        self.step = MethodType(mesa_adapter.lean_step, self)  # Mesa's step, lean (the adapter)
         self.seed = mesa_adapter.seed(self)
         configure(self, p)  # the floor of Fig. 2a and the constants (model/rules.py)
         self.n_steps = max(1, round(p.duration * p.steps_per_second))
@@ -112,8 +118,8 @@ class FleetModel(ReadOuts, Model):
             if self.failure_times is not None:
                 self.failure_times.fail_due(self)
             self.decide_and_move()
-        if self.failure_times is not None:
-            self.failure_times.repair_due(self)
+        if self.failure_times is not None and self.failure_times.repair_due(self):
+            pairs = None  # (a robot repaired may be back among the pairs: count them again)
         self.stats.end_step(self, pairs or None)
         if self.checker is not None:
             self.checker(self)

@@ -12,6 +12,9 @@ Each step the model asks the fleet a few questions, each answered by one compile
 * ``pairs``: how many robot pairs' footprints intersect, and how many touch;
 * ``crowding``: how fast the fleet moved against what Eq. 4 commanded (stalls);
 * ``coverage``: how much of the working area the s1 robots' perception discs cover (§2.1);
+* ``quiet_step``: a whole step in which Python has nothing to decide (the belt, ``perceive``,
+  the order's words, ``move``, the carried items, ``crowding`` and ``pairs`` in one call), or
+  nothing at all if some robot ``makes_transition`` or an item is lost;
 * ``allocate``: under a central policy (beyond the paper), the item each free robot engages
   (``agents/allocation.py``);
 * ``contact_filter``: in the closed loop, under rigid contact, what the robots achieve of the
@@ -35,7 +38,7 @@ from typing import NamedTuple
 import numpy as np
 
 from agents.allocation import choose, greedy_pairs, intercept_costs
-from agents.forces import (CONTACT_SLACK, Motion, add_wall_limit, closest_feasible, distance,
+from agents.forces import (CONTACT_SLACK, Motion, add_wall_limit, beyond, closest_feasible, distance,
                            footprint_inside, motion, neighbour_forces, robot_limits, stays, unseen,
                            within_limits)
 from agents.state import (FSM_STATES, ROBOT_AREAS, Area, State, has_decision, makes_transition,
@@ -342,6 +345,8 @@ def pairs(P, states, footprint, touch, grid, failed_taken_off):
         for q in range(m):
             j = buf[q]
             if j > i and not unseen(states[j], failed_taken_off):
+                if beyond(P[j, 0] - P[i, 0], P[j, 1] - P[i, 1], touch):
+                    continue  # (farther than touching: in neither count)
                 d = distance(P[i, 0], P[i, 1], P[j, 0], P[j, 1])
                 if d < footprint - CONTACT_TOLERANCE:
                     overlapping += 1

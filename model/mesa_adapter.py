@@ -11,6 +11,10 @@ and they are here:
   ``shuffle_do``): Mesa 3.5.1 shuffles the list of the set's agents with ``random.shuffle``,
   which ``ShuffleOrder`` emulates, compiled, from the same random words.
 
+* ``Model.step`` itself: Mesa 3.5 runs every step as an event of its event list, which costs a
+  run as much as a small fleet's compiled step; ``lean_step`` does the same for the usual case
+  (the step's own event the only one pending) without building a new event object each step.
+
 (The app's one reliance on SolaraViz's internals is ``viz/solara_adapter.py``.)
 
 Importing this module checks Mesa's version; on another one it raises ``MesaVersionError``, one
@@ -19,8 +23,11 @@ line that says what was found and what to do.
 
 from __future__ import annotations
 
+import heapq
+
 import mesa
 import numpy as np
+from mesa.time.events import Event
 
 from model.compiling import compiled
 from model.errors import MesaVersionError
@@ -55,6 +62,44 @@ def rows(space, agents) -> list[int]:
 def seed(model) -> int:
     """The seed ``model`` was built with: the integer ``rng`` given, or the one Mesa drew."""
     return model._seed
+
+
+def lean_step(model) -> None:
+    """``model.step()`` with Mesa 3.5's meaning (``Model._wrapped_step``: advance the time by 1,
+    running every event due by then, the step's own first).
+
+    When the only pending event is the step's own, due at time + 1 (a plain ``Model``: nothing
+    else scheduled), this runs it the way ``EventGenerator._execute_and_reschedule`` does (the
+    model's ``_do_step``: ``steps`` + 1, its ``step``), then puts the same event object back for
+    the next step with a new id (Mesa builds a new one: the same time, priority and order), and
+    runs any event the step scheduled that is due by then; otherwise it is Mesa's own step.
+    """
+    generator = model._default_schedule
+    event = generator._current_event
+    queue = model._event_list._events
+    until = model.time + 1
+    fn = generator.function() if generator._active and not generator._paused else None
+    if (fn is None or len(queue) != 1 or queue[0] is not event or event._canceled
+            or event.time != until or event.function_args or event.function_kwargs
+            or generator.schedule.count is not None or generator.schedule.end is not None
+            or callable(generator.schedule.interval)):
+        model._wrapped_step()
+        return
+    queue.pop()
+    model.time = until
+    fn()
+    generator._execution_count += 1
+    event.time = model.time + generator.schedule.interval
+    event.unique_id = next(Event._ids)
+    heapq.heappush(queue, event)
+    while len(queue) > 1:  # the step scheduled events: the ones due by ``until`` run now
+        due = model._event_list.pop_event()
+        if due.time > until:
+            model._event_list.add_event(due)
+            break
+        model.time = due.time
+        due.execute()
+    model.time = until
 
 
 def shuffle_do_order(random, n: int) -> list[int]:

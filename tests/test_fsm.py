@@ -7,7 +7,8 @@ import pytest
 from conftest import HAND_WORLD
 
 from agents.item import ItemStatus
-from agents.state import TRANSITIONS, Area, State, may_engage
+from agents.state import (TRANSITIONS, Area, State, makes_transition, may_choose, may_engage,
+                          may_grasp, must_release)
 from model.fleet import FleetModel
 from model.invariants import InvariantChecker
 
@@ -220,3 +221,34 @@ def test_corridor_incursions_are_counted_only_without_the_rule():
             m.step()
         counts[rule] = m.corridor_incursions
     assert counts == {True: 0, False: 1}
+
+
+def test_the_guards_of_a_transition_by_hand():
+    """Condition 2 of §2.2 and the grasp and release guards at their edges, and which of them
+    decides each state's transition (``makes_transition``, what the compiled quiet step asks)."""
+    assert may_choose(1, 2) and not may_choose(2, 2)
+    assert may_grasp(0.05, 0.05) and not may_grasp(0.0500001, 0.05)
+    assert must_release(1.2, 1.1) and not must_release(1.1, 1.1)
+    assert makes_transition(State.COVER, True, False, False)
+    assert not makes_transition(State.COVER, False, True, True)
+    assert makes_transition(State.ENGAGE, False, True, False)
+    assert makes_transition(State.ENGAGE, False, False, True)
+    assert not makes_transition(State.ENGAGE, True, False, False)
+    assert makes_transition(State.UNLOAD, False, False, False)
+    assert makes_transition(State.RETURN, False, False, False)
+    assert not makes_transition(State.FAILED, True, True, True)
+
+
+def test_a_robot_whose_items_are_all_engaged_enough_does_not_engage():
+    """An s1 robot sees an item that n_eng_max robots engage already: its step does nothing, on
+    a quiet step as on a step of Python's."""
+    for quiet in (True, False):
+        m = FleetModel(rng=1, n_robots=3, n_eng_max=1, duration=10, **HAND_WORLD)
+        m.quiet_steps = quiet
+        m.place_robots([(0.3, 1.0), (0.32, 1.3), (0.8, 2.3)])
+        m.add_item(0.31, 0.8)
+        m.step()  # both robots above it may engage it; the first in Mesa's order does
+        assert sorted(r.state for r in m.fleet[:2]) == [State.COVER, State.ENGAGE]
+        for _ in range(5):
+            m.step()
+            assert sorted(r.state for r in m.fleet[:2]) == [State.COVER, State.ENGAGE]

@@ -169,3 +169,49 @@ def test_one_belt_in_the_scaled_world_is_the_paper_world():
     two.run()
     for r in two.fleet:
         assert r.cell.rects[r.area].contains(*r.position)
+
+
+# -- quiet steps: one compiled call where Python decides nothing -----------------------------------
+QUIET_CASES = [
+    (16, True, 41, {}),
+    (34, False, 42, dict(contact="none")),
+    (34, True, 43, dict(failure_rate=30.0, repair_time=10.0)),
+    (48, False, 44, dict(belts=3, arrival_process="poisson")),
+    (24, False, 45, dict(failure_rate=30.0, failure_mode="remove", repair_time=5.0)),
+]
+
+
+@pytest.mark.parametrize("n, rule, seed, options", QUIET_CASES)
+def test_quiet_steps_give_the_run_of_python_steps(n, rule, seed, options):
+    """The fast path with quiet steps against the same path deciding every step in Python: the
+    same run step by step, the same statistics and records; and most steps are quiet."""
+    kw = dict(n_robots=n, corridor_rule=rule, duration=60, arrival_mean=1.5, **options)
+    quiet, python = FleetModel(rng=seed, **kw), FleetModel(rng=seed, **kw)
+    python.quiet_steps = False
+    assert quiet.quiet_steps
+    kinds = []
+    step_of = quiet.kernel.quiet_step
+
+    def counted(model):
+        out = step_of(model)
+        kinds.append(out[0])
+        return out
+
+    quiet.kernel.quiet_step = counted
+    run_side_by_side(quiet, python, 1200)
+    assert quiet.summary() == python.summary()
+    pd_q = quiet.datacollector.get_model_vars_dataframe()
+    pd_p = python.datacollector.get_model_vars_dataframe()
+    assert pd_q.equals(pd_p)
+    assert (python.stats.stall_steps == quiet.stats.stall_steps).all()
+    done = kinds.count(kernels.DONE) + kinds.count(kernels.CONFINE)
+    assert kinds.count(kernels.DONE) > 0 and kinds.count(kernels.NEEDS_PYTHON) > 0
+    assert done > 0.5 * 1200, f"only {done} of 1200 steps were quiet"
+
+
+def test_the_reference_path_and_central_policies_decide_every_step_in_python():
+    assert not FleetModel(rng=1, n_robots=4, perception="reference").quiet_steps
+    assert not FleetModel(rng=1, n_robots=4, policy="greedy").quiet_steps
+    from control.loop import ClosedLoopModel
+
+    assert not ClosedLoopModel(rng=1, n_robots=4).quiet_steps

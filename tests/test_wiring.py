@@ -3,11 +3,14 @@ contact), the rule for failed robots, the emulation of Mesa's order, and the key
 disk cache."""
 
 import ast
+import math
 import random
 from pathlib import Path
 
 import numpy as np
 import pytest
+from mesa import Model
+from mesa.time import Priority
 
 from agents import forces
 from agents.state import State
@@ -103,3 +106,94 @@ def test_the_cache_key_covers_every_file_compiled_into_the_kernels():
     assert compiling_files | taken_from | {"compiling.py"} <= set(compiling.COMPILED_IN)
     for name in compiling.COMPILED_IN:
         assert (model / name).is_file()
+
+
+# -- shortcuts that change no result ----------------------------------------------------------------
+@pytest.mark.parametrize("seed", range(4))
+def test_beyond_never_passes_over_a_distance_within_the_cutoff(seed):
+    """``beyond`` is a shortcut before a square root: where it says 'farther', the rounded
+    distance is farther too, even a few units in the last place from the cutoff."""
+    rng = np.random.default_rng(seed)
+    cutoffs = rng.uniform(1e-3, 10.0, 2000)
+    angles = rng.uniform(0, 2 * np.pi, 2000)
+    for c, a in zip(cutoffs, angles):
+        for length in (c, np.nextafter(c, 2 * c), c * (1 + 1e-9), c * (1 + 2e-9), c * 1.01):
+            dx, dy = length * np.cos(a), length * np.sin(a)
+            if forces.beyond(dx, dy, c):
+                assert forces.distance(0.0, 0.0, dx, dy) > c
+    assert not forces.beyond(0.3, 0.4, 0.5) and forces.beyond(0.3, 0.4, 0.49)
+
+
+def test_the_walls_and_the_pairs_are_what_they_were_without_the_shortcut():
+    """Eq. 2 and the wall limits on a grid of points around a wall, against the formulas written
+    out with the square root first (as they were before ``beyond``)."""
+    wall = (0.0, 1.0, 0.0, 0.0, 0.0, 1.0)  # the bottom edge, normal up
+
+    def eq2(x, y, r):
+        dx, dy = x - min(max(x, 0.0), 1.0), y - 0.0
+        d = math.sqrt(dx * dx + dy * dy)
+        touching = d < forces.WALL_CONTACT
+        d = forces.WALL_CONTACT if touching else d
+        if d > r:
+            return 0.0, 0.0
+        return (0.0 / d, 1.0 / d) if touching else (dx / d * (1.0 / d), dy / d * (1.0 / d))
+
+    limits = np.empty((1, 3))
+    for x in np.linspace(-0.3, 1.3, 33):
+        for y in np.linspace(-0.01, 0.31, 33):
+            for r in (0.1, 0.2):
+                assert forces.edge_repulsion(x, y, wall, r) == eq2(x, y, r)
+                dx, dy = min(max(x, 0.0), 1.0) - x, 0.0 - y
+                d = math.sqrt(dx * dx + dy * dy)
+                gap = max(d - D / 2, 0.0)
+                m = forces.add_wall_limit(limits, 0, x, y, wall, D / 2, r / 20)
+                assert m == (0 if gap >= r / 20 else 1)
+
+
+# -- Mesa's step, lean ------------------------------------------------------------------------------
+class Logged(Model):
+    """A model whose step logs the time and schedules events, some due in the same step."""
+
+    def __init__(self, rng=1):
+        super().__init__(rng=rng)
+        self.log = []
+
+    def step(self):
+        self.log.append(("step", self.steps, self.time))
+        if self.steps % 3 == 0:
+            self.schedule_event(self.note_now, at=self.time)  # due at once: runs in this step
+        if self.steps % 4 == 0:
+            self.schedule_event(self.note_later, after=0.5)  # due between steps
+        if self.steps == 5:
+            self.schedule_event(self.note_now, at=self.time, priority=Priority.HIGH)
+
+    def note_now(self):
+        self.log.append(("now", self.steps, self.time))
+
+    def note_later(self):
+        self.log.append(("later", self.steps, self.time))
+
+
+def test_lean_step_is_mesas_step():
+    mesa_way, lean = Logged(), Logged()
+    for _ in range(13):
+        mesa_way.step()
+        mesa_adapter.lean_step(lean)
+        for m in (mesa_way, lean):  # between steps: the time, and what is still pending
+            m.log.append(("between", m.steps, m.time, len(m._event_list._events)))
+    mesa_way.run_for(2.5)  # and Mesa's own advance goes on from where the lean steps left
+    lean.run_for(2.5)
+    assert lean.log == mesa_way.log and len(lean.log) > 13 + 4
+    assert (lean.steps, lean.time) == (mesa_way.steps, mesa_way.time) == (15, 15.5)
+    assert lean._default_schedule.execution_count == 15
+    pending = [(e.time, e.priority) for e in sorted(lean._event_list._events)]
+    assert pending == [(e.time, e.priority) for e in sorted(mesa_way._event_list._events)]
+
+
+def test_a_fleet_model_steps_leanly_and_counts_its_steps():
+    from model.fleet import FleetModel
+
+    m = FleetModel(rng=2, n_robots=4, duration=1)
+    assert m.step.__func__ is mesa_adapter.lean_step
+    m.run()
+    assert (m.steps, m.time, m.running) == (20, 20.0, False)
