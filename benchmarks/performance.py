@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import collections
 import datetime
+import json
 import os
 import platform
 import statistics
@@ -35,7 +36,8 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+#: the checkout measured: this one, or another one's (``--against`` runs this script there)
+ROOT = Path(os.environ.get("PERFORMANCE_ROOT") or Path(__file__).resolve().parents[1])
 sys.path.insert(0, str(ROOT))
 
 from model import kernels  # noqa: E402
@@ -152,8 +154,9 @@ def allocator_us(n, steps, seed, policy) -> float:
 
 #: the parts of a step that ``phases`` times: (label, the object that holds the call, its name)
 PHASES = [
+    ("quiet step: belt, frame, order, Eq. 1-8 and Eq. 4, counts (one kernel call)",
+     lambda m: m.kernel, "quiet_step"),
     ("belt: move items, arrivals, losses", lambda m: m.conveyor, "run"),
-    ("frame: robots' and items' positions", lambda m: m, "_frame"),
     ("perception frame (kernel)", lambda m: m.kernel, "perceive"),
     ("robot order (as shuffle_do)", lambda m: m.kernel, "awake_in_order"),
     ("motion: Eq. 1-8, Eq. 4 (kernel)", lambda m: m.kernel, "move"),
@@ -180,10 +183,11 @@ def phases(n=34, steps=6000, seed=1):
         return wrapper
 
     for label, owner, attr in PHASES:
-        if hasattr(owner(m), attr):  # a phase the model no longer has is left out, and said so
+        if hasattr(owner(m), attr):  # a phase the model does not have is left out, and said so
             setattr(owner(m), attr, timed(label, getattr(owner(m), attr)))
         else:
-            print(f"  phases: the model has no {attr}, '{label}' not timed", flush=True)
+            print(f"  phases: the model has no {attr}, '{label}' not timed", flush=True,
+                  file=sys.stderr)
     original = Robot.step
     Robot.step = timed("FSM: Robot.step of awake robots", original)
     try:
@@ -195,6 +199,67 @@ def phases(n=34, steps=6000, seed=1):
     per = {k: v / m.steps * 1e6 for k, v in spent.items()}
     per["Mesa's step machinery, the model's step body"] = total / m.steps * 1e6 - sum(per.values())
     return total / m.steps * 1e6, sorted(per.items(), key=lambda kv: -kv[1])
+
+
+# -- against another checkout (``--against COMMIT``): the same measures there, side by side --------
+STEP_CODE = r"""
+import sys, time
+sys.path.insert(0, {root!r})
+from model.fleet import FleetModel
+out = []
+for seed in {seeds!r}:
+    m = FleetModel(rng=seed, n_robots={n}, duration=10_000)
+    for _ in range({warmup}):
+        m.step()
+    t = time.perf_counter()
+    for _ in range({steps}):
+        m.step()
+    out.append((time.perf_counter() - t) / {steps} * 1e6)
+print(*out)
+"""
+
+
+def step_us(root: Path, n: int, seeds: list[int], steps: int) -> list[float]:
+    """µs per step of ``root``'s code at ``n`` robots (defaults, one process), one per seed."""
+    code = STEP_CODE.format(root=str(root), seeds=seeds, n=n, warmup=WARMUP, steps=steps)
+    out = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True,
+                         check=True)
+    return [float(v) for v in out.stdout.split()]
+
+
+def against_table(other: Path, sizes, seeds: int, rounds: int, steps: int):
+    """(robots, this code's µs/step, the other's, ratio) for each size: the two checkouts
+    alternate, ``rounds`` times, each round all ``seeds``; medians per seed, then over seeds."""
+    rows = []
+    for n in sizes:
+        times = {ROOT: [[] for _ in range(seeds)], other: [[] for _ in range(seeds)]}
+        for r in range(rounds):
+            for root in ((ROOT, other) if r % 2 == 0 else (other, ROOT)):
+                for i, us in enumerate(step_us(root, n, list(range(1, seeds + 1)), steps)):
+                    times[root][i].append(us)
+        mine = [statistics.median(v) for v in times[ROOT]]
+        theirs = [statistics.median(v) for v in times[other]]
+        ratio = statistics.median(a / b for a, b in zip(mine, theirs))
+        rows.append((n, statistics.median(mine), statistics.median(theirs), ratio))
+        print(f"  against {n}: {rows[-1][1]:.1f} vs {rows[-1][2]:.1f} µs, {ratio:.3f}", flush=True)
+    return rows
+
+
+def phases_of(other: Path, steps: int):
+    """``phases`` measured on the other checkout's code (this script, run there)."""
+    env = {**os.environ, "PERFORMANCE_ROOT": str(other)}
+    out = subprocess.run([sys.executable, __file__, "--phases-json", str(steps)], env=env,
+                         capture_output=True, text=True, check=True)
+    total, split = json.loads(out.stdout)
+    return total, [tuple(row) for row in split]
+
+
+def checkout_of(commit: str, into: str) -> Path:
+    """A worktree of ``commit`` (of this repository) in the folder ``into``."""
+    path = Path(into) / "against"
+    subprocess.run(["git", "worktree", "add", "--detach", str(path), commit], cwd=ROOT, check=True,
+                   capture_output=True)
+    return path
 
 
 def crossover(sizes, repeats):
@@ -239,16 +304,15 @@ def _tree_rss_mb(pid: int) -> float:
     return total
 
 
-def reproduce():
-    """Wall time of ``fleet reproduce`` in a fresh process, and the peak resident memory of its
-    whole process tree (sampled every 0.2 s)."""
-    fleet = Path(sys.executable).with_name("fleet")
-    cmd = [str(fleet)] if fleet.exists() else [sys.executable, "-m", "cli"]
+def reproduce(root: Path = ROOT):
+    """Wall time of ``fleet reproduce`` (of the code in ``root``) in a fresh process, and the peak
+    resident memory of its whole process tree (sampled every 0.2 s)."""
+    cmd = [sys.executable, "-m", "cli"]
     peak = 0.0
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
         proc = subprocess.Popen(cmd + ["reproduce", "--out", str(Path(tmp) / "fig4")],
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT)
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=root)
         while proc.poll() is None:
             peak = max(peak, _tree_rss_mb(proc.pid))
             time.sleep(0.2)
@@ -289,7 +353,37 @@ def measure(args) -> dict:
     if not (quick or args.no_reproduce):
         print("fleet reproduce ...", flush=True)
         out["repro"] = reproduce()
+    out["against"] = None
+    if args.against:
+        print(f"against {args.against} ...", flush=True)
+        with tempfile.TemporaryDirectory() as tmp:
+            other = checkout_of(args.against, tmp)
+            try:
+                out["against"] = against(args, other)
+            finally:
+                subprocess.run(["git", "worktree", "remove", "--force", str(other)], cwd=ROOT,
+                               capture_output=True)
     return out
+
+
+def against(args, other: Path) -> dict:
+    """This code against ``other``'s: steps at 16 and 34 robots, where a step's time goes, and
+    ``fleet reproduce`` (each timed in turn, this code's first)."""
+    quick = args.quick
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                            text=True, cwd=other).stdout.strip()
+    steps = 300 if quick else 3000
+    r = {"commit": commit,
+         "steps": against_table(other, AGAINST_SIZES, 2 if quick else 7, 1 if quick else 3, steps),
+         "phases": phases_of(other, 400 if quick else 6000), "repro": None}
+    if not (quick or args.no_reproduce):
+        mine, theirs = reproduce(ROOT)[0], reproduce(other)[0]
+        r["repro"] = (mine, theirs)
+    return r
+
+
+#: the fleet sizes of the side-by-side table (``--against``)
+AGAINST_SIZES = (16, 34)
 
 
 def main() -> None:
@@ -298,7 +392,13 @@ def main() -> None:
     ap.add_argument("--out", default=str(ROOT / "docs" / "performance.md"))
     ap.add_argument("--no-reproduce", action="store_true", help="skip `fleet reproduce`")
     ap.add_argument("--quick", action="store_true", help="a few short runs (a smoke test)")
+    ap.add_argument("--against", metavar="COMMIT",
+                    help="also measure that commit's code (a worktree of it), side by side")
+    ap.add_argument("--phases-json", type=int, metavar="STEPS", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.phases_json:  # (``--against``: this script run on the other checkout's code)
+        print(json.dumps(phases(steps=args.phases_json)))
+        return
     started = time.perf_counter()
     results = measure(args)
     text = render(args, results, time.perf_counter() - started)
@@ -313,6 +413,8 @@ def render(args, r: dict, elapsed: float) -> str:
                 policies_section(r["policies"]), phases_section(r["total"], r["split"]),
                 crossover_section(r["cross"], 1 if args.quick else 3),
                 memory_section(r["mem"], r["secs_1000"], r["repro"]), CONTROLLER]
+    if r["against"]:
+        sections.insert(1, against_section(args, r["against"], r["total"], r["split"]))
     return "\n\n".join(s.strip("\n") for s in sections) + "\n"
 
 
@@ -400,6 +502,30 @@ def policies_section(policies) -> str:
     return "\n".join(L)
 
 
+def against_section(args, a: dict, total, split) -> str:
+    L = [f"## Against commit {a['commit']}", "",
+         f"`--against {args.against}`: the same measures on that commit's code (a worktree of it), "
+         "the two alternating in one run; each row the median over the seeds of each seed's "
+         "median over the rounds. Defaults, one process, the fast path.", "",
+         "| robots | this code µs/step | its µs/step | this / it |", "|---:|---:|---:|---:|"]
+    L += [f"| {n} | {mine:.1f} | {theirs:.1f} | {ratio:.2f}× |" for n, mine, theirs, ratio in a["steps"]]
+    if a["repro"]:
+        mine, theirs = a["repro"]
+        L += ["", f"`fleet reproduce` (the whole command): {mine:.0f} s against {theirs:.0f} s "
+              f"({mine / theirs:.2f}×)."]
+    theirs_total, theirs_split = a["phases"]
+    before = dict(theirs_split)
+    L += ["", f"Where a step's time goes at 34 robots (`phases()`, below): {total:.1f} µs now, "
+          f"{theirs_total:.1f} µs there.", "", "| phase | now µs/step | there µs/step |",
+          "|---|---:|---:|"]
+    names = [name for name, _ in split] + [name for name, _ in theirs_split
+                                           if name not in dict(split)]
+    now = dict(split)
+    L += [f"| {name} | {_fmt(now.get(name, float('nan')), 1)} | "
+          f"{_fmt(before.get(name, float('nan')), 1)} |" for name in names]
+    return "\n".join(L)
+
+
 def phases_section(total, split) -> str:
     L = ["## Where a step's time goes (fast path, 34 robots, paper world)", "",
          f"{total:.1f} µs per step in all (`phases()` in the script: a timer around each phase, "
@@ -411,25 +537,31 @@ def phases_section(total, split) -> str:
 #: why the fast path is fast (not measured by this run; each was measured when it was made)
 FAST = """What makes it fast:
 
+* most steps are one compiled call (`kernels.quiet_step`): a step in which no item arrives or is
+  lost, no robot fails and no robot makes a transition (`agents.state.makes_transition`, from the
+  same guards the state machine calls) runs the belt, the vision frame, the order's random words,
+  Eq. 1-8 and Eq. 4, the carried items and the counts in the kernel, and leaves out every robot's
+  `step`, which would do nothing; any other step is Python's, as before (`tests/test_reference.py`
+  compares the two step by step);
+* Mesa's step without a new event object each step (`mesa_adapter.lean_step`: the same times,
+  steps and events as `Model.step`);
+* a robot farther than every interaction radius is passed over on its squared distance, without a
+  square root (`forces.beyond`, exact at the cutoff), in the neighbour sum, the walls and the pairs;
 * one compiled call per phase instead of many small numpy calls (numpy's per-call overhead of 1-2 µs
-  on small arrays would dominate);
+  on small arrays would dominate), and the quiet step's arguments kept from step to step;
 * the rules are compiled into the kernels from `agents/` (numba's `register_jitable`), not called:
   a kernel is one loop over the fleet with no call per robot or pair;
 * `move` and the robot order write into arrays the kernel object keeps instead of returning new
   ones: numba hands each returned array to Python through a Python call (`docs/instructions.md`);
-* robots with nothing to decide this step (s1 with no engageable item, s3 outside the unload area,
-  s4 outside the working area) skip `Robot.step`, which would do nothing;
 * the robots' random order is exactly the permutation Mesa's `shuffle_do` draws from `model.random`
   (same 32-bit words, same rejection sampling), computed in the kernel from words drawn in blocks,
   so the runs are those of `shuffle_do`, bit for bit;
 * the perception frame lists each robot's engageable items per belt (sparse), not a robots × items
-  matrix; distances are measured when a robot asks;
-* the belt moves all item rows as one slice; carried items are then put on their robots.
+  matrix; distances are measured when a robot asks.
 
-What remains is Python: Mesa's step machinery (the event list behind `Model.step`), the FSM of the
-awake robots, Mesa's agent bookkeeping for arriving and leaving items, and the model's step body.
-Going further would mean leaving Mesa's `Model.step`/`Agent` per-step protocol, which the design
-keeps."""
+What remains: the kernel call itself (numba's dispatch of some forty arguments, about 8 µs here),
+Eq. 1-8 for every robot, Mesa's step and the model's step body in Python, and the steps Python
+decides (arrivals, transitions, failures)."""
 
 
 def crossover_section(cross, repeats: int) -> str:

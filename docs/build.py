@@ -295,10 +295,15 @@ def findings_across(runs: pd.DataFrame) -> str:
         f" (widens it by over 5: {share(tamed < -0.05)})."])
 
 
+#: the code before the compiled quiet steps: docs/performance.md measures this code against it
+SPEED_BASELINE = "c5d08e4"
+
+
 def performance(b: Build) -> dict:
     """benchmarks/performance.py writes docs/performance.md; the README quotes its headline rows."""
     page = b.out / "docs" / "performance.md"
-    run("benchmarks/performance.py", *(["--quick"] if b.quick else ["--repeats", "5"]),
+    run("benchmarks/performance.py",
+        *(["--quick"] if b.quick else ["--repeats", "5", "--against", SPEED_BASELINE]),
         "--out", page)
     rows = [line.split("|")[1:-1] for line in page.read_text(encoding="utf-8").splitlines()
             if re.match(r"\| \d+ \| (paper|scaled)", line)]
