@@ -29,8 +29,7 @@ from __future__ import annotations
 
 from agents.forces import footprint_inside
 from agents.item import ItemStatus
-from agents.state import (ALLOWED_TRANSITIONS, Area, State, has_decision, may_choose, may_grasp,
-                          must_release)
+from agents.state import ALLOWED_TRANSITIONS, Area, State, has_decision, may_choose, may_grasp, must_release
 
 
 class StateMachine:

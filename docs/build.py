@@ -414,7 +414,7 @@ PARTS = {"params": (params, "instant"), "reproduce": (reproduce, "3-4 min; --qui
          "studies": (studies, "40 min; --quick 3 min"),
          "sensitivity": (sensitivity, "75 min; --quick 5 min"),
          "calibration": (calibration, "70 min; --quick 3 min"),
-         "performance": (performance, "3 min; --quick 30 s"),
+         "performance": (performance, "12 min; --quick 1 min"),
          "instructions": (instructions, "15 min, needs valgrind; --quick 5 min"),
          "controller": (controller, "2 min; --quick 30 s"),
          "app": (app, "7 min, needs Chromium; --quick 4 min"),

@@ -38,14 +38,39 @@ from typing import NamedTuple
 import numpy as np
 
 from agents.allocation import choose, greedy_pairs, intercept_costs
-from agents.forces import (CONTACT_SLACK, Motion, add_wall_limit, beyond, closest_feasible, distance,
-                           footprint_inside, motion, neighbour_forces, robot_limits, stays, unseen,
-                           within_limits)
-from agents.state import (FSM_STATES, ROBOT_AREAS, Area, State, has_decision, makes_transition,
-                          may_choose, may_engage, may_grasp, must_release)
+from agents.forces import (
+    CONTACT_SLACK,
+    Motion,
+    add_wall_limit,
+    beyond,
+    closest_feasible,
+    distance,
+    footprint_inside,
+    motion,
+    neighbour_forces,
+    robot_limits,
+    stays,
+    unseen,
+    within_limits,
+)
+from agents.state import (
+    FSM_STATES,
+    ROBOT_AREAS,
+    Area,
+    State,
+    has_decision,
+    makes_transition,
+    may_choose,
+    may_engage,
+    may_grasp,
+    must_release,
+)
 from model.compiling import CACHE as _CACHE  # noqa: F401  (the architecture test reads it here)
-from model.compiling import compiled, inline
-from model.compiling import numba  # noqa: F401  (None without numba; the benchmarks report it)
+from model.compiling import (
+    compiled,
+    inline,
+    numba,  # noqa: F401  (None without numba; the benchmarks report it)
+)
 from model.mesa_adapter import ShuffleOrder, shuffled_awake
 from model.world import combo_index
 

@@ -7,8 +7,16 @@ import pytest
 from conftest import HAND_WORLD
 
 from agents.item import ItemStatus
-from agents.state import (TRANSITIONS, Area, State, makes_transition, may_choose, may_engage,
-                          may_grasp, must_release)
+from agents.state import (
+    TRANSITIONS,
+    Area,
+    State,
+    makes_transition,
+    may_choose,
+    may_engage,
+    may_grasp,
+    must_release,
+)
 from model.fleet import FleetModel
 from model.invariants import InvariantChecker
 
