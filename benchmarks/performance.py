@@ -559,7 +559,7 @@ FAST = """What makes it fast:
 * the perception frame lists each robot's engageable items per belt (sparse), not a robots × items
   matrix; distances are measured when a robot asks.
 
-What remains: the kernel call itself (numba's dispatch of some forty arguments, about 8 µs here),
+What remains: the kernel call itself (gathering and passing some forty arguments, about 8 µs here),
 Eq. 1-8 for every robot, Mesa's step and the model's step body in Python, and the steps Python
 decides (arrivals, transitions, failures)."""
 

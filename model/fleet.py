@@ -171,9 +171,9 @@ class FleetModel(ReadOuts, Model):
         if what == NEEDS_PYTHON:
             return None
         self.perception = None  # (no frame for Python: no robot asked)
-        self.commanded = self.kernel.commanded
+        P, new, self.commanded, outside = self.kernel.moved(n_out)
         if what == CONFINE:
-            self.apply_moves(self.kernel.frame, self.kernel.new, self.kernel.outside[:n_out])
+            self.apply_moves(P, new, outside)
             return False
         self.stats.add_moves(ratio_sum, moving, stalled, longest)
         return over, touching

@@ -281,18 +281,21 @@ def quiet_step(pos, n, shift, top, belt_rows, item_belt, item_ids, item_engaged,
     for i in range(n):
         if not awake[i]:
             continue
-        free = False
-        for q in range(start[i], start[i + 1]):
-            free = free or may_choose(item_engaged[cols[q]], n_eng_max)
-        found = -1
-        for q in range(k_items):
-            if item_ids[q] == target_item[i]:
-                found = q
-        grasps = releases = found < 0  # (s2: an item no longer on the belt is released)
-        if found >= 0:
-            d = distance(frame_xy[i, 0], frame_xy[i, 1], item_xy[found, 0], item_xy[found, 1])
-            grasps = may_grasp(d, grasp_radius)
-            releases = must_release(item_xy[found, 1], frame_xy[i, 1])
+        free = grasps = releases = False
+        if states[i] == State.COVER:  # (s1: one of its items may be chosen)
+            for q in range(start[i], start[i + 1]):
+                free = free or may_choose(item_engaged[cols[q]], n_eng_max)
+        elif states[i] == State.ENGAGE:  # (s2: its item, if still on the belt)
+            found = -1
+            for q in range(k_items):
+                if item_ids[q] == target_item[i]:
+                    found = q
+                    break
+            grasps = releases = found < 0  # (an item no longer on the belt is released)
+            if found >= 0:
+                d = distance(frame_xy[i, 0], frame_xy[i, 1], item_xy[found, 0], item_xy[found, 1])
+                grasps = may_grasp(d, grasp_radius)
+                releases = must_release(item_xy[found, 1], frame_xy[i, 1])
         if makes_transition(states[i], free, grasps, releases):
             return NEEDS_PYTHON, at, 0, 0.0, 0, 0, 0, 0, 0
     count, following = shuffled_awake(words, at, awake, order)
@@ -476,6 +479,7 @@ class Kernel:
         self.bounds = floor.rect_bounds.reshape(len(floor.cells), len(ROBOT_AREAS), 4)
         self.n_belts = len(floor.cells)
         self.footprint = model.footprint
+        self.touch = self.footprint * (1 + TOUCH_MARGIN)  # pairs closer than this touch
         self.dt = model.dt
         self.arrival_margin = model.contact_radius  # see forces.footprint_inside
         self.grid = model.p.n_robots >= GRID_FROM if grid is None else grid
@@ -525,31 +529,16 @@ class Kernel:
             model.area_codes, model.belt_codes, model.target_x, self.bounds, self.arrival_margin,
             words, at, order, self.walls, self.wall_start, self.obstacles, self.obstacle_start,
             self.goals, self.radii, self._motion, self._search, self.failed_taken_off,
-            self.footprint, self.footprint * (1 + TOUCH_MARGIN), self.dt, model.stats.stall_steps,
+            self.footprint, self.touch, self.dt, model.stats.stall_steps,
             self._frame, self._new, self._vel, self._commanded, self._outside)
         if what != NEEDS_PYTHON:
             self._order.advance(at)
         return what, n_out, *counts
 
-    @property
-    def frame(self) -> np.ndarray:
-        """The robots' positions in the frame of the last ``quiet_step``."""
-        return self._frame
-
-    @property
-    def new(self) -> np.ndarray:
-        """The next positions of the last ``move`` or ``quiet_step``."""
-        return self._new
-
-    @property
-    def outside(self) -> np.ndarray:
-        """The rows that left their area in the last ``move`` or ``quiet_step``."""
-        return self._outside
-
-    @property
-    def commanded(self) -> np.ndarray:
-        """The commanded speeds of the last ``move`` or ``quiet_step``."""
-        return self._commanded
+    def moved(self, n_out: int) -> tuple:
+        """(frame, next positions, commanded speeds, rows outside their area) of the last
+        ``quiet_step`` that moved the fleet (``n_out``: its count of rows outside)."""
+        return self._frame, self._new, self._commanded, self._outside[:n_out]
 
     def _allocate(self, n: int) -> None:
         self._new, self._outside = np.empty((n, 2)), np.empty(n, dtype=np.int64)
@@ -588,8 +577,8 @@ class Kernel:
         ones taken off the ceiling; None: every robot counts)."""
         if states is None:
             states = np.zeros(len(P), dtype=np.int64)
-        over, touch = pairs(P, states, self.footprint, self.footprint * (1 + TOUCH_MARGIN),
-                            self._search, self.failed_taken_off)
+        over, touch = pairs(P, states, self.footprint, self.touch, self._search,
+                            self.failed_taken_off)
         return int(over), int(touch)
 
     def crowding(self, P, new, commanded, stall_run):

@@ -124,7 +124,7 @@ def test_beyond_never_passes_over_a_distance_within_the_cutoff(seed):
     assert not forces.beyond(0.3, 0.4, 0.5) and forces.beyond(0.3, 0.4, 0.49)
 
 
-def test_the_walls_and_the_pairs_are_what_they_were_without_the_shortcut():
+def test_the_walls_are_what_they_were_without_the_shortcut():
     """Eq. 2 and the wall limits on a grid of points around a wall, against the formulas written
     out with the square root first (as they were before ``beyond``)."""
     wall = (0.0, 1.0, 0.0, 0.0, 0.0, 1.0)  # the bottom edge, normal up
