@@ -8,12 +8,36 @@ written once. Such a function takes plain numbers (floats, ints, the ``State`` a
 small sequences (a wall's six numbers), the ``Motion`` constants or numpy arrays (positions, a
 buffer of limits), and uses ``math`` only.
 
-Without numba the marker does nothing and the kernels run as plain Python, with the same results.
+Marking costs nothing until the kernels are built: numba (a third of a second to import) is
+loaded only by ``model/compiling.py``, which then hands numba every function marked so far
+(``register_marked``) and, from then on, each one as it is marked. So a command that never steps
+a fast model (``fleet params``, the reference path) never imports numba. Without numba the marker
+does nothing and the kernels run as plain Python, with the same results.
 """
 
-try:
-    from numba.extending import register_jitable as compilable
-except ImportError:  # pragma: no cover - numba is a dependency; this keeps the rules importable
+from __future__ import annotations
 
-    def compilable(fn):
-        return fn
+from collections.abc import Callable
+
+#: the functions marked before numba was given them (``register_marked`` empties it)
+_marked: list[Callable] = []
+#: numba's ``register_jitable`` once ``register_marked`` ran (None: numba not loaded yet)
+_register: Callable | None = None
+
+
+def compilable(fn: Callable) -> Callable:
+    """Mark ``fn`` as compiled into the kernels that call it; ``fn`` itself is returned as it is."""
+    if _register is None:
+        _marked.append(fn)
+    else:
+        _register(fn)
+    return fn
+
+
+def register_marked(register_jitable: Callable) -> None:
+    """Give numba (its ``register_jitable``) every function marked so far, and each one marked
+    from now on (``model/compiling.py`` calls this before it compiles a kernel)."""
+    global _register
+    _register = register_jitable
+    while _marked:
+        register_jitable(_marked.pop(0))

@@ -24,8 +24,8 @@ from collections import deque
 
 import numpy as np
 
-from model import mesa_adapter
 from control.controller import Frame
+from model import mesa_adapter
 
 #: the camera stream's key beside the run's seed (``numpy.random.default_rng([seed, STREAM])``)
 STREAM = 0xCA3E

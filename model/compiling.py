@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 
 import agents
+from agents.compilable import register_marked
 
 try:  # a dependency; without it the kernels run as plain Python
     import numba
@@ -73,6 +74,7 @@ def cache_folder() -> str | None:
 
 if numba is not None:
     inline = register_jitable
+    register_marked(register_jitable)  # every rule of ``agents/`` marked ``@compilable``
     #: the folder of this version's compiled kernels (None: not cached)
     CACHE = cache_folder()
 

@@ -14,7 +14,8 @@ from collections import Counter
 import numpy as np
 
 from agents.item import ItemStatus
-from agents.state import ALLOWED_TRANSITIONS, State
+from agents.state import ALLOWED_TRANSITIONS, ROBOT_AREAS, State
+from model import mesa_adapter
 
 #: closed loop: a robot tracked again (failed -> s1 or s4) may make its next transition in the
 #: same step (the controller's tick)
@@ -37,6 +38,7 @@ class InvariantChecker:
         self._picked: set[int] = set()
         self._failed_at: dict[int, tuple[float, float]] = {}  # where each failed robot stands
         self._finished: set[int] = set()
+        self._rects: dict = {}  # (cell, state) -> bounds of its allowed areas (contact_problems)
         #: the states robots were seen in after a step (s1 from the start: every robot starts in it)
         self.states_seen: set[State] = {State.COVER}
         #: how often each (old, new) state change was seen from one step to the next. A robot makes
@@ -69,13 +71,19 @@ class InvariantChecker:
                        f"{total}")
         if not np.isfinite(model.space.agent_positions).all():
             out.append("a position is NaN or infinite")
-        for item in model.belt:
+        items = list(model.belt)
+        for item in items:
             if item.status is not ItemStatus.ON_BELT:
                 out.append(f"item {item.unique_id} on the belt list has status {item.status}")
-            if item.unique_id in self._picked or item.unique_id in self._finished:
-                out.append(f"item {item.unique_id} is back on the belt after being picked or lost")
-            if not model.floor.cells[item.belt].belt.contains(*item.position):
-                out.append(f"item {item.unique_id} at {item.position} is off the belt")
+        for uid in sorted({item.unique_id for item in items} & (self._picked | self._finished)):
+            out.append(f"item {uid} is back on the belt after being picked or lost")
+        if items:  # (all items at once: each on its own belt's rectangle)
+            xy = model.space.agent_positions[mesa_adapter.rows(model.space, items)]
+            b = np.array([(c.belt.x0, c.belt.x1, c.belt.y0, c.belt.y1)
+                          for c in model.floor.cells])[[item.belt for item in items]]
+            on = (b[:, 0] <= xy[:, 0]) & (xy[:, 0] <= b[:, 1]) & (b[:, 2] <= xy[:, 1]) & (xy[:, 1] <= b[:, 3])
+            for i in np.flatnonzero(~on).tolist():
+                out.append(f"item {items[i].unique_id} at {items[i].position} is off the belt")
         return out
 
     def _robot_problems(self, model, out: list[str]) -> dict:
@@ -87,9 +95,12 @@ class InvariantChecker:
         # in the closed loop a camera's error may leave a robot, for a while, in an
         # area its state does not allow, and a grip may miss (the robot goes on in s3, empty)
         ideal = not p.closed_loop
-        for robot in model.fleet:
-            x, y = robot.position
-            if not robot.cell.rects[robot.area].contains(x, y):
+        FAILED, ENGAGE, UNLOAD = State.FAILED, State.ENGAGE, State.UNLOAD
+        # (rows 0..n-1 of the positions are the robots, in fleet order)
+        xy = model.space.agent_positions[:p.n_robots].tolist()
+        for robot, (x, y) in zip(model.fleet, xy, strict=True):
+            rect = robot.cell.rects[robot.area]
+            if not (rect.x0 <= x <= rect.x1 and rect.y0 <= y <= rect.y1):
                 out.append(f"robot {robot.unique_id} at ({x}, {y}) is not in its area "
                            f"{robot.area.name}")
             if ideal and robot.area not in world.allowed_areas(robot.state):
@@ -101,8 +112,8 @@ class InvariantChecker:
                 if (before, robot.state) not in ALLOWED_TRANSITIONS and not (
                         p.closed_loop and before is State.FAILED and robot.state in _AFTER_TRACK):
                     out.append(f"robot {robot.unique_id} went {before.label} -> {robot.state.label}")
-            if robot.state is State.FAILED:  # beyond the paper: it never moves, never engages
-                if before is State.FAILED and self._failed_at.get(robot.unique_id) != (x, y):
+            if robot.state is FAILED:  # beyond the paper: it never moves, never engages
+                if before is FAILED and self._failed_at.get(robot.unique_id) != (x, y):
                     out.append(f"failed robot {robot.unique_id} moved from "
                                f"{self._failed_at.get(robot.unique_id)} to ({x}, {y})")
                 self._failed_at[robot.unique_id] = (x, y)
@@ -110,9 +121,9 @@ class InvariantChecker:
                     out.append(f"failed robot {robot.unique_id} holds item {robot.item.unique_id}")
             self.states_seen.add(robot.state)
             self._robot_state[robot.unique_id] = robot.state
-            if robot.state is State.ENGAGE and (ideal or robot.item is not None):
+            if robot.state is ENGAGE and (ideal or robot.item is not None):
                 engaged[robot.item] = engaged.get(robot.item, 0) + 1
-            if robot.state is State.UNLOAD and (robot.item is None and ideal or robot.item
+            if robot.state is UNLOAD and (robot.item is None and ideal or robot.item
                                                 is not None and robot.item.carrier is not robot):
                 out.append(f"robot {robot.unique_id} in s3 carries no item")
         return engaged
@@ -126,15 +137,21 @@ class InvariantChecker:
             if item.on_belt and item.n_engaged != count:
                 out.append(f"item {item.unique_id} counts {item.n_engaged} engaging robots, "
                            f"not {count}")
-        for item in model.carried:
-            if item.status is not ItemStatus.CARRIED or item.carrier.item is not item:
+        carried = list(model.carried)
+        consistent = [item.status is ItemStatus.CARRIED and item.carrier.item is item for item in carried]
+        if carried:  # (where every consistently carried item is, against where its robot is)
+            rows = mesa_adapter.rows(model.space, carried)
+            carriers = mesa_adapter.rows(model.space, [item.carrier for item in carried])
+            here = (model.space.agent_positions[rows] == model.space.agent_positions[carriers]).all(1)
+        for i, item in enumerate(carried):
+            if not consistent[i]:
                 out.append(f"item {item.unique_id} is carried inconsistently")
-            elif not np.array_equal(item.position, item.carrier.position):
+            elif not here[i]:
                 out.append(f"item {item.unique_id} is not where its robot is")
             if item.unique_id in self._finished:
                 out.append(f"item {item.unique_id} carried again after being collected")
             self._picked.add(item.unique_id)
-        self._finished |= self._picked - {item.unique_id for item in model.carried}
+        self._finished |= self._picked - {item.unique_id for item in carried}
         return out
 
     def _count_problems(self, model) -> list[str]:
@@ -171,22 +188,35 @@ class InvariantChecker:
         for i, j in close[:3].tolist():
             out.append(f"robots {model.fleet[i].unique_id} and {model.fleet[j].unique_id} overlap "
                        f"(centres {d[i, j]:.12f} apart, footprint {diameter})")
+        # the rims of all footprints at once, (n, 32), against the rectangles of each robot's
+        # allowed areas, (n, K), padded with empty ones
         radius = diameter / 2 - self.TOLERANCE
-        for robot in model.fleet:
-            if self._off(model, robot):
-                continue
-            # (in the closed loop a state may change where it does not allow the footprint, by a
-            # camera's error, see ``problems``: there the walls are those of the navigation area)
-            state = State.RETURN if model.p.closed_loop else robot.state
-            areas = robot.cell.allowed_areas(state)
-            rects = [robot.cell.rects[a] for a in areas]
-            for z in robot.x + 1j * robot.y + radius * self.RIM:
-                if not any(r.contains(z.real, z.imag) for r in rects):
-                    out.append(f"robot {robot.unique_id} in {robot.state.label} at "
-                               f"({robot.x}, {robot.y}): its footprint leaves the areas its state "
-                               f"allows at ({z.real:.6f}, {z.imag:.6f})")
-                    break
+        X = P[:, :1] + radius * self.RIM.real
+        Y = P[:, 1:] + radius * self.RIM.imag
+        # (in the closed loop a state may change where it does not allow the footprint, by a
+        # camera's error, see ``problems``: there the walls are those of the navigation area)
+        B = np.stack([self._allowed_rects(r.cell, State.RETURN if model.p.closed_loop else r.state)
+                      for r in model.fleet])[:, None]  # (n, 1, K, 4)
+        x, y = X[:, :, None], Y[:, :, None]
+        inside = ((B[..., 0] <= x) & (x <= B[..., 1]) & (B[..., 2] <= y) & (y <= B[..., 3])).any(-1)
+        for i in np.flatnonzero(on & ~inside.all(-1)).tolist():
+            robot, k = model.fleet[i], int(np.argmin(inside[i]))
+            out.append(f"robot {robot.unique_id} in {robot.state.label} at "
+                       f"({robot.x}, {robot.y}): its footprint leaves the areas its state "
+                       f"allows at ({X[i, k]:.6f}, {Y[i, k]:.6f})")
         return out
+
+    def _allowed_rects(self, cell, state: State) -> np.ndarray:
+        """(K, 4) bounds (x0, x1, y0, y1) of the areas ``state`` allows in ``cell``, padded to the
+        number of robot areas with rectangles that contain nothing."""
+        key = (id(cell), state)
+        if key not in self._rects:
+            rects = [cell.rects[a] for a in cell.allowed_areas(state)]
+            bounds = [(r.x0, r.x1, r.y0, r.y1) for r in rects]
+            # (the cell is kept with them, so that its id stays its own)
+            self._rects[key] = cell, np.array(bounds + [(np.inf, -np.inf, np.inf, -np.inf)]
+                                              * (len(ROBOT_AREAS) - len(bounds)), dtype=float)
+        return self._rects[key][1]
 
     @staticmethod
     def _off(model, robot) -> bool:

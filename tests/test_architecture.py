@@ -206,13 +206,16 @@ def probe(tree: Path, env=None) -> dict:
     return json.loads(out.stdout)
 
 
-@pytest.fixture
-def tree(tmp_path):
-    """A copy of the simulator's packages, to edit."""
+@pytest.fixture(scope="module")
+def tree(tmp_path_factory):
+    """A copy of the simulator's packages, to edit, with no compiled kernels at first. One for
+    the tests below: each compiling of the kernels takes half a minute, and the test that edits a
+    rule compiles the kernels of the edited tree, which the plain-Python test then reads from the
+    cache (its checks hold for any rule)."""
+    path = tmp_path_factory.mktemp("tree")
     for name in ("agents", "model"):
-        shutil.copytree(ROOT / name, tmp_path / name,
-                        ignore=shutil.ignore_patterns("__pycache__"))
-    return tmp_path
+        shutil.copytree(ROOT / name, path / name, ignore=shutil.ignore_patterns("__pycache__"))
+    return path
 
 
 def test_editing_a_rule_recompiles_the_kernels(tree):

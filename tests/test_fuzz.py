@@ -10,26 +10,29 @@ Two kinds of run:
   step is at most half the corridor's width, its grasping area wider than its step and well
   inside its engaging area, 2-5 robots may engage one item (a robot releases one that another
   picked), and the pulls to U and I are strong enough to get robots through the openings;
-* ``wide_runs``: every parameter independently over wide ranges; only the duration (long enough, at most MAX_STEPS steps) and the floor of the arrival
-  mean (at most MAX_ITEMS items on the belts) depend on the others. Many of them never lose an
+* ``wide_runs``: every parameter independently over wide ranges; only the duration (long enough,
+  at most MAX_STEPS steps) and the floor of the arrival mean (at most MAX_ITEMS items on the
+  belts) depend on the others. Many of them never lose an
   item, or jam.
 
 Every draw is a valid parameter set: nothing is skipped but a fleet too dense for random placement.
 The invariant tests run RUNS machine runs and RUNS // 2 wide ones, new ones each time;
 ``test_fuzz_runs_reach_the_whole_state_machine`` runs fixed-seed batches of BATCH machine runs and
-BATCH // 4 wide ones and asserts that at least 90% of the machine runs reach every state and
-transition, an unload and a loss. RUNS and BATCH are 20 and 100 in CI, 1,000 and 1,000 with
-HYPOTHESIS_PROFILE=long; FUZZ_BATCH=N sets BATCH alone.
+BATCH // 4 wide ones (in PARTS parts, a test each) and asserts that at least 90% of the machine
+runs reach every state and transition, an unload and a loss. RUNS and BATCH are 20 and 100 in
+CI, 1,000 and 1,000 with HYPOTHESIS_PROFILE=long; FUZZ_BATCH=N sets BATCH alone.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
+import pytest
 from hypothesis import Phase, assume, event, given, seed, settings
 from hypothesis import strategies as st
 
@@ -210,15 +213,19 @@ def beyond_runs(draw) -> Run:
     return Run(f"{run.mode}+beyond", params, run.seed, run.grid)
 
 
+def dense(run: Run) -> bool:
+    """Whether the run's footprints cover so much of a working area that placement may fail."""
+    p = run.params
+    return p["n_robots"] // p["belts"] * math.pi * (p["footprint_diameter"] / 2) ** 2 / K1 >= DENSE
+
+
 def build(run: Run) -> FleetModel:
     """The run's model. Every draw is a valid parameter set, so a ParameterError is a failure;
     only the densest fleets may fail random placement, and then with its own clear message."""
-    p = Parameters(**run.params)
     try:
-        model = FleetModel(p, rng=run.seed)
+        model = FleetModel(Parameters(**run.params), rng=run.seed)
     except ParameterError as error:
-        covered = p.n_robots // p.belts * math.pi * (p.footprint_diameter / 2) ** 2 / p.k1
-        if PLACEMENT not in str(error) or covered < DENSE:
+        if PLACEMENT not in str(error) or not dense(run):
             raise
         event("random placement could not fit the fleet")
         assume(False)
@@ -226,9 +233,10 @@ def build(run: Run) -> FleetModel:
     return model
 
 
-def simulate(run: Run) -> Reached:
-    """The run with the invariant checker on after every step; what it reached."""
-    model = build(run)
+def simulate(run: Run, model: FleetModel | None = None) -> Reached:
+    """The run (its model, if built already) with the invariant checker on after every step; what
+    it reached."""
+    model = build(run) if model is None else model
     model.checker = checker = InvariantChecker()  # raises InvariantViolation naming step and rule
     model.transition_log = []  # the model's own log of transitions, to check what the checker saw
     summary = model.run()
@@ -264,17 +272,24 @@ def test_every_invariant_holds_with_policies_failures_and_poisson_arrivals(run):
         event("robots failed")
 
 
-def batch(runs, n: int) -> list[Reached]:
-    """n runs drawn from the strategy ``runs`` from a fixed seed. The same runs for one Hypothesis
-    version and the same modules loaded before: Hypothesis also draws constants it finds in the
-    modules loaded so far (hence ``FRESH``, a process of its own, for the test below)."""
+def batch(runs, n: int, part: int = 0, parts: int = 1) -> list[Reached]:
+    """Part ``part`` of ``parts`` of n runs drawn from the strategy ``runs`` from a fixed seed: every
+    run is drawn, and built if its fleet is dense (so each part draws the same runs, and drops the
+    same ones, a fleet too dense to place); the part's share (runs part, part + parts, ...) is
+    simulated. The same runs for one Hypothesis version and the same modules loaded before:
+    Hypothesis also draws constants it finds in the modules loaded so far (hence ``FRESH``, a
+    process of its own, for the tests below)."""
     out: list[Reached] = []
+    drawn = itertools.count()
 
     @seed(BATCH_SEED)
     @settings(max_examples=n, database=None, phases=[Phase.generate], deadline=None)
     @given(run=runs)
     def one(run):
-        out.append(simulate(run))
+        mine = next(drawn) % parts == part
+        model = build(run) if mine or dense(run) else None  # (only a dense fleet may be dropped)
+        if mine:
+            out.append(simulate(run, model))
 
     one()
     return out
@@ -292,16 +307,35 @@ def shares(runs: list[Reached]) -> dict[str, float]:
     return out
 
 
+#: the reach test's batches: BATCH machine runs and BATCH // 4 wide ones
+BATCHES = (("machine", machine_runs, BATCH), ("wide", wide_runs, BATCH // 4))
+#: how many parts the reach test simulates them in, a test and a process each (each well under a
+#: minute; a worker runs every test of this file, ``--dist loadfile``, so they add up)
+PARTS = 5
+
+
+def reach_part(part: int = 0, parts: int = 1) -> dict[str, list]:
+    """What each run of part ``part`` of ``parts`` of both batches reached, as JSON: per run, its
+    states, its transitions [old, new, count], items collected and lost."""
+    return {name: [{"states": sorted(s.value for s in r.states),
+                    "transitions": sorted([o.value, w.value, c] for (o, w), c in r.transitions.items()),
+                    "collected": r.collected, "lost": r.lost}
+                   for r in batch(runs(), n, part, parts)]
+            for name, runs, n in BATCHES}
+
+
+def from_json(runs: list[dict]) -> list[Reached]:
+    return [Reached(frozenset(State(s) for s in r["states"]),
+                    Counter({(State(o), State(w)): c for o, w, c in r["transitions"]}),
+                    r["collected"], r["lost"]) for r in runs]
+
+
 def reach_table() -> dict[str, dict]:
-    """Both batches' shares (and sizes): what the test below asserts on."""
-    table = {}
-    for name, runs, n in (("machine", machine_runs(), BATCH), ("wide", wide_runs(), BATCH // 4)):
-        reached = batch(runs, n)
-        table[name] = {"n": len(reached), **shares(reached)}
-    return table
+    """Both whole batches' shares (and sizes), in one process (docs/build.py's table)."""
+    return {name: {"n": len(runs), **shares(from_json(runs))} for name, runs in reach_part().items()}
 
 
-#: the batches in a fresh interpreter that loads only this file and conftest: Hypothesis draws
+#: a part in a fresh interpreter that loads only this file and conftest: Hypothesis draws
 #: constants from the modules loaded so far, so in a pytest worker the runs would depend on which
 #: test files ran before (under xdist's loadfile: 95% of the machine runs reached it all after one
 #: order, 88% after another, the same code)
@@ -309,27 +343,48 @@ FRESH = """
 import json, sys
 sys.path.insert(0, sys.argv[1])
 import conftest, test_fuzz
-print(json.dumps(test_fuzz.reach_table()))
+print(json.dumps(test_fuzz.reach_part(int(sys.argv[2]), int(sys.argv[3]))))
 """
+_parts: dict[int, dict[str, list[Reached]]] = {}  # the parts simulated so far in this process
 
 
-def test_fuzz_runs_reach_the_whole_state_machine():
+def reached(part: int) -> dict[str, list[Reached]]:
+    """Part ``part`` of PARTS of the batches, simulated in a fresh process (once per process)."""
     import json
     import subprocess
     import sys
     from pathlib import Path
 
-    here = Path(__file__).resolve().parent
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(here.parent), str(here)])}
-    res = subprocess.run([sys.executable, "-c", FRESH, str(here)], capture_output=True, text=True,
-                         env=env, cwd=here.parent, timeout=1800)
-    assert res.returncode == 0, res.stderr[-3000:]
-    table = json.loads(res.stdout.strip().splitlines()[-1])
-    for name, n in (("machine", BATCH), ("wide", BATCH // 4)):
-        shares_ = {k: v for k, v in table[name].items() if k != "n"}
-        print(f"\n{table[name]['n']} {name} runs (seed {BATCH_SEED}): "
-              + ", ".join(f"{k} {v:.0%}" for k, v in shares_.items()))
-        assert table[name]["n"] >= 0.95 * n  # (Hypothesis may drop a few: none is dropped today)
+    if part not in _parts:
+        here = Path(__file__).resolve().parent
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(here.parent), str(here)])}
+        res = subprocess.run([sys.executable, "-c", FRESH, str(here), str(part), str(PARTS)],
+                             capture_output=True, text=True, env=env, cwd=here.parent, timeout=1800)
+        assert res.returncode == 0, res.stderr[-3000:]
+        _parts[part] = {name: from_json(runs)
+                        for name, runs in json.loads(res.stdout.strip().splitlines()[-1]).items()}
+    return _parts[part]
+
+
+@pytest.mark.parametrize("part", range(PARTS))
+def test_fuzz_batch_keeps_every_invariant(part):
+    """Each part of the reach test's batches: every run keeps every invariant (``simulate`` raises
+    on the first broken one), and the part has runs of both kinds."""
+    for name, _, _ in BATCHES:
+        assert reached(part)[name], name
+
+
+def test_fuzz_runs_reach_the_whole_state_machine():
+    """At least SHARE of the machine runs reach every state and transition, an unload and a loss
+    (the parts of the batches simulated by the test above, or now if it did not run)."""
+    table = {}
+    for name, _, n in BATCHES:
+        runs = [r for part in range(PARTS) for r in reached(part)[name]]
+        table[name] = shares(runs)
+        print(f"\n{len(runs)} {name} runs (seed {BATCH_SEED}): "
+              + ", ".join(f"{k} {v:.0%}" for k, v in table[name].items()))
+        # (Hypothesis draws another run for one it drops, a fleet too dense to place: 1 today)
+        assert len(runs) >= 0.95 * n
     assert table["machine"]["all"] >= SHARE, table
 
 

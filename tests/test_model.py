@@ -61,6 +61,46 @@ def test_checker_catches_a_broken_state():
         InvariantChecker()(m2)
 
 
+def test_checker_names_each_broken_rule_on_a_hand_set_scene():
+    """Each rule of the checker fails on a scene broken by hand in just that way, and only then."""
+    m = FleetModel(rng=1, n_robots=3, contact="rigid", arrival_mean=1e6, arrival_sd=0.0,
+                   footprint_diameter=0.1, duration=10)
+    m.place_robots([(0.3, 0.3), (0.6, 0.3), (0.5, 0.7)])
+    on_belt, carried = m.add_item(0.8, 0.5), m.add_item(0.5, 0.6)
+    s3 = m.fleet[2]
+    m.pick(carried, s3)
+    s3.item = carried
+    m.on_transition(s3, s3.state, State.UNLOAD)
+    s3.state = State.UNLOAD
+    m.conveyor.carry()
+    assert InvariantChecker(m).problems(m) == []
+    row = {"robot 0": m.fleet[0].row, "robot 1": m.fleet[1].row,
+           "item": m.space._agent_to_index[on_belt], "carried": m.space._agent_to_index[carried]}
+
+    def broken(who, xy) -> list[str]:
+        """What a checker says with ``who`` moved to ``xy`` (and nothing else changed)."""
+        before = m.space.agent_positions[row[who]].copy()
+        m.space.agent_positions[row[who]] = xy
+        try:
+            return InvariantChecker(m).problems(m)
+        finally:
+            m.space.agent_positions[row[who]] = before
+
+    # a centre 0.01 inside the working area's left side (x = 0): the rim, 0.05 out, is not; the
+    # first of its 32 points (counter-clockwise from +x) left of x = 0 is the 11th, at 112.5 deg
+    r, angle = 0.05 - InvariantChecker.TOLERANCE, np.radians(112.5)
+    assert broken("robot 0", (0.01, 0.3)) == [
+        f"robot {m.fleet[0].unique_id} in s1 at (0.01, 0.3): its footprint leaves the areas its "
+        f"state allows at ({0.01 + r * np.cos(angle):.6f}, {0.3 + r * np.sin(angle):.6f})"]
+    overlap = broken("robot 1", (0.35, 0.3))  # 0.05 from robot 0, footprints 0.1 wide
+    assert len(overlap) == 1 and overlap[0].startswith(
+        f"robots {m.fleet[0].unique_id} and {m.fleet[1].unique_id} overlap (centres 0.05")
+    off = broken("item", (1.2, 0.5))  # right of the belt (x <= 1)
+    assert len(off) == 1 and off[0].startswith(f"item {on_belt.unique_id} at ") \
+        and off[0].endswith("is off the belt")
+    assert broken("carried", (0.5, 0.71)) == [f"item {carried.unique_id} is not where its robot is"]
+
+
 def test_same_seed_same_run_different_seed_different_run():
     runs = [FleetModel(rng=s, n_robots=16, duration=120, trace=True, record_every=1)
             for s in (3, 3, 4)]
