@@ -12,6 +12,20 @@ settings.register_profile("long", max_examples=300, deadline=None,
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 
+#: the files about the whole system: the command line and sweeps in subprocesses, kills and
+#: interrupts, the browser, Dask clusters, notebooks, the long fuzz batches. ``pytest -m quick``
+#: (the edit-run loop) leaves them out, and the tests marked ``slow``; CI runs everything
+WHOLE_SYSTEM = {"test_app.py", "test_app_load.py", "test_app_session.py", "test_cli.py",
+                "test_control.py", "test_distributed.py", "test_fuzz.py", "test_reliability.py",
+                "test_report.py", "test_sensitivity_runs.py", "test_studies.py", "test_sweep.py"}
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if item.path.name not in WHOLE_SYSTEM and item.get_closest_marker("slow") is None:
+            item.add_marker(pytest.mark.quick)
+
+
 @pytest.fixture
 def quiet():
     """Parameters for hand-placed scenarios: no random arrivals during the test."""

@@ -218,6 +218,7 @@ def tree(tmp_path_factory):
     return path
 
 
+@pytest.mark.slow  # (it compiles the kernels)
 def test_editing_a_rule_recompiles_the_kernels(tree):
     before = probe(tree)
     assert before["vectorised"] == before["reference"]
@@ -232,6 +233,7 @@ def test_editing_a_rule_recompiles_the_kernels(tree):
     assert after["vectorised"] == after["reference"] != before["vectorised"]
 
 
+@pytest.mark.slow  # (it compiles the kernels)
 def test_the_kernels_plain_python_form_gives_the_same_run(tree):
     compiled = probe(tree)
     plain = probe(tree, env={**__import__("os").environ, "NUMBA_DISABLE_JIT": "1"})

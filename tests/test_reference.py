@@ -13,6 +13,12 @@ from model.fleet import FleetModel
 from model.parameters import Parameters
 
 
+def slow_cases(cases):
+    """Parameter sets marked ``slow``: left out of ``pytest -m quick`` (the reference path at 30
+    robots and more takes 8-18 s a run)."""
+    return [pytest.param(*case, marks=pytest.mark.slow) for case in cases]
+
+
 def snapshot(m):
     robots = [(r.state, r.area, r.item.unique_id if r.item else None) for r in m.fleet]
     items = (m.items_total, m.items_collected, m.items_lost, len(m.belt), len(m.carried),
@@ -41,7 +47,7 @@ def run_side_by_side(fast, ref, steps):
 
 
 @pytest.mark.parametrize("n, rule, seed", [(4, True, 1), (16, True, 2), (16, False, 3),
-                                           (34, False, 4), (34, True, 5)])
+                                           *slow_cases([(34, False, 4), (34, True, 5)])])
 def test_vectorised_and_reference_paths_give_the_same_run(n, rule, seed):
     kw = dict(n_robots=n, corridor_rule=rule, duration=110, arrival_mean=2.0)
     fast = fast_model(seed, **kw)
@@ -74,7 +80,8 @@ CONTACT_CASES = [
 ]
 
 
-@pytest.mark.parametrize("n, rule, seed, options", CONTACT_CASES)
+@pytest.mark.parametrize("n, rule, seed, options", [c if c[0] < 30 else slow_cases([c])[0]
+                                                    for c in CONTACT_CASES])
 def test_both_paths_give_the_same_run_under_rigid_contact(n, rule, seed, options):
     kw = dict(n_robots=n, corridor_rule=rule, duration=110, arrival_mean=2.0, **options)
     fast = fast_model(seed, **kw)
@@ -120,6 +127,7 @@ def test_grid_and_all_pairs_agree_under_rigid_contact():
     np.testing.assert_array_equal(grid.space.agent_positions, pairs.space.agent_positions)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("rule", [True, False])
 def test_grid_neighbour_search_on_several_belts_gives_the_reference_run(rule):
     kw = dict(n_robots=50, belts=3, corridor_rule=rule, duration=110, arrival_mean=2.0)

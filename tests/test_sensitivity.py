@@ -59,6 +59,7 @@ def test_a_parameter_without_effect_gets_mu_star_exactly_zero(no_effect):
     assert "No effect at all (mu* = 0): record_every" in (out / "summary.md").read_text()
 
 
+@pytest.mark.slow  # (a Jupyter kernel)
 def test_the_notebook_loads_the_indices(no_effect, monkeypatch):
     import nbformat
     from nbclient import NotebookClient
@@ -78,6 +79,7 @@ def test_the_notebook_loads_the_indices(no_effect, monkeypatch):
     assert "belt_speed" in html and "mu_star" in html
 
 
+@pytest.mark.slow  # (a Dask cluster)
 def test_the_same_indices_on_a_dask_cluster(tmp_path, no_effect):
     design, local = no_effect
     dask = fleet("sensitivity", "--config", str(design), "--out", str(tmp_path / "dask"),
