@@ -48,17 +48,27 @@ def tracebacks() -> list[str]:
             or "raised exception" in line or "could not be drawn" in line]
 
 
+def open_sessions(browser, url, n: int) -> list:
+    """n pages, each in a browser context of its own, with requests beyond 127.0.0.1 refused; all
+    are asked for the app before any is waited for (as n users would), then each is loaded."""
+    opened = []
+    for _ in range(n):
+        context = browser.new_context(viewport={"width": 1400, "height": 1000})
+        page = context.new_page()
+        page.errors = []
+        page.route("**/*", lambda r: r.continue_() if r.request.url.startswith(LOCAL) else r.abort())
+        page.on("pageerror", lambda e, page=page: page.errors.append(str(e)))
+        page.goto(url, wait_until="commit")
+        opened.append((context, page))
+    for _, page in opened:
+        page.get_by_role("button", name="Step").wait_for(timeout=120_000)
+        page.get_by_text("Simulated time:").first.wait_for(timeout=120_000)
+    return opened
+
+
 def open_session(browser, url):
-    """A page in a browser context of its own, loaded, with requests beyond 127.0.0.1 refused."""
-    context = browser.new_context(viewport={"width": 1400, "height": 1000})
-    page = context.new_page()
-    page.errors = []
-    page.route("**/*", lambda r: r.continue_() if r.request.url.startswith(LOCAL) else r.abort())
-    page.on("pageerror", lambda e: page.errors.append(str(e)))
-    page.goto(url)
-    page.get_by_role("button", name="Step").wait_for(timeout=120_000)
-    page.get_by_text("Simulated time:").first.wait_for(timeout=120_000)
-    return context, page
+    """A page in a browser context of its own, loaded (``open_sessions``)."""
+    return open_sessions(browser, url, 1)[0]
 
 
 def shown(page) -> tuple[float, int]:
@@ -82,7 +92,7 @@ def sessions(browser, url):
     opened = []
 
     def make(n):
-        new = [open_session(browser, url) for _ in range(n)]
+        new = open_sessions(browser, url, n)
         opened.extend(new)
         return [page for _, page in new]
 
@@ -160,7 +170,7 @@ def test_closed_sessions_stop_and_are_released(browser, url):
     assert wait_for(lambda: fresh_status()["sessions"] == 0 and open_models() == [], timeout=60), \
         status()  # what the tests before left has gone
     kept = open_session(browser, url)
-    opened = [open_session(browser, url) for _ in range(5)]
+    opened = open_sessions(browser, url, 5)
     for k, (_, page) in enumerate(opened):
         if k < 2:
             play(page)

@@ -84,13 +84,11 @@ CONTACT_CASES = [
                                                     for c in CONTACT_CASES])
 def test_both_paths_give_the_same_run_under_rigid_contact(n, rule, seed, options):
     kw = dict(n_robots=n, corridor_rule=rule, duration=110, arrival_mean=2.0, **options)
-    fast = fast_model(seed, **kw)
-    run_side_by_side(fast, FleetModel(rng=seed, perception="reference", **kw), 2200)
+    fast, ref = fast_model(seed, **kw), FleetModel(rng=seed, perception="reference", **kw)
+    run_side_by_side(fast, ref, 2200)  # (the whole run: 110 s of 20 steps)
+    assert not fast.running and not ref.running
     assert fast.overlap_pairs_max == 0 and fast.contacts_max > 0
-    s = fast.summary()
-    ref = FleetModel(rng=seed, perception="reference", **kw)
-    ref.run()
-    assert ref.summary() == s  # the crowding read-outs too
+    assert ref.summary() == fast.summary()  # the crowding read-outs too
 
 
 # beyond the paper: every allocation policy, failures of both modes with and without repair, Poisson
