@@ -108,9 +108,9 @@ def test_six_sessions_playing_at_once_each_advance_and_show_their_own_model(sess
     pages = sessions(6)
     for page in pages:
         play(page)
-    time.sleep(3)
+    assert wait_for(lambda: all(shown(p)[0] > 0 for p in pages), timeout=30)  # all are playing
     start = [shown(p)[0] for p in pages]
-    time.sleep(12)
+    time.sleep(10)
     gained = [shown(p)[0] - s for p, s in zip(pages, start)]
     assert min(gained) > 0, gained
     assert min(gained) >= 0.4 * max(gained), gained  # a fair share: none left far behind

@@ -4,6 +4,7 @@ unwritable outputs. Nothing already written is lost or damaged; every refusal is
 import json
 import os
 import random
+import shutil
 import signal
 import subprocess
 import sys
@@ -70,12 +71,20 @@ def test_sigkill_at_random_moments_then_resume_equals_an_uninterrupted_sweep(tmp
     print(f"{len(moments)} kills, finished runs after each: {seen}")
 
 
-@pytest.fixture
-def finished(tmp_path):
-    out = tmp_path / "done"
+@pytest.fixture(scope="module")
+def finished_once(tmp_path_factory):
+    out = tmp_path_factory.mktemp("finished") / "done"
     res = fleet("sweep", "--robots", "4", "--replicates", "2", "--duration", "20", "--no-progress",
                 "--out", str(out))
     assert res.returncode == 0, res.stderr
+    return out
+
+
+@pytest.fixture
+def finished(finished_once, tmp_path):
+    """A finished sweep's folder of this test's own, to break (a copy of one sweep run once)."""
+    out = tmp_path / "done"
+    shutil.copytree(finished_once, out)
     return out
 
 
