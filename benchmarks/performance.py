@@ -322,6 +322,58 @@ def reproduce(root: Path = ROOT):
     return wall, peak
 
 
+#: what a start-up row times, in a fresh process of the code in the measured tree
+STARTUP = (("`fleet params`", ["-m", "cli", "params"]),
+           ("`fleet run --duration 0.05`", ["-m", "cli", "run", "--duration", "0.05"]))
+#: one process's start-up split: importing the model, building one (the kernels' cache) and a step
+STARTUP_SPLIT = """
+import json, sys, time
+t0 = time.perf_counter()
+import mesa
+t1 = time.perf_counter()
+from model.fleet import FleetModel
+t2 = time.perf_counter()
+m = FleetModel(rng=1)
+t3 = time.perf_counter()
+m.step()
+t4 = time.perf_counter()
+heavy = sorted({name.split(".")[0] for name in sys.modules} & set(sys.argv[1:]))
+print(json.dumps({"mesa": t1 - t0, "model": t2 - t1, "build": t3 - t2, "step": t4 - t3,
+                  "loaded": heavy}))
+"""
+
+
+def startup(root: Path = ROOT, repeats: int = 5) -> dict:
+    """Median whole-process wall times of the ``STARTUP`` commands of the code in ``root``, and
+    the median split of one process's start-up (``STARTUP_SPLIT``), each repeated ``repeats``
+    times after one warm-up run (the kernels' cache filled)."""
+    def wall(cmd) -> float:
+        start = time.perf_counter()
+        subprocess.run([sys.executable, *cmd], cwd=root, capture_output=True, check=True)
+        return time.perf_counter() - start
+
+    out = {}
+    for name, cmd in STARTUP:
+        wall(cmd)
+        out[name] = statistics.median(wall(cmd) for _ in range(repeats))
+    splits = [json.loads(subprocess.run([sys.executable, "-c", STARTUP_SPLIT, *HEAVY], cwd=root,
+                                        check=True, capture_output=True, text=True).stdout)
+              for _ in range(repeats)]
+    out["split"] = {k: statistics.median(s[k] for s in splits) for k in ("mesa", "model", "build", "step")}
+    out["loaded"] = splits[0]["loaded"]
+    # which heavy packages `fleet params` imports (Python's own account, -X importtime)
+    log = subprocess.run([sys.executable, "-X", "importtime", "-m", "cli", "params"], cwd=root,
+                         check=True, capture_output=True, text=True).stderr
+    imported = {line.split("|")[-1].strip().split(".")[0] for line in log.splitlines() if "|" in line}
+    out["params_loaded"] = sorted(imported & set(HEAVY))
+    return out
+
+
+#: the packages whose import costs a command a noticeable part of a second
+HEAVY = ("solara", "SALib", "dask", "distributed", "matplotlib", "seaborn", "scipy", "pandas",
+         "networkx", "numba")
+
+
 def _fmt(v, digits=0):
     return "–" if v != v else f"{v:,.{digits}f}"
 
@@ -349,6 +401,8 @@ def measure(args) -> dict:
                   peak_rss_mb("from model.fleet import FleetModel\n"
                               f"FleetModel(rng=1, n_robots=1000, belts=62, duration="
                               f"{out['secs_1000']}).run()"))
+    print("start-up ...", flush=True)
+    out["startup"] = startup(repeats=2 if quick else 5)
     out["repro"] = None
     if not (quick or args.no_reproduce):
         print("fleet reproduce ...", flush=True)
@@ -412,6 +466,7 @@ def render(args, r: dict, elapsed: float) -> str:
     sections = [header(args, elapsed), steps_section(r["table"]), contact_section(r["contact"]),
                 policies_section(r["policies"]), phases_section(r["total"], r["split"]),
                 crossover_section(r["cross"], 1 if args.quick else 3),
+                startup_section(r["startup"], 2 if args.quick else 5),
                 memory_section(r["mem"], r["secs_1000"], r["repro"]), CONTROLLER]
     if r["against"]:
         sections.insert(1, against_section(args, r["against"], r["total"], r["split"]))
@@ -573,6 +628,28 @@ def crossover_section(cross, repeats: int) -> str:
     L += [f"| {r[0]} | {r[1]} | " + " | ".join(_fmt(v) for v in r[2:]) + " |" for r in cross]
     L += ["", f"The model switches to the grid from `model.kernels.GRID_FROM` = {kernels.GRID_FROM} "
           "robots, near where the grid starts to win in this table."]
+    return "\n".join(L)
+
+
+def startup_section(st: dict, repeats: int) -> str:
+    split = st["split"]
+    L = ["## Start-up", "",
+         f"Whole processes of this checkout's code (`python -m cli ...`), the median of {repeats} after "
+         "one warm-up run (the kernels' cache filled):", "",
+         "| command | wall s |", "|---|---:|"]
+    L += [f"| {name} | {st[name]:.2f} |" for name, _ in STARTUP]
+    L += ["", "One process's start-up, split (median of the same number of processes):", "",
+          "| part | s |", "|---|---:|",
+          f"| `import mesa` (Mesa 3.5's package imports its discrete spaces, scipy, networkx, pandas) "
+          f"| {split['mesa']:.2f} |",
+          f"| then `import model.fleet` (numba, the kernels' module) | {split['model']:.2f} |",
+          f"| building a model at the defaults (numba's first load of the kernels' cache) "
+          f"| {split['build']:.2f} |",
+          f"| its first step | {split['step']:.3f} |", "",
+          f"Of the heavy packages ({', '.join(HEAVY)}), that process had loaded "
+          f"{', '.join(st['loaded']) or 'none'}, and not "
+          f"{', '.join(sorted(set(HEAVY) - set(st['loaded'])))}; "
+          f"`fleet params` imports {', '.join(st['params_loaded']) or 'none of them'}."]
     return "\n".join(L)
 
 
