@@ -38,7 +38,8 @@ class InvariantChecker:
         self._picked: set[int] = set()
         self._failed_at: dict[int, tuple[float, float]] = {}  # where each failed robot stands
         self._finished: set[int] = set()
-        self._rects: dict = {}  # (cell, state) -> bounds of its allowed areas (contact_problems)
+        self._rects: dict = {}  # (belt, state) -> bounds of its allowed areas (contact_problems)
+        self._belts: np.ndarray | None = None  # each belt's bounds (_belt_problems)
         #: the states robots were seen in after a step (s1 from the start: every robot starts in it)
         self.states_seen: set[State] = {State.COVER}
         #: how often each (old, new) state change was seen from one step to the next. A robot makes
@@ -79,8 +80,10 @@ class InvariantChecker:
             out.append(f"item {uid} is back on the belt after being picked or lost")
         if items:  # (all items at once: each on its own belt's rectangle)
             xy = model.space.agent_positions[mesa_adapter.rows(model.space, items)]
-            b = np.array([(c.belt.x0, c.belt.x1, c.belt.y0, c.belt.y1)
-                          for c in model.floor.cells])[[item.belt for item in items]]
+            if self._belts is None:  # (x0, x1, y0, y1) of each belt, once
+                self._belts = np.array([(c.belt.x0, c.belt.x1, c.belt.y0, c.belt.y1)
+                                        for c in model.floor.cells])
+            b = self._belts[[item.belt for item in items]]
             on = (b[:, 0] <= xy[:, 0]) & (xy[:, 0] <= b[:, 1]) & (b[:, 2] <= xy[:, 1]) & (xy[:, 1] <= b[:, 3])
             for i in np.flatnonzero(~on).tolist():
                 out.append(f"item {items[i].unique_id} at {items[i].position} is off the belt")
@@ -209,14 +212,12 @@ class InvariantChecker:
     def _allowed_rects(self, cell, state: State) -> np.ndarray:
         """(K, 4) bounds (x0, x1, y0, y1) of the areas ``state`` allows in ``cell``, padded to the
         number of robot areas with rectangles that contain nothing."""
-        key = (id(cell), state)
+        key = (cell.index, state)
         if key not in self._rects:
-            rects = [cell.rects[a] for a in cell.allowed_areas(state)]
-            bounds = [(r.x0, r.x1, r.y0, r.y1) for r in rects]
-            # (the cell is kept with them, so that its id stays its own)
-            self._rects[key] = cell, np.array(bounds + [(np.inf, -np.inf, np.inf, -np.inf)]
-                                              * (len(ROBOT_AREAS) - len(bounds)), dtype=float)
-        return self._rects[key][1]
+            bounds = [(r.x0, r.x1, r.y0, r.y1) for r in (cell.rects[a] for a in cell.allowed_areas(state))]
+            self._rects[key] = np.array(bounds + [(np.inf, -np.inf, np.inf, -np.inf)]
+                                        * (len(ROBOT_AREAS) - len(bounds)), dtype=float)
+        return self._rects[key]
 
     @staticmethod
     def _off(model, robot) -> bool:

@@ -12,8 +12,7 @@ Two kinds of run:
   picked), and the pulls to U and I are strong enough to get robots through the openings;
 * ``wide_runs``: every parameter independently over wide ranges; only the duration (long enough,
   at most MAX_STEPS steps) and the floor of the arrival mean (at most MAX_ITEMS items on the
-  belts) depend on the others. Many of them never lose an
-  item, or jam.
+  belts) depend on the others. Many of them never lose an item, or jam.
 
 Every draw is a valid parameter set: nothing is skipped but a fleet too dense for random placement.
 The invariant tests run RUNS machine runs and RUNS // 2 wide ones, new ones each time;
@@ -26,10 +25,14 @@ CI, 1,000 and 1,000 with HYPOTHESIS_PROFILE=long; FUZZ_BATCH=N sets BATCH alone.
 from __future__ import annotations
 
 import itertools
+import json
 import math
 import os
+import subprocess
+import sys
 from collections import Counter
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -350,11 +353,6 @@ _parts: dict[int, dict[str, list[Reached]]] = {}  # the parts simulated so far i
 
 def reached(part: int) -> dict[str, list[Reached]]:
     """Part ``part`` of PARTS of the batches, simulated in a fresh process (once per process)."""
-    import json
-    import subprocess
-    import sys
-    from pathlib import Path
-
     if part not in _parts:
         here = Path(__file__).resolve().parent
         env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(here.parent), str(here)])}

@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 
 from agents.item import ItemStatus
 from agents.state import State
-from model import kernels
+from model import kernels, mesa_adapter
 from model.fleet import FleetModel
 from model.invariants import InvariantChecker
 from model.recording import trace_frame
@@ -74,8 +74,9 @@ def test_checker_names_each_broken_rule_on_a_hand_set_scene():
     s3.state = State.UNLOAD
     m.conveyor.carry()
     assert InvariantChecker(m).problems(m) == []
-    row = {"robot 0": m.fleet[0].row, "robot 1": m.fleet[1].row,
-           "item": m.space._agent_to_index[on_belt], "carried": m.space._agent_to_index[carried]}
+    item_row, carried_row = mesa_adapter.rows(m.space, [on_belt, carried])
+    row = {"robot 0": m.fleet[0].row, "robot 1": m.fleet[1].row, "item": item_row,
+           "carried": carried_row}
 
     def broken(who, xy) -> list[str]:
         """What a checker says with ``who`` moved to ``xy`` (and nothing else changed)."""
