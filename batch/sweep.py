@@ -66,8 +66,8 @@ def run_one(spec: RunSpec) -> tuple[dict[str, Any], list[dict[str, Any]] | None]
     """Run one configuration with one seed through Mesa's ``batch_run``; return (row, series)."""
     p = Parameters.from_dict(spec.params)
     n_steps = max(1, round(p.duration * p.steps_per_second))
-    records = batch_run(model_class(p), parameters=dict(spec.params), rng=[spec.seed],
-                        number_processes=1, max_steps=n_steps,
+    records = batch_run(running_ahead(model_class(p)), parameters=dict(spec.params),
+                        rng=[spec.seed], number_processes=1, max_steps=n_steps,
                         data_collection_period=1 if spec.series else -1, display_progress=False)
     last = records[-1]
     row: dict[str, Any] = {"run_id": spec.run_id}
@@ -86,6 +86,17 @@ def run_one(spec: RunSpec) -> tuple[dict[str, Any], list[dict[str, Any]] | None]
         series = [{"run_id": spec.run_id, "step": int(r["Step"]), "time_s": float(r["time_s"]),
                    **{v: _plain(r[v]) for v in spec.series}} for r in records]
     return row, series
+
+
+def running_ahead(cls):
+    """``cls``'s models, built as ``batch_run`` builds them, with ``run_ahead`` set: the sweep
+    reads only the records, so each ``step()`` may run the quiet steps after it (the same run)."""
+    def build(**kwargs):
+        model = cls(**kwargs)
+        model.run_ahead = True
+        return model
+
+    return build
 
 
 def run_safely(spec: RunSpec) -> dict[str, Any]:

@@ -74,13 +74,12 @@ def _model(n, belts, steps, seed, **kw):
 
 
 def rate(n, belts, steps, seed, **kw) -> float:
-    """Steps per second after the warm-up."""
+    """Steps per second of a run (``FleetModel.run``) after the warm-up."""
     m = _model(n, belts, steps, seed, **kw)
     for _ in range(WARMUP):
         m.step()
     start = time.perf_counter()
-    while m.running:
-        m.step()
+    m.run()
     return (m.steps - WARMUP) / (time.perf_counter() - start)
 
 
@@ -154,6 +153,8 @@ def allocator_us(n, steps, seed, policy) -> float:
 
 #: the parts of a step that ``phases`` times: (label, the object that holds the call, its name)
 PHASES = [
+    ("quiet steps: belt, frame, order, Eq. 1-8 and Eq. 4, counts (one kernel call a stretch)",
+     lambda m: m.kernel, "quiet_steps"),
     ("quiet step: belt, frame, order, Eq. 1-8 and Eq. 4, counts (one kernel call)",
      lambda m: m.kernel, "quiet_step"),
     ("belt: move items, arrivals, losses", lambda m: m.conveyor, "run"),
@@ -208,40 +209,52 @@ sys.path.insert(0, {root!r})
 from model.fleet import FleetModel
 out = []
 for seed in {seeds!r}:
-    m = FleetModel(rng=seed, n_robots={n}, duration=10_000)
+    m = FleetModel(rng=seed, n_robots={n}, duration=({warmup} + {steps}) / 20)
     for _ in range({warmup}):
         m.step()
     t = time.perf_counter()
-    for _ in range({steps}):
-        m.step()
+    if {whole_run!r}:
+        m.run()
+    else:
+        while m.running:
+            m.step()
     out.append((time.perf_counter() - t) / {steps} * 1e6)
 print(*out)
 """
 
+#: how ``step_us`` steps a model: a whole run (``FleetModel.run``: what ``fleet run``, the
+#: sweeps and the studies do), or one ``step()`` at a time (the app, a notebook's loop)
+MODES = {"run": True, "step": False}
 
-def step_us(root: Path, n: int, seeds: list[int], steps: int) -> list[float]:
+
+def step_us(root: Path, n: int, seeds: list[int], steps: int, mode: str = "run") -> list[float]:
     """µs per step of ``root``'s code at ``n`` robots (defaults, one process), one per seed."""
-    code = STEP_CODE.format(root=str(root), seeds=seeds, n=n, warmup=WARMUP, steps=steps)
+    code = STEP_CODE.format(root=str(root), seeds=seeds, n=n, warmup=WARMUP, steps=steps,
+                            whole_run=MODES[mode])
     out = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True,
                          check=True)
     return [float(v) for v in out.stdout.split()]
 
 
 def against_table(other: Path, sizes, seeds: int, rounds: int, steps: int):
-    """(robots, this code's µs/step, the other's, ratio) for each size: the two checkouts
-    alternate, ``rounds`` times, each round all ``seeds``; medians per seed, then over seeds."""
+    """(robots, mode, this code's µs/step, the other's, ratio) for each size and ``MODES``
+    mode: the two checkouts alternate, ``rounds`` times, each round all ``seeds``; medians per
+    seed, then over seeds."""
     rows = []
     for n in sizes:
-        times = {ROOT: [[] for _ in range(seeds)], other: [[] for _ in range(seeds)]}
-        for r in range(rounds):
-            for root in ((ROOT, other) if r % 2 == 0 else (other, ROOT)):
-                for i, us in enumerate(step_us(root, n, list(range(1, seeds + 1)), steps)):
-                    times[root][i].append(us)
-        mine = [statistics.median(v) for v in times[ROOT]]
-        theirs = [statistics.median(v) for v in times[other]]
-        ratio = statistics.median(a / b for a, b in zip(mine, theirs))
-        rows.append((n, statistics.median(mine), statistics.median(theirs), ratio))
-        print(f"  against {n}: {rows[-1][1]:.1f} vs {rows[-1][2]:.1f} µs, {ratio:.3f}", flush=True)
+        for mode in MODES:
+            times = {ROOT: [[] for _ in range(seeds)], other: [[] for _ in range(seeds)]}
+            for r in range(rounds):
+                for root in ((ROOT, other) if r % 2 == 0 else (other, ROOT)):
+                    for i, us in enumerate(step_us(root, n, list(range(1, seeds + 1)), steps,
+                                                   mode)):
+                        times[root][i].append(us)
+            mine = [statistics.median(v) for v in times[ROOT]]
+            theirs = [statistics.median(v) for v in times[other]]
+            ratio = statistics.median(a / b for a, b in zip(mine, theirs))
+            rows.append((n, mode, statistics.median(mine), statistics.median(theirs), ratio))
+            print(f"  against {n} ({mode}): {rows[-1][2]:.1f} vs {rows[-1][3]:.1f} µs, "
+                  f"{ratio:.3f}", flush=True)
     return rows
 
 
@@ -562,8 +575,13 @@ def against_section(args, a: dict, total, split) -> str:
          f"`--against {args.against}`: the same measures on that commit's code (a worktree of it), "
          "the two alternating in one run; each row the median over the seeds of each seed's "
          "median over the rounds. Defaults, one process, the fast path.", "",
-         "| robots | this code µs/step | its µs/step | this / it |", "|---:|---:|---:|---:|"]
-    L += [f"| {n} | {mine:.1f} | {theirs:.1f} | {ratio:.2f}× |" for n, mine, theirs, ratio in a["steps"]]
+         "Two ways to step: a whole run (`FleetModel.run`, what `fleet run`, the sweeps and the "
+         "studies do; quiet steps run ahead between the records) and one `step()` at a time "
+         "(the app, a notebook's loop).", "",
+         "| robots | stepped | this code µs/step | its µs/step | this / it |",
+         "|---:|---|---:|---:|---:|"]
+    L += [f"| {n} | {'a whole run' if mode == 'run' else 'one step() at a time'} | {mine:.1f} | "
+          f"{theirs:.1f} | {ratio:.2f}× |" for n, mode, mine, theirs, ratio in a["steps"]]
     if a["repro"]:
         mine, theirs = a["repro"]
         L += ["", f"`fleet reproduce` (the whole command): {mine:.0f} s against {theirs:.0f} s "

@@ -53,7 +53,12 @@ class Conveyor:
 
     def arrival_due(self, now: float) -> bool:
         """Whether an item arrives on some belt this step (``run``)."""
-        return min(self._next_arrival) <= now + 1e-12
+        return self.next_arrival <= now + 1e-12
+
+    @property
+    def next_arrival(self) -> float:
+        """When the next item arrives, on any belt."""
+        return min(self._next_arrival)
 
     # -- each step --------------------------------------------------------------------------------
     def run(self, now: float) -> None:

@@ -52,9 +52,10 @@ class Failures:
         self.count = 0  #: failures so far
         self.repairs = 0  #: repairs so far
 
-    def due(self, model) -> bool:
-        """Whether a robot fails this step (``fail_due``)."""
-        return bool(self.fails_at.min() <= model.sim_time + 1e-12)
+    def next_change(self, repairs: bool = True) -> float:
+        """When the next robot fails or (``repairs``) is due for repair."""
+        due = self.fails_at.min()
+        return float(min(due, self.repaired_at.min()) if repairs else due)
 
     def fail_due(self, model) -> None:
         """At the start of a step (before the vision frame): the robots due to fail fail."""

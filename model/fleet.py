@@ -29,6 +29,7 @@ What the model reads out (the items' counts of Eq. 9, the run's statistics) is `
 
 from __future__ import annotations
 
+from functools import partial
 from types import MethodType
 
 import numpy as np
@@ -62,6 +63,10 @@ class FleetModel(ReadOuts, Model):
     #: whether steps in which Python decides nothing are one compiled call (``quiet_step``); set
     #: per model from its parameters (a class whose steps decide otherwise sets it False)
     quiet_steps = True
+    #: whether a ``step()`` may go on through the quiet steps after it, up to the next step that
+    #: records (``record_every``) or measures coverage, or the end: for loops that read only the
+    #: records and the summary (``run``, the sweeps); the run is the same either way
+    run_ahead = False
 
     def __init__(self, parameters: Parameters | None = None, *, rng=None, **overrides):
         base = parameters if parameters is not None else Parameters()
@@ -70,7 +75,8 @@ class FleetModel(ReadOuts, Model):
             raise ParameterError("closed_loop = true: the closed loop is control.ClosedLoopModel "
                                  "(control.model_class(parameters) gives the class to run)")
         super().__init__(rng=rng)
-        self.step = MethodType(mesa_adapter.lean_step, self)  # Mesa's step, lean (the adapter)
+        # Mesa's step, lean (the adapter), and running ahead where nothing looks (``run_ahead``)
+        self.step = MethodType(partial(mesa_adapter.lean_step, ahead=self._run_ahead), self)
         self.seed = mesa_adapter.seed(self)
         configure(self, p)  # the floor of Fig. 2a and the constants (model/rules.py)
         self.n_steps = max(1, round(p.duration * p.steps_per_second))
@@ -97,6 +103,7 @@ class FleetModel(ReadOuts, Model):
         self.transition_log: list | None = None  # set to a list to record (step, robot, old, new)
         self.checker = None  # set to a model.invariants.InvariantChecker to check every step
         self.stats = RunStatistics(self)
+        self._loud = -1  # a step found not quiet already (``quiet_run``)
         # the reference path and central policies decide in Python every step
         self.quiet_steps = (self.quiet_steps and p.perception != "reference"
                             and p.policy == "paper")
@@ -112,26 +119,39 @@ class FleetModel(ReadOuts, Model):
 
     # -- stepping -------------------------------------------------------------------------------------
     def step(self) -> None:
-        pairs = self.quiet_step() if self.quiet_steps else None
-        if pairs is None:
+        """One step (Mesa counted it already: ``self.steps`` is its number)."""
+        if not (self.quiet_steps and self.steps != self._loud and self.quiet_run(self.steps, 1)):
             self.conveyor.run(self.sim_time)
             if self.failure_times is not None:
                 self.failure_times.fail_due(self)
             self.decide_and_move()
-        if self.failure_times is not None and self.failure_times.repair_due(self):
-            pairs = None  # (a robot repaired may be back among the pairs: count them again)
-        self.stats.end_step(self, pairs or None)
+            if self.failure_times is not None:
+                self.failure_times.repair_due(self)
+            self.stats.end_step(self)
+        elif self.failure_times is not None and self.failure_times.repair_due(self):
+            self.stats.recount_pairs(self)  # (a robot repaired may be back among the pairs)
+        self.end_of_step()
+
+    def end_of_step(self) -> None:
+        """Coverage once a second, the invariant checker, the end of the run and the records."""
+        if self.steps % self.p.steps_per_second == 0:
+            self.stats.measure_coverage(self)
         if self.checker is not None:
             self.checker(self)
         if self.steps >= self.n_steps:
             self.running = False
         if self.steps % self.p.record_every == 0 or not self.running:
-            self.datacollector.collect(self)
+            mesa_adapter.collect(self.datacollector, self)
 
     def run(self) -> dict:
-        """Run to the end of ``duration`` and return ``summary()``."""
-        while self.running:
-            self.step()
+        """Run to the end of ``duration`` and return ``summary()``; quiet steps run ahead
+        (``run_ahead``), which gives the same run as stepping one step at a time."""
+        ahead, self.run_ahead = self.run_ahead, True
+        try:
+            while self.running:
+                self.step()
+        finally:
+            self.run_ahead = ahead
         return self.summary()
 
     def decide_and_move(self) -> None:
@@ -153,30 +173,53 @@ class FleetModel(ReadOuts, Model):
                                                             self.belt_codes, self.target_x)
             self.apply_moves(P, new, outside)
 
-    # Most steps change nothing that Python decides: no item arrives or is lost, no robot fails,
-    # and no robot makes a transition (the awake ones, mostly s2 robots closing in, check their
-    # guards and go on). Such a step is one compiled call (``kernels.quiet_step``): the same
-    # belt, frame, order, move and counts as the step below, with every robot's ``step`` left
-    # out, since each would do nothing. Any other step is the step below, as it always was.
-    def quiet_step(self) -> tuple | bool | None:
-        """Try this step as a quiet one: None if it is not quiet (nothing was changed), else the
-        step is done but for the repairs and the end of step: (overlapping, touching) pairs
-        counted, or False when the end of step must count them (robots left their areas)."""
-        now = self.sim_time
-        if self.conveyor.arrival_due(now) or (self.failure_times is not None
-                                              and self.failure_times.due(self)):
-            return None
-        what, n_out, ratio_sum, moving, stalled, longest, over, touching = \
-            self.kernel.quiet_step(self)
-        if what == NEEDS_PYTHON:
-            return None
-        self.perception = None  # (no frame for Python: no robot asked)
-        P, new, self.commanded, outside = self.kernel.moved(n_out)
-        if what == CONFINE:
+    # Most steps change nothing that Python decides: no item arrives or is lost, no robot fails
+    # or is repaired, and no robot makes a transition (the awake ones, mostly s2 robots closing
+    # in, check their guards and go on). Such a step is compiled (``kernels.quiet_step``): the
+    # same belt, frame, order, move and counts as the step above, with every robot's ``step``
+    # left out, since each would do nothing. Any other step is the step above, as it always was.
+    def quiet_run(self, first: int, limit: int) -> int:
+        """Steps ``first``, ``first`` + 1, ... (at most ``limit``) as quiet ones, in one compiled
+        call, until one is not quiet (that one is left as it was); returns how many were done,
+        each but for ``end_of_step``. Mesa's counts follow (``first`` is this step or the next).
+        A repair due ends the run before its step, but for a single step (``step`` repairs)."""
+        what, done, n_out, ratio, *counts = self.kernel.quiet_steps(
+            self, first, limit, self.next_due(repairs=limit > 1), self.stats.ratio_sum)
+        if done:
+            self.stats.add_quiet(done, ratio, *counts)
+            self.perception = None  # (no frame for Python: no robot asked)
+            self.commanded = self.kernel.moved(0)[2]
+        if what == CONFINE:  # the step after them moved, but robots left their areas
+            mesa_adapter.count_steps_to(self, first + done)
+            P, new, self.commanded, outside = self.kernel.moved(n_out)
+            self.perception = None
             self.apply_moves(P, new, outside)
-            return False
-        self.stats.add_moves(ratio_sum, moving, stalled, longest)
-        return over, touching
+            self.stats.end_step(self)
+            return done + 1
+        if what == NEEDS_PYTHON:  # (the step after them is Python's: its next try is spared)
+            self._loud = first + done
+        mesa_adapter.count_steps_to(self, first + done - 1)
+        return done
+
+    def next_due(self, repairs: bool = True) -> float:
+        """The time of the next thing a quiet step cannot do: an arrival, a failure, a repair."""
+        due = self.conveyor.next_arrival
+        if self.failure_times is not None:
+            due = min(due, self.failure_times.next_change(repairs))
+        return due
+
+    # ``run_ahead``: a step is followed at once by the quiet steps after it, in the same compiled
+    # call, up to the next step that records or measures coverage, or the end: nothing looks at
+    # the model in between, so stepping one step at a time would give the same run.
+    def _run_ahead(self) -> None:
+        """(``lean_step``'s ``ahead``) After a step, with ``run_ahead``: the quiet steps after it."""
+        if not (self.run_ahead and self.quiet_steps and self.running and self.checker is None):
+            return
+        s, p = self.steps, self.p
+        last = min(s - s % p.record_every + p.record_every,
+                   s - s % p.steps_per_second + p.steps_per_second, self.n_steps)
+        if last > s and self.quiet_run(s + 1, last - s):
+            self.end_of_step()
 
     def apply_moves(self, P, new, outside) -> None:
         """Move the fleet from ``P`` to ``new``; the rows ``outside`` leave their area there and are

@@ -245,11 +245,12 @@ def move(P, states, areas, belts, target_x, walls, wall_start, obstacles, obstac
 
 #: what ``quiet_step`` did: nothing (the step needs Python: an item is lost or a robot makes a
 #: transition), the whole step, or all but keeping the robots that left their area in the areas
-#: their state allows (``World.confine``, Python's)
-NEEDS_PYTHON, DONE, CONFINE = 0, 1, 2
+#: their state allows (``World.confine``, Python's); and (``quiet_steps``) nothing, because
+#: something Python handles is due by the step's time
+NEEDS_PYTHON, DONE, CONFINE, DUE = 0, 1, 2, 3
 
 
-@compiled
+@inline
 def quiet_step(pos, n, shift, top, belt_rows, item_belt, item_ids, item_engaged, carried_rows,
                carrier_rows, n_eng_max, target_item, grasp_radius, n_belts, r_ea, states, areas,
                belts, target_x, bounds, radius, words, at, order, walls, wall_start, obstacles,
@@ -317,6 +318,59 @@ def quiet_step(pos, n, shift, top, belt_rows, item_belt, item_ids, item_engaged,
     ratio_sum, moving, stalled, longest = crowding(frame_xy, new, commanded, dt, stall_run)
     over, touching = pairs(pos[:n], states, footprint, touch, grid, failed_taken_off)
     return DONE, following, 0, ratio_sum, moving, stalled, longest, over, touching
+
+
+@compiled
+def quiet_steps(first, limit, per_second, next_due, ratio_total, pos, n, shift, top, belt_rows,
+                item_belt, item_ids, item_engaged, carried_rows, carrier_rows, n_eng_max,
+                target_item, grasp_radius, n_belts, r_ea, states, areas, belts, target_x, bounds,
+                radius, words, at, order, walls, wall_start, obstacles, obstacle_start, goals,
+                radii, motion_k, grid, failed_taken_off, footprint, touch, dt, stall_run,
+                frame_xy, new, vel, commanded, outside):
+    """Steps ``first``, ``first`` + 1, ... (at most ``limit`` of them) while each is a
+    ``quiet_step`` and nothing Python handles is due by its time (step / ``per_second`` s) at
+    ``next_due`` s (an arrival, a failure, a repair). The items and the engagements do not change
+    in a quiet step, so one frame of the belt serves every step of the run.
+
+    Returns (what of the step that ended the run: ``DONE`` if ``limit`` steps were done, else
+    ``DUE`` or ``NEEDS_PYTHON`` (nothing of it done) or ``CONFINE`` (done but for
+    ``World.confine``); steps
+    done; next word; rows outside; ``ratio_total`` plus each step's ratio sum, in step order (as
+    Python adds them); over the steps done: robot-steps moving, robot-steps stalled, robots
+    stalled in the last step, longest stall, overlapping pairs summed, touching pairs summed,
+    their maxima, and their counts in the last step)."""
+    done = 0
+    what = DONE
+    n_out = 0
+    moving = stalled = stalled_last = longest = 0
+    over_sum = touch_sum = over_max = touch_max = over_last = touch_last = 0
+    while done < limit:
+        if next_due <= (first + done) / per_second + 1e-12:  # (``Conveyor.arrival_due``, ...)
+            what = DUE
+            break
+        what, following, n_out, ratio, mv, st, lg, over, touching = quiet_step(
+            pos, n, shift, top, belt_rows, item_belt, item_ids, item_engaged, carried_rows,
+            carrier_rows, n_eng_max, target_item, grasp_radius, n_belts, r_ea, states, areas,
+            belts, target_x, bounds, radius, words, at, order, walls, wall_start, obstacles,
+            obstacle_start, goals, radii, motion_k, grid, failed_taken_off, footprint, touch, dt,
+            stall_run, frame_xy, new, vel, commanded, outside)
+        at = following
+        if what != DONE:
+            break
+        done += 1
+        ratio_total += ratio
+        moving += mv
+        stalled += st
+        stalled_last = st
+        longest = max(longest, lg)
+        over_sum += over
+        touch_sum += touching
+        over_max = max(over_max, over)
+        touch_max = max(touch_max, touching)
+        over_last = over
+        touch_last = touching
+    return (what, done, at, n_out, ratio_total, moving, stalled, stalled_last, longest, over_sum,
+            touch_sum, over_max, touch_max, over_last, touch_last)
 
 
 @compiled
@@ -512,17 +566,18 @@ class Kernel:
         serves only the robots' order)."""
         return self._order.awake_in_order(rnd, awake)
 
-    def quiet_step(self, model) -> tuple:
-        """``quiet_step`` on ``model`` (its belt, frame, order, move, carried items, counts):
-        (what, rows outside, ratio sum, moving, stalled, longest stall, overlapping, touching);
-        with ``CONFINE`` ``frame`` and ``move``'s arrays hold the frame and the move."""
+    def quiet_steps(self, model, first: int, limit: int, next_due: float, ratio_total: float):
+        """``quiet_steps`` on ``model`` (its belt, frame, order, move, carried items, counts) from
+        step ``first``, at most ``limit`` steps: (what, steps done, rows outside, ratio total, and
+        the counts); with ``CONFINE`` ``moved`` gives the frame and the move of the last step."""
         n = model.p.n_robots
         if len(self._new) != n:
             self._allocate(n)
         belt_rows, item_belt, item_ids, item_engaged, carried_rows, carrier_rows = \
             model.conveyor.frame()
-        words, at, order = self._order.ready(model.random, n)
-        what, at, n_out, *counts = quiet_step(
+        words, at, order = self._order.ready(model.random, n, limit)
+        what, done, at, n_out, *counts = quiet_steps(
+            first, limit, model.p.steps_per_second, next_due, ratio_total,
             model.space.agent_positions, n, self.belt_shift, self.top, belt_rows, item_belt,
             item_ids, item_engaged, carried_rows, carrier_rows, model.p.n_eng_max,
             model.target_item, model.grasp_radius, self.n_belts, model.r_ea, model.state_codes,
@@ -531,9 +586,8 @@ class Kernel:
             self.goals, self.radii, self._motion, self._search, self.failed_taken_off,
             self.footprint, self.touch, self.dt, model.stats.stall_steps,
             self._frame, self._new, self._vel, self._commanded, self._outside)
-        if what != NEEDS_PYTHON:
-            self._order.advance(at)
-        return what, n_out, *counts
+        self._order.advance(at)
+        return what, done, n_out, *counts
 
     def moved(self, n_out: int) -> tuple:
         """(frame, next positions, commanded speeds, rows outside their area) of the last

@@ -11,6 +11,9 @@ and they are here:
   ``shuffle_do``): Mesa 3.5.1 shuffles the list of the set's agents with ``random.shuffle``,
   which ``ShuffleOrder`` emulates, compiled, from the same random words.
 
+* ``DataCollector.collect``: Mesa 3.5 deep-copies every model variable it collects; ``collect``
+  collects the same values the same way, without copying the ones that are plain numbers;
+
 * ``Model.step`` itself: Mesa 3.5 runs every step as an event of its event list, which costs a
   run as much as a small fleet's compiled step; ``lean_step`` does the same for the usual case
   (the step's own event the only one pending) without building a new event object each step.
@@ -24,6 +27,9 @@ line that says what was found and what to do.
 from __future__ import annotations
 
 import heapq
+import types
+from copy import deepcopy
+from functools import partial
 
 import mesa
 import numpy as np
@@ -64,7 +70,7 @@ def seed(model) -> int:
     return model._seed
 
 
-def lean_step(model) -> None:
+def lean_step(model, ahead=None) -> None:
     """``model.step()`` with Mesa 3.5's meaning (``Model._wrapped_step``: advance the time by 1,
     running every event due by then, the step's own first).
 
@@ -73,6 +79,10 @@ def lean_step(model) -> None:
     model's ``_do_step``: ``steps`` + 1, its ``step``), then puts the same event object back for
     the next step with a new id (Mesa builds a new one: the same time, priority and order), and
     runs any event the step scheduled that is due by then; otherwise it is Mesa's own step.
+
+    ``ahead`` (on that usual path only, when the step scheduled nothing): called after the step,
+    it may run the steps that follow on its own, counting each with ``count_steps_to``; the
+    step's event is then put back for the step after them, as if each had been stepped.
     """
     generator = model._default_schedule
     event = generator._current_event
@@ -89,6 +99,11 @@ def lean_step(model) -> None:
     model.time = until
     fn()
     generator._execution_count += 1
+    if ahead is not None and not queue:
+        before = model.steps
+        ahead()
+        generator._execution_count += model.steps - before
+        until = model.time
     event.time = model.time + generator.schedule.interval
     event.unique_id = next(Event._ids)
     heapq.heappush(queue, event)
@@ -100,6 +115,39 @@ def lean_step(model) -> None:
         model.time = due.time
         due.execute()
     model.time = until
+
+
+#: values a model variable may hold that need no copy: they never change
+PLAIN = (int, float, bool, str, type(None), np.integer, np.floating, np.bool_)
+
+
+def collect(collector, model) -> None:
+    """``collector.collect(model)`` (Mesa 3.5's ``DataCollector.collect``: each model variable
+    appended to ``model_vars``, the time to ``_collection_steps``), without the deep copy of a
+    value that is a plain number; Mesa's own where it validates its reporters (the first time)
+    or collects agents too."""
+    if not collector._validated or collector.agent_reporters or collector.agenttype_reporters:
+        collector.collect(model)
+        return
+    collector._collection_steps.append(model.time)
+    for var, reporter in collector.model_reporters.items():  # (the order of Mesa's cases)
+        if isinstance(reporter, types.LambdaType | partial):
+            value = reporter(model)
+        elif isinstance(reporter, str):
+            value = getattr(model, reporter, None)
+        elif isinstance(reporter, list):
+            value = reporter[0](*reporter[1])
+        else:
+            value = reporter()
+        collector.model_vars[var].append(value if isinstance(value, PLAIN) else deepcopy(value))
+
+
+def count_steps_to(model, step: int) -> None:
+    """The model ran on its own (``lean_step``'s ``ahead``) to the end of step ``step``: Mesa's
+    counts follow (``steps``, and ``time``, one a step, which the ``DataCollector`` records)."""
+    if step > model.steps:
+        model.time += step - model.steps
+        model.steps = step
 
 
 def shuffle_do_order(random, n: int) -> list[int]:
@@ -166,14 +214,14 @@ class ShuffleOrder:
                 return self._order[:count].tolist()
             self._refill(random, 2 * len(self._words))  # (a long run of rejections: more words)
 
-    def ready(self, random, n: int) -> tuple:
-        """(words, next word, order buffer) for a shuffle of ``n``, with the words that one
-        usually takes drawn ahead; a compiled caller of ``shuffled_awake`` then tells
+    def ready(self, random, n: int, shuffles: int = 1) -> tuple:
+        """(words, next word, order buffer) for ``shuffles`` shuffles of ``n``, with the words
+        that they usually take drawn ahead; a compiled caller of ``shuffled_awake`` then tells
         ``advance`` where it stopped."""
         if len(self._order) != n:
             self._order = np.empty(n, dtype=np.int64)
-        if len(self._words) - self._at < 4 * n + 64:
-            self._refill(random, 8 * n + 1024)
+        if len(self._words) - self._at < shuffles * (4 * n + 64):
+            self._refill(random, max(8 * n + 1024, shuffles * (4 * n + 64)))
         return self._words, self._at, self._order
 
     def advance(self, at: int) -> None:

@@ -60,15 +60,43 @@ class RunStatistics:
         self.stalled = stalled
         self.longest_stall_steps = max(self.longest_stall_steps, longest)
 
-    def end_step(self, model, pairs: tuple | None = None) -> None:
-        """After the step's moves: the pairs (``pairs``: counted already), their sums, and
-        coverage once per second."""
+    def end_step(self, model) -> None:
+        """After a step's moves (a step of Python's): the pairs and their sums."""
         self._steps += 1
-        self.count_pairs(model, pairs)
+        self.count_pairs(model)
         self._overlap_sum += self.overlap_pairs
         self._contact_sum += self.contacts
-        if model.steps % model.p.steps_per_second == 0:
-            self.measure_coverage(model)
+
+    def recount_pairs(self, model) -> None:
+        """The last step's pairs again (robots were repaired after it was counted). A robot
+        repaired stands where it failed, so the pairs counted before are still pairs: the count
+        can only grow, and a maximum it set stays right."""
+        over, touching = self.overlap_pairs, self.contacts
+        self.count_pairs(model)
+        self._overlap_sum += self.overlap_pairs - over
+        self._contact_sum += self.contacts - touching
+
+    def add_quiet(self, steps: int, ratio_sum: float, moving: int, stalled: int, stalled_last: int,
+                  longest: int, over_sum: int, touch_sum: int, over_max: int, touch_max: int,
+                  over_last: int, touch_last: int) -> None:
+        """What ``steps`` quiet steps in a row counted (``kernels.quiet_steps``): the same sums as
+        ``add_moves`` and ``end_step`` step by step; ``ratio_sum`` is the new ``ratio_sum``."""
+        self._steps += steps
+        self._ratio_sum = ratio_sum
+        self._moving += moving
+        self._stalled += stalled
+        self.stalled = stalled_last
+        self.longest_stall_steps = max(self.longest_stall_steps, longest)
+        self.overlap_pairs, self.contacts = over_last, touch_last
+        self.overlap_pairs_max = max(self.overlap_pairs_max, over_max)
+        self.contacts_max = max(self.contacts_max, touch_max)
+        self._overlap_sum += over_sum
+        self._contact_sum += touch_sum
+
+    @property
+    def ratio_sum(self) -> float:
+        """The sum of achieved / commanded speed over the robot-steps so far (``add_moves``)."""
+        return self._ratio_sum
 
     def measure_coverage(self, model) -> None:
         self._coverage.measure(model)

@@ -195,24 +195,71 @@ def test_quiet_steps_give_the_run_of_python_steps(n, rule, seed, options):
     quiet, python = FleetModel(rng=seed, **kw), FleetModel(rng=seed, **kw)
     python.quiet_steps = False
     assert quiet.quiet_steps
-    kinds = []
-    step_of = quiet.kernel.quiet_step
-
-    def counted(model):
-        out = step_of(model)
-        kinds.append(out[0])
-        return out
-
-    quiet.kernel.quiet_step = counted
+    kinds = counted_quiet_steps(quiet)
     run_side_by_side(quiet, python, 1200)
     assert quiet.summary() == python.summary()
     pd_q = quiet.datacollector.get_model_vars_dataframe()
     pd_p = python.datacollector.get_model_vars_dataframe()
     assert pd_q.equals(pd_p)
     assert (python.stats.stall_steps == quiet.stats.stall_steps).all()
-    done = kinds.count(kernels.DONE) + kinds.count(kernels.CONFINE)
-    assert kinds.count(kernels.DONE) > 0 and kinds.count(kernels.NEEDS_PYTHON) > 0
+    done = sum(d for _, d in kinds) + sum(what == kernels.CONFINE for what, _ in kinds)
+    assert any(what == kernels.NEEDS_PYTHON for what, _ in kinds)
     assert done > 0.5 * 1200, f"only {done} of 1200 steps were quiet"
+
+
+def counted_quiet_steps(model) -> list:
+    """Record (what, steps done) of each of ``model``'s calls of ``Kernel.quiet_steps``."""
+    kinds = []
+    of = model.kernel.quiet_steps
+
+    def counted(*args):
+        out = of(*args)
+        kinds.append(out[:2])
+        return out
+
+    model.kernel.quiet_steps = counted
+    return kinds
+
+
+AHEAD_CASES = [*QUIET_CASES, (30, True, 46, dict(record_every=7, duration=43.33))]
+
+
+@pytest.mark.parametrize("n, rule, seed, options", AHEAD_CASES)
+def test_running_ahead_gives_the_run_of_one_step_at_a_time(n, rule, seed, options):
+    """``run()`` (quiet steps run ahead between the records) and ``step()`` with ``run_ahead``
+    give the run of stepping one step at a time: the same summary, records, positions and
+    counts of Mesa; an event scheduled through Mesa runs at its time either way (till then Mesa
+    steps singly); and running ahead takes far fewer calls."""
+    kw = dict(dict(n_robots=n, corridor_rule=rule, duration=60, arrival_mean=1.5), **options)
+    single, ran, ahead = (FleetModel(rng=seed, **kw) for _ in range(3))
+    ahead.run_ahead = True
+    seen, notes = [], []
+    for m in (single, ahead):
+        def note(m=m):
+            seen.append((m is ahead, m.steps, m.time, m.items_total))
+
+        notes.append(note)  # (Mesa keeps a weak reference to it)
+        m.schedule_event(note, at=301.5)
+    calls = 0  # of ``ahead.step()`` once nothing else is pending (Mesa steps singly till then)
+    while single.running:
+        single.step()
+    while ahead.running:
+        ahead.step()
+        calls += ahead.steps > 302
+    ran.run()
+    assert seen[0][1:] == seen[1][1:] and seen[0][1] == 301 and len(seen) == 2
+    records = single.datacollector.get_model_vars_dataframe()
+    for m in (ran, ahead):
+        assert m.summary() == single.summary()
+        assert m.datacollector.get_model_vars_dataframe().equals(records)
+        assert (m.space.agent_positions == single.space.agent_positions).all()
+        assert (m.stats.stall_steps == single.stats.stall_steps).all()
+        assert (m.steps, m.time, m.running) == (single.steps, single.time, False)
+        assert m._default_schedule.execution_count == single.steps
+    assert not ran.run_ahead  # (``run`` sets it for its loop only)
+    if options.get("failure_mode") != "remove":  # (there a repair that waits for its spot to
+        # clear is due every step, and each such step is a single one)
+        assert calls < (single.steps - 302) / 2, f"{calls} calls for {single.steps - 302} steps"
 
 
 def test_the_reference_path_and_central_policies_decide_every_step_in_python():

@@ -190,10 +190,33 @@ def test_lean_step_is_mesas_step():
     assert pending == [(e.time, e.priority) for e in sorted(mesa_way._event_list._events)]
 
 
+def test_a_lean_step_may_run_ahead_when_nothing_else_is_pending():
+    """``lean_step``'s ``ahead`` runs after the step and may count more steps of its own: the
+    time, the step's event and Mesa's count follow them; after a step that scheduled an event it
+    is not called. Mesa's own step and ``run_for`` go on from there."""
+    m = Logged()
+    calls = []
+
+    def ahead():
+        calls.append(m.steps)
+        mesa_adapter.count_steps_to(m, m.steps + 2)  # two more steps, run on their own
+
+    mesa_adapter.lean_step(m, ahead=ahead)  # step 1 schedules nothing: 2 and 3 run ahead
+    assert (m.steps, m.time, m._default_schedule.execution_count) == (3, 3.0, 3)
+    assert [(e.time, e.priority) for e in m._event_list._events] == [(4.0, Priority.HIGH)]
+    mesa_adapter.lean_step(m, ahead=ahead)  # step 4 schedules a note due at 4.5: no running ahead
+    assert calls == [1] and (m.steps, m.time) == (4, 4.0)
+    m.step()  # Mesa's: the note at 4.5, then step 5
+    assert m.log[-3:] == [("later", 4, 4.5), ("step", 5, 5.0), ("now", 5, 5.0)]
+    mesa_adapter.count_steps_to(m, 5)  # (no step ahead: nothing changes)
+    m.run_for(2.5)
+    assert (m.steps, m.time) == (7, 7.5) and m._default_schedule.execution_count == 7
+
+
 def test_a_fleet_model_steps_leanly_and_counts_its_steps():
     from model.fleet import FleetModel
 
     m = FleetModel(rng=2, n_robots=4, duration=1)
-    assert m.step.__func__ is mesa_adapter.lean_step
+    assert m.step.__func__.func is mesa_adapter.lean_step
     m.run()
     assert (m.steps, m.time, m.running) == (20, 20.0, False)
