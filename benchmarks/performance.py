@@ -335,6 +335,33 @@ def reproduce(root: Path = ROOT):
     return wall, peak
 
 
+#: a slice of the shipped Morris design (``experiments/sensitivity_morris.toml``): one trajectory
+#: and two seeds instead of 10 and 3 (23 points x 2 sizes x 2 rules x 2 seeds: 184 of its 2,760
+#: runs, the same kinds of run, 300-900 s), run by ``fleet sensitivity`` on both cores
+MORRIS_SLICE = {"samples": "1", "seeds": "[1, 2]"}
+
+
+def morris(root: Path = ROOT) -> float:
+    """Wall time of ``fleet sensitivity`` (the code in ``root``) on ``MORRIS_SLICE`` of the
+    shipped Morris design, in a fresh process."""
+    lines = []
+    for line in (ROOT / "experiments" / "sensitivity_morris.toml").read_text().splitlines():
+        if line.startswith("["):  # (the sections after the header: the ranges, the quick one)
+            lines.append(line)
+            continue
+        key = line.split("=")[0].strip()
+        in_header = not any(x.startswith("[") for x in lines)
+        lines.append(f"{key} = {MORRIS_SLICE[key]}" if in_header and key in MORRIS_SLICE else line)
+    with tempfile.TemporaryDirectory() as tmp:
+        design = Path(tmp) / "morris_slice.toml"
+        design.write_text("\n".join(lines) + "\n")
+        start = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "cli", "sensitivity", "--config", str(design),
+                        "--out", str(Path(tmp) / "out"), "--processes", "2", "--no-progress"],
+                       cwd=root, check=True, capture_output=True)
+        return time.perf_counter() - start
+
+
 #: what a start-up row times, in a fresh process of the code in the measured tree
 STARTUP = (("`fleet params`", ["-m", "cli", "params"]),
            ("`fleet run --duration 0.05`", ["-m", "cli", "run", "--duration", "0.05"]))
@@ -443,9 +470,12 @@ def against(args, other: Path) -> dict:
     r = {"commit": commit,
          "steps": against_table(other, AGAINST_SIZES, 2 if quick else 7, 1 if quick else 3, steps),
          "phases": phases_of(other, 400 if quick else 6000), "repro": None}
+    r["morris"] = None
     if not (quick or args.no_reproduce):
         mine, theirs = reproduce(ROOT)[0], reproduce(other)[0]
         r["repro"] = (mine, theirs)
+        print("  the Morris slice ...", flush=True)
+        r["morris"] = (morris(ROOT), morris(other))
     return r
 
 
@@ -586,6 +616,11 @@ def against_section(args, a: dict, total, split) -> str:
         mine, theirs = a["repro"]
         L += ["", f"`fleet reproduce` (the whole command): {mine:.0f} s against {theirs:.0f} s "
               f"({mine / theirs:.2f}×)."]
+    if a.get("morris"):
+        mine, theirs = a["morris"]
+        L += ["", f"The Morris design (`fleet sensitivity`, both cores) on a slice of the shipped "
+              f"one, one trajectory and two seeds (184 of its 2,760 runs, 300-900 s each): "
+              f"{mine:.0f} s against {theirs:.0f} s ({mine / theirs:.2f}×)."]
     theirs_total, theirs_split = a["phases"]
     before = dict(theirs_split)
     L += ["", f"Where a step's time goes at 34 robots (`phases()`, below): {total:.1f} µs now, "
