@@ -78,6 +78,19 @@ def shown(page) -> tuple[float, int]:
     return float(m[1]), int(m[2])
 
 
+def settled(pages) -> list[int]:
+    """The steps the pages show, once two reads 0.5 s apart agree (after a pause: the frames drawn
+    before it are in)."""
+    last = None
+    for _ in range(20):
+        now = [shown(p)[1] for p in pages]
+        if now == last:
+            break
+        last = now
+        time.sleep(0.5)
+    return now
+
+
 def play(page):
     page.get_by_role("button", name="▶").click()
 
@@ -110,14 +123,13 @@ def test_six_sessions_playing_at_once_each_advance_and_show_their_own_model(sess
         play(page)
     assert wait_for(lambda: all(shown(p)[0] > 0 for p in pages), timeout=30)  # all are playing
     start = [shown(p)[0] for p in pages]
-    time.sleep(10)
+    time.sleep(6)
     gained = [shown(p)[0] - s for p, s in zip(pages, start)]
     assert min(gained) > 0, gained
     assert min(gained) >= 0.4 * max(gained), gained  # a fair share: none left far behind
     for page in pages:
         pause(page)
-    time.sleep(2)
-    steps = [shown(p)[1] for p in pages]
+    steps = settled(pages)
     assert min(steps) > 0
     assert Counter(steps) <= Counter(m["steps"] for m in fresh_status()["models"]), steps
     assert tracebacks() == []
