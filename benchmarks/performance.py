@@ -645,12 +645,19 @@ def phases_section(total, split) -> str:
 #: why the fast path is fast (not measured by this run; each was measured when it was made)
 FAST = """What makes it fast:
 
-* most steps are one compiled call (`kernels.quiet_step`): a step in which no item arrives or is
+* most steps are compiled whole (`kernels.quiet_step`): a step in which no item arrives or is
   lost, no robot fails and no robot makes a transition (`agents.state.makes_transition`, from the
   same guards the state machine calls) runs the belt, the vision frame, the order's random words,
   Eq. 1-8 and Eq. 4, the carried items and the counts in the kernel, and leaves out every robot's
   `step`, which would do nothing; any other step is Python's, as before (`tests/test_reference.py`
   compares the two step by step);
+* a whole run goes through each stretch of quiet steps in one call (`kernels.quiet_steps`, from
+  `FleetModel.run` and in the sweeps' models: `run_ahead`): up to the next step that records,
+  measures coverage or is due an arrival, a failure or a repair, so the kernel call's price (its
+  forty-odd arguments) and Mesa's step are paid once a stretch, not once a step; Mesa's counts
+  follow through the adapter (`lean_step`'s `ahead`, `count_steps_to`), and the run is the same
+  as stepping one step at a time (`tests/test_reference.py`);
+* the `DataCollector` collects its numbers without Mesa's deep copy of each (`mesa_adapter.collect`);
 * Mesa's step without a new event object each step (`mesa_adapter.lean_step`: the same times,
   steps and events as `Model.step`);
 * a robot farther than every interaction radius is passed over on its squared distance, without a
@@ -667,9 +674,9 @@ FAST = """What makes it fast:
 * the perception frame lists each robot's engageable items per belt (sparse), not a robots × items
   matrix; distances are measured when a robot asks.
 
-What remains: the kernel call itself (gathering and passing some forty arguments, about 8 µs here),
-Eq. 1-8 for every robot, Mesa's step and the model's step body in Python, and the steps Python
-decides (arrivals, transitions, failures)."""
+What remains: Eq. 1-8 for every robot (`move`, most of a quiet step), the steps Python decides
+(arrivals, transitions, failures), and, stepping one `step()` at a time, the kernel call itself
+(gathering and passing some forty arguments, about 8 µs here) and Mesa's step every step."""
 
 
 def crossover_section(cross, repeats: int) -> str:

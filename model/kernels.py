@@ -140,7 +140,13 @@ def candidates(i, cid, start, members, g, buf):
             for q in range(start[c], start[c + 1]):
                 buf[m] = members[q]
                 m += 1
-    buf[:m].sort()
+    for q in range(1, m):  # insertion sort: a few runs, each ascending already
+        j = buf[q]
+        p = q
+        while p > 0 and buf[p - 1] > j:
+            buf[p] = buf[p - 1]
+            p -= 1
+        buf[p] = j
     return m
 
 
@@ -409,31 +415,66 @@ def contact_filter(P, V, region_state, belts, obstacles, obstacle_start, motion_
             out[i, 1] = uy / k.dt
 
 
+@inline
+def pair_counts(P, i, j, footprint, touch):
+    """(overlapping, touching) of robots i and j, each 0 or 1: closer than a footprint diameter
+    (beyond ``CONTACT_TOLERANCE``), closer than ``touch``. The same either way round."""
+    if beyond(P[j, 0] - P[i, 0], P[j, 1] - P[i, 1], touch):
+        return 0, 0  # (farther than touching: in neither count)
+    d = distance(P[i, 0], P[i, 1], P[j, 0], P[j, 1])
+    return int(d < footprint - CONTACT_TOLERANCE), int(d < touch)
+
+
+#: the cells after a cell, (dx, dy), that ``pairs`` pairs it with: with the cell itself and the
+#: same four seen from the other side, the 3 x 3 cells around it
+FORWARD_CELLS = ((1, 0), (-1, 1), (0, 1), (1, 1))
+
+
 @compiled
 def pairs(P, states, footprint, touch, grid, failed_taken_off):
     """(overlapping, touching): how many robot pairs are closer than one footprint diameter, and
     closer than ``touch`` (a diameter and a little: footprints in contact); robots no one sees
-    (``forces.unseen``) are in no pair."""
+    (``forces.unseen``) are in no pair. With the grid, each pair of cells that touch is visited
+    once (cells at least ``touch`` wide: every such pair of robots is in one)."""
     g = Grid(*grid)
-    cid, start, members, buf = neighbour_search(P, g)
-    m = P.shape[0]
+    n = P.shape[0]
     overlapping = 0
     touching = 0
-    for i in range(P.shape[0]):
-        if unseen(states[i], failed_taken_off):
-            continue
-        if g.enabled:
-            m = candidates(i, cid, start, members, g, buf)
-        for q in range(m):
-            j = buf[q]
-            if j > i and not unseen(states[j], failed_taken_off):
-                if beyond(P[j, 0] - P[i, 0], P[j, 1] - P[i, 1], touch):
-                    continue  # (farther than touching: in neither count)
-                d = distance(P[i, 0], P[i, 1], P[j, 0], P[j, 1])
-                if d < footprint - CONTACT_TOLERANCE:
-                    overlapping += 1
-                if d < touch:
-                    touching += 1
+    if not g.enabled:
+        for i in range(n):
+            if unseen(states[i], failed_taken_off):
+                continue
+            for j in range(i + 1, n):
+                if not unseen(states[j], failed_taken_off):
+                    o, t = pair_counts(P, i, j, footprint, touch)
+                    overlapping += o
+                    touching += t
+        return overlapping, touching
+    cid, start, members = grid_cells(P, g)
+    for cy in range(g.ny):
+        for cx in range(g.nx):
+            c = cy * g.nx + cx
+            for q in range(start[c], start[c + 1]):
+                i = members[q]
+                if unseen(states[i], failed_taken_off):
+                    continue
+                for r in range(q + 1, start[c + 1]):  # (the cell's own pairs, each once)
+                    j = members[r]
+                    if not unseen(states[j], failed_taken_off):
+                        o, t = pair_counts(P, i, j, footprint, touch)
+                        overlapping += o
+                        touching += t
+                for dx, dy in FORWARD_CELLS:
+                    xx, yy = cx + dx, cy + dy
+                    if xx < 0 or xx >= g.nx or yy >= g.ny:
+                        continue
+                    c2 = yy * g.nx + xx
+                    for r in range(start[c2], start[c2 + 1]):
+                        j = members[r]
+                        if not unseen(states[j], failed_taken_off):
+                            o, t = pair_counts(P, i, j, footprint, touch)
+                            overlapping += o
+                            touching += t
     return overlapping, touching
 
 

@@ -7,6 +7,8 @@ import math
 import numpy as np
 import pytest
 from conftest import HAND_WORLD
+from hypothesis import given
+from hypothesis import strategies as st
 
 from agents import forces
 from agents.forces import Motion
@@ -246,6 +248,31 @@ def test_pairs_count_overlaps_and_contacts():
     m = FleetModel(rng=0, n_robots=4, duration=1, **HAND_WORLD)
     P = np.array([[0.2, 0.5], [0.29, 0.5], [0.5, 0.5], [0.604, 0.5]])  # 0.09, 0.104 apart
     assert m.kernel.pairs(P) == (1, 2)  # one overlap; two in contact (within 5 % of D)
+
+
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(2, 90), spread=st.floats(0.15, 4.0),
+       removed=st.booleans())
+def test_pairs_on_the_grid_are_all_the_pairs(seed, n, spread, removed):
+    """The pairs counted cell by cell on the grid are those of all pairs and of a count by hand,
+    on random scenes: crowds packed closer than a footprint, robots off the floor (in the edge
+    cells), failed robots that others see or that are taken off the ceiling."""
+    from model import kernels
+
+    m = FleetModel(rng=0, n_robots=n, belts=3, duration=1,
+                   failure_mode="remove" if removed else "stop")
+    (x0, x1), (y0, y1) = m.floor.dimensions
+    rng = np.random.default_rng(seed)
+    P = rng.uniform((x0 - 0.2, y0 - 0.2), (min(x0 + spread, x1 + 0.2), min(y0 + spread, y1 + 0.2)),
+                    (n, 2))
+    states = rng.choice([int(State.COVER), int(State.FAILED)], n, p=(0.8, 0.2))
+    seen = ~(removed & (states == int(State.FAILED)))
+    i, j = np.triu_indices(n, 1)
+    d = np.sqrt((P[j, 0] - P[i, 0]) ** 2 + (P[j, 1] - P[i, 1]) ** 2)
+    both = seen[i] & seen[j]
+    k = kernels.Kernel(m, grid=True)
+    by_hand = (int((both & (d < k.footprint - kernels.CONTACT_TOLERANCE)).sum()),
+               int((both & (d < k.touch)).sum()))
+    assert k.pairs(P, states) == kernels.Kernel(m, grid=False).pairs(P, states) == by_hand
 
 
 def coverage_by_numpy(cover, model):

@@ -252,9 +252,10 @@ def simulate(run: Run, model: FleetModel | None = None) -> Reached:
                    summary["items_collected"], summary["items_lost"])
 
 
-@settings(max_examples=RUNS)
+@pytest.mark.parametrize("half", [1, 2])  # (RUNS in two tests: either well within a minute)
+@settings(max_examples=RUNS // 2)
 @given(run=machine_runs())
-def test_every_invariant_holds_on_machine_runs(run):
+def test_every_invariant_holds_on_machine_runs(half, run):
     reached = simulate(run)
     event("whole machine" if reached.whole_machine else "not all of it")
 
