@@ -18,8 +18,9 @@ One step (1 / steps_per_second simulated seconds):
 Phases 2-4 run one of two ways with the same result bit for bit: each robot on its own through
 Mesa (``perception = "reference"``), or the whole fleet at once in compiled kernels (the default).
 On the compiled path, a step in which Python has nothing to decide (no item arrives or is lost,
-no robot fails or makes a transition: most steps) is one compiled call, phases 1-5 but the
-repairs and the records (``quiet_step``).
+no robot fails or makes a transition: most steps) is compiled, phases 1-5 but the repairs and the
+records (``quiet_run``); a whole run (``run``, or ``run_ahead``) goes through each stretch of such
+steps between two records in one compiled call.
 A third, the closed loop (a controller fed by a camera decides for the robots), is
 ``control.ClosedLoopModel``.
 
