@@ -155,6 +155,7 @@ def allocator_us(n, steps, seed, policy) -> float:
 PHASES = [
     ("quiet steps: belt, frame, order, Eq. 1-8 and Eq. 4, counts (one kernel call a stretch)",
      lambda m: m.kernel, "quiet_steps"),
+    # (the one-step call of older commits, for ``--against``; this code has ``quiet_steps``)
     ("quiet step: belt, frame, order, Eq. 1-8 and Eq. 4, counts (one kernel call)",
      lambda m: m.kernel, "quiet_step"),
     ("belt: move items, arrivals, losses", lambda m: m.conveyor, "run"),

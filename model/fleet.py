@@ -186,14 +186,14 @@ class FleetModel(ReadOuts, Model):
         A repair due ends the run before its step, but for a single step (``step`` repairs)."""
         what, done, n_out, ratio, *counts = self.kernel.quiet_steps(
             self, first, limit, self.next_due(repairs=limit > 1), self.stats.ratio_sum)
+        if done or what == CONFINE:
+            self.perception = None  # (no frame for Python: no robot asked)
         if done:
             self.stats.add_quiet(done, ratio, *counts)
-            self.perception = None  # (no frame for Python: no robot asked)
             self.commanded = self.kernel.moved(0)[2]
         if what == CONFINE:  # the step after them moved, but robots left their areas
             mesa_adapter.count_steps_to(self, first + done)
             P, new, self.commanded, outside = self.kernel.moved(n_out)
-            self.perception = None
             self.apply_moves(P, new, outside)
             self.stats.end_step(self)
             return done + 1

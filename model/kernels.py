@@ -631,8 +631,8 @@ class Kernel:
         return what, done, n_out, *counts
 
     def moved(self, n_out: int) -> tuple:
-        """(frame, next positions, commanded speeds, rows outside their area) of the last
-        ``quiet_step`` that moved the fleet (``n_out``: its count of rows outside)."""
+        """(frame, next positions, commanded speeds, rows outside their area) of the last step
+        of ``quiet_steps`` that moved the fleet (``n_out``: its count of rows outside)."""
         return self._frame, self._new, self._commanded, self._outside[:n_out]
 
     def _allocate(self, n: int) -> None:

@@ -40,10 +40,9 @@ class RunStatistics:
         self._steps = 0  # steps ended (the model's steps)
 
     # -- each step --------------------------------------------------------------------------------
-    def count_pairs(self, model, counted: tuple | None = None) -> None:
-        """Overlapping and touching robot pairs where the fleet stands now (``counted``: the two
-        counts, if the step counted them already)."""
-        self.overlap_pairs, self.contacts = counted if counted is not None else model.kernel.pairs(
+    def count_pairs(self, model) -> None:
+        """Overlapping and touching robot pairs where the fleet stands now."""
+        self.overlap_pairs, self.contacts = model.kernel.pairs(
             model.space.agent_positions[:model.p.n_robots], model.state_codes)
         self.overlap_pairs_max = max(self.overlap_pairs_max, self.overlap_pairs)
         self.contacts_max = max(self.contacts_max, self.contacts)
