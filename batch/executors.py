@@ -17,7 +17,9 @@ import contextlib
 import logging
 import multiprocessing
 import os
+import re
 import signal
+import socket
 import threading
 import warnings
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
@@ -63,9 +65,13 @@ class DaskExecutor(Executor):
                                             silence_logs=logging.CRITICAL)
             self.client = Client(self.cluster)
         else:
-            if not scheduler.startswith(("tcp://", "tls://")) or scheduler.count(":") < 2:
+            if not re.fullmatch(r"(tcp|tls)://\S+:\d+", scheduler):
                 raise ConfigError(f"--scheduler {scheduler!r}: expected 'local' or the scheduler's "
                                   "address, tcp://HOST:PORT")
+            refused = _refused(scheduler)
+            if refused:
+                raise ConfigError(f"--scheduler {scheduler}: cannot reach a Dask scheduler there "
+                                  f"({refused})")
             try:
                 self.client = Client(scheduler, timeout="15s")
             except (OSError, TimeoutError, ValueError) as err:
@@ -85,6 +91,23 @@ class DaskExecutor(Executor):
             self.client.close()
             if self.cluster is not None:
                 self.cluster.close()
+
+
+def _refused(scheduler: str) -> str | None:
+    """Why nothing can answer at the scheduler's address at once (its host unknown, or the
+    connection refused: no process listens there), else None. Dask's own connect retries for
+    15 s, which is right for a scheduler still starting on a reachable host or one slow to
+    answer, not for an address where nothing listens."""
+    host, _, port = scheduler.split("://", 1)[1].rpartition(":")
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=2.0):
+            return None
+    except socket.gaierror as err:
+        return f"unknown host {host!r}: {err.strerror}"
+    except ConnectionRefusedError:
+        return f"nothing listens at {host}:{port}, the connection was refused"
+    except OSError:  # (a timeout, an unreachable network: Dask's own connect says more)
+        return None
 
 
 @contextlib.contextmanager

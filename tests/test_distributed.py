@@ -14,6 +14,7 @@ import pandas as pd
 import pytest
 
 from batch.config import ConfigError
+from batch.executors import DaskExecutor
 from batch.experiment import Experiment
 
 FLEET = str(Path(sys.executable).parent / "fleet")
@@ -218,6 +219,19 @@ def test_bad_scheduler_is_one_line_before_anything_is_created(tmp_path, address,
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], res.stderr
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("address, message", [
+    ("tcp://127.0.0.1:x", "expected 'local' or the scheduler's address, tcp://HOST:PORT"),
+    ("tcp://127.0.0.1:9", "nothing listens at 127.0.0.1:9, the connection was refused"),
+    ("tcp://no-such-host.invalid:8786", "unknown host 'no-such-host.invalid'"),
+])
+def test_an_address_no_scheduler_can_answer_at_is_refused_at_once(address, message):
+    """Said at once, not after Dask's 15 s of retrying (its own error reads otherwise): the
+    address is malformed, nothing listens there, or the host does not exist."""
+    with pytest.raises(ConfigError) as err:
+        DaskExecutor(address, None)
+    assert message in str(err.value) and address in str(err.value)
 
 
 def test_experiment_file_out_is_the_default_folder(tmp_path):
