@@ -35,10 +35,11 @@ class InvariantChecker:
         # starts in it), or those of ``model`` as it is now (a scene set up by hand)
         self._robot_state: dict[int, State] = {} if model is None else {
             r.unique_id: r.state for r in model.fleet}
-        self._picked: set[int] = set()
+        self._picked: set[int] = set()  # items ever seen carried
+        self._carried: set[int] = set()  # those carried after the last step
         self._failed_at: dict[int, tuple[float, float]] = {}  # where each failed robot stands
         self._finished: set[int] = set()
-        self._rects: dict = {}  # (belt, state) -> bounds of its allowed areas (contact_problems)
+        self._rects: np.ndarray | None = None  # the allowed areas' bounds (contact_problems)
         self._belts: np.ndarray | None = None  # each belt's bounds (_belt_problems)
         #: the states robots were seen in after a step (s1 from the start: every robot starts in it)
         self.states_seen: set[State] = {State.COVER}
@@ -73,10 +74,10 @@ class InvariantChecker:
         if not np.isfinite(model.space.agent_positions).all():
             out.append("a position is NaN or infinite")
         items = list(model.belt)
-        for item in items:
-            if item.status is not ItemStatus.ON_BELT:
-                out.append(f"item {item.unique_id} on the belt list has status {item.status}")
-        for uid in sorted({item.unique_id for item in items} & (self._picked | self._finished)):
+        out += [f"item {item.unique_id} on the belt list has status {item.status}" for item in items
+                if item.status is not ItemStatus.ON_BELT]
+        ids = {item.unique_id for item in items}
+        for uid in sorted(ids & self._picked | ids & self._finished):
             out.append(f"item {uid} is back on the belt after being picked or lost")
         if items:  # (all items at once: each on its own belt's rectangle)
             xy = model.space.agent_positions[mesa_adapter.rows(model.space, items)]
@@ -153,8 +154,12 @@ class InvariantChecker:
                 out.append(f"item {item.unique_id} is not where its robot is")
             if item.unique_id in self._finished:
                 out.append(f"item {item.unique_id} carried again after being collected")
-            self._picked.add(item.unique_id)
-        self._finished |= self._picked - {item.unique_id for item in carried}
+        # an item seen carried after the last step and not now is done with: collected, or
+        # dropped by a failing robot
+        now = {item.unique_id for item in carried}
+        self._picked |= now
+        self._finished |= self._carried - now
+        self._carried = now
         return out
 
     def _count_problems(self, model) -> list[str]:
@@ -184,13 +189,15 @@ class InvariantChecker:
         n = model.p.n_robots
         P = model.space.agent_positions[:n]
         diameter = model.footprint
-        d = np.sqrt(((P[:, None, :] - P[None, :, :]) ** 2).sum(-1))
+        d2 = ((P[:, None, :] - P[None, :, :]) ** 2).sum(-1)  # (squared centre distances)
+        states = np.array([int(r.state) for r in model.fleet])
         # a robot taken off the ceiling (failure_mode "remove") is in nobody's way
-        on = np.array([not self._off(model, r) for r in model.fleet])
-        close = np.argwhere(np.triu(d < diameter - self.TOLERANCE, 1) & on[:, None] & on[None, :])
+        on = ~((states == State.FAILED) & (model.p.failure_mode == "remove"))
+        reach = max(diameter - self.TOLERANCE, 0.0)
+        close = np.argwhere(np.triu(d2 < reach * reach, 1) & on[:, None] & on[None, :])
         for i, j in close[:3].tolist():
             out.append(f"robots {model.fleet[i].unique_id} and {model.fleet[j].unique_id} overlap "
-                       f"(centres {d[i, j]:.12f} apart, footprint {diameter})")
+                       f"(centres {np.sqrt(d2[i, j]):.12f} apart, footprint {diameter})")
         # the rims of all footprints at once, (n, 32), against the rectangles of each robot's
         # allowed areas, (n, K), padded with empty ones
         radius = diameter / 2 - self.TOLERANCE
@@ -198,8 +205,10 @@ class InvariantChecker:
         Y = P[:, 1:] + radius * self.RIM.imag
         # (in the closed loop a state may change where it does not allow the footprint, by a
         # camera's error, see ``problems``: there the walls are those of the navigation area)
-        B = np.stack([self._allowed_rects(r.cell, State.RETURN if model.p.closed_loop else r.state)
-                      for r in model.fleet])[:, None]  # (n, 1, K, 4)
+        if model.p.closed_loop:
+            states[:] = State.RETURN
+        cells = np.array([r.cell.index for r in model.fleet])
+        B = self._allowed_rects(model)[cells, states][:, None]  # (n, 1, K, 4)
         x, y = X[:, :, None], Y[:, :, None]
         inside = ((B[..., 0] <= x) & (x <= B[..., 1]) & (B[..., 2] <= y) & (y <= B[..., 3])).any(-1)
         for i in np.flatnonzero(on & ~inside.all(-1)).tolist():
@@ -209,16 +218,18 @@ class InvariantChecker:
                        f"allows at ({X[i, k]:.6f}, {Y[i, k]:.6f})")
         return out
 
-    def _allowed_rects(self, cell, state: State) -> np.ndarray:
-        """(K, 4) bounds (x0, x1, y0, y1) of the areas ``state`` allows in ``cell``, padded to the
-        number of robot areas with rectangles that contain nothing."""
-        key = (cell.index, state)
-        if key not in self._rects:
-            bounds = [(r.x0, r.x1, r.y0, r.y1) for r in (cell.rects[a] for a in cell.allowed_areas(state))]
-            self._rects[key] = np.array(bounds + [(np.inf, -np.inf, np.inf, -np.inf)]
-                                        * (len(ROBOT_AREAS) - len(bounds)), dtype=float)
-        return self._rects[key]
-
-    @staticmethod
-    def _off(model, robot) -> bool:
-        return robot.state is State.FAILED and model.p.failure_mode == "remove"
+    def _allowed_rects(self, model) -> np.ndarray:
+        """(cells, states, K, 4): the bounds (x0, x1, y0, y1) of the areas each state allows in
+        each cell of the floor (indexed by the cell's index and the state's value), padded to the
+        number of robot areas with rectangles that contain nothing; made once."""
+        if self._rects is None:
+            empty = (np.inf, -np.inf, np.inf, -np.inf)
+            self._rects = np.array([[empty] * len(ROBOT_AREAS)] * (max(State) + 1)
+                                   * len(model.floor.cells), dtype=float).reshape(
+                len(model.floor.cells), max(State) + 1, len(ROBOT_AREAS), 4)
+            for cell in model.floor.cells:
+                for state in State:
+                    for k, area in enumerate(sorted(cell.allowed_areas(state))):
+                        rect = cell.rects[area]
+                        self._rects[cell.index, state, k] = (rect.x0, rect.x1, rect.y0, rect.y1)
+        return self._rects

@@ -102,6 +102,40 @@ def test_checker_names_each_broken_rule_on_a_hand_set_scene():
     assert broken("carried", (0.5, 0.71)) == [f"item {carried.unique_id} is not where its robot is"]
 
 
+def test_checker_remembers_the_items_picked_and_done_with_across_steps():
+    """An item seen carried may not be back on the belt later, and one seen carried, then not
+    (collected), may not be carried again: the checker's memory from one step to the next."""
+    m = FleetModel(rng=1, n_robots=3, arrival_mean=1e6, arrival_sd=0.0, duration=10)
+    m.place_robots([(0.3, 0.3), (0.6, 0.3), (0.5, 0.7)])
+    item, s3 = m.add_item(0.5, 0.6), m.fleet[2]
+    m.pick(item, s3)
+    s3.item = item
+    m.on_transition(s3, s3.state, State.UNLOAD)
+    s3.state = State.UNLOAD
+    m.conveyor.carry()
+    checker = InvariantChecker(m)
+    assert checker.problems(m) == []  # (seen carried)
+    conveyor, back = m.conveyor, f"item {item.unique_id} is back on the belt after being picked or lost"
+    conveyor.carried.remove(item)  # back on the belt, by hand, its robot going back (s4)
+    conveyor.items.append(item)
+    item.status, item.carrier, s3.item = ItemStatus.ON_BELT, None, None
+    m.on_transition(s3, State.UNLOAD, State.RETURN)
+    s3.state = State.RETURN
+    assert back not in InvariantChecker(m).problems(m)  # (a checker that never saw it carried)
+    assert checker.problems(m) == [back]
+    conveyor.items.remove(item)  # collected (left in the space, to be carried again below)
+    item.status = ItemStatus.COLLECTED
+    conveyor.collected += 1
+    again = InvariantChecker(m)
+    assert again.problems(m) == [] and checker.problems(m) == []
+    conveyor.collected -= 1  # and carried again, by robot 0
+    conveyor.carried.append(item)
+    item.status, item.carrier, m.fleet[0].item = ItemStatus.CARRIED, m.fleet[0], item
+    conveyor.carry()
+    assert checker.problems(m) == [f"item {item.unique_id} carried again after being collected"]
+    assert again.problems(m) == []  # (it never saw it carried)
+
+
 def test_same_seed_same_run_different_seed_different_run():
     runs = [FleetModel(rng=s, n_robots=16, duration=120, trace=True, record_every=1)
             for s in (3, 3, 4)]
