@@ -3,7 +3,7 @@
 One command (by hand; CI runs ``--quick`` as a smoke test of the script)::
 
     python benchmarks/performance.py [--repeats 5] [--out docs/performance.md] [--no-reproduce]
-                                     [--quick]
+                                     [--quick] [--against COMMIT]
 
 * steps per second with soft footprints and under rigid contact (``contact``), 16 and 34 robots
   and the scaled world up to 10,000 robots;
@@ -15,7 +15,11 @@ One command (by hand; CI runs ``--quick`` as a smoke test of the script)::
 * where a step's time goes at 34 robots;
 * all-pairs against grid neighbour search by fleet size (where the switch pays off);
 * the peak memory of runs, and of the full ``fleet reproduce`` (its time on a clean clone is the
-  README's).
+  README's);
+* with ``--against COMMIT``, this code against that commit's (a worktree of it), the two
+  alternating in one run: a step at 16 and 34 robots (a whole run, and one ``step()`` at a
+  time), a whole run of 10,000 robots, where a step's time goes, ``fleet reproduce`` and a slice
+  of the Morris design.
 
 Figures are medians over ``--repeats`` seeds; the paths alternate within each repeat so that a
 noisy machine affects them alike. Nothing here asserts a time.
@@ -210,7 +214,7 @@ sys.path.insert(0, {root!r})
 from model.fleet import FleetModel
 out = []
 for seed in {seeds!r}:
-    m = FleetModel(rng=seed, n_robots={n}, duration=({warmup} + {steps}) / 20)
+    m = FleetModel(rng=seed, n_robots={n}, belts={belts}, duration=({warmup} + {steps}) / 20)
     for _ in range({warmup}):
         m.step()
     t = time.perf_counter()
@@ -228,27 +232,30 @@ print(*out)
 MODES = {"run": True, "step": False}
 
 
-def step_us(root: Path, n: int, seeds: list[int], steps: int, mode: str = "run") -> list[float]:
-    """µs per step of ``root``'s code at ``n`` robots (defaults, one process), one per seed."""
-    code = STEP_CODE.format(root=str(root), seeds=seeds, n=n, warmup=WARMUP, steps=steps,
-                            whole_run=MODES[mode])
+def step_us(root: Path, n: int, seeds: list[int], steps: int, mode: str = "run", belts: int = 1,
+            warmup: int = WARMUP) -> list[float]:
+    """µs per step of ``root``'s code at ``n`` robots on ``belts`` belts (defaults, one
+    process), one per seed."""
+    code = STEP_CODE.format(root=str(root), seeds=seeds, n=n, belts=belts, warmup=warmup,
+                            steps=steps, whole_run=MODES[mode])
     out = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True,
                          check=True)
     return [float(v) for v in out.stdout.split()]
 
 
-def against_table(other: Path, sizes, seeds: int, rounds: int, steps: int):
-    """(robots, mode, this code's µs/step, the other's, ratio) for each size and ``MODES``
-    mode: the two checkouts alternate, ``rounds`` times, each round all ``seeds``; medians per
-    seed, then over seeds."""
+def against_table(other: Path, sizes, seeds: int, rounds: int, steps: int, modes=MODES,
+                  belts: int = 1, warmup: int = WARMUP):
+    """(robots, mode, this code's µs/step, the other's, ratio) for each size and mode of
+    ``modes``: the two checkouts alternate, ``rounds`` times, each round all ``seeds``; medians
+    per seed, then over seeds."""
     rows = []
     for n in sizes:
-        for mode in MODES:
+        for mode in modes:
             times = {ROOT: [[] for _ in range(seeds)], other: [[] for _ in range(seeds)]}
             for r in range(rounds):
                 for root in ((ROOT, other) if r % 2 == 0 else (other, ROOT)):
                     for i, us in enumerate(step_us(root, n, list(range(1, seeds + 1)), steps,
-                                                   mode)):
+                                                   mode, belts, warmup)):
                         times[root][i].append(us)
             mine = [statistics.median(v) for v in times[ROOT]]
             theirs = [statistics.median(v) for v in times[other]]
@@ -471,6 +478,10 @@ def against(args, other: Path) -> dict:
     r = {"commit": commit,
          "steps": against_table(other, AGAINST_SIZES, 2 if quick else 7, 1 if quick else 3, steps),
          "phases": phases_of(other, 400 if quick else 6000), "repro": None}
+    print("  10,000 robots ...", flush=True)
+    big = r["big"] = BIG_QUICK if quick else BIG
+    r["steps"] += against_table(other, [big["robots"]], big["seeds"], big["rounds"], big["steps"],
+                                modes=["run"], belts=big["belts"], warmup=big["warmup"])
     r["morris"] = None
     if not (quick or args.no_reproduce):
         mine, theirs = reproduce(ROOT)[0], reproduce(other)[0]
@@ -480,8 +491,11 @@ def against(args, other: Path) -> dict:
     return r
 
 
-#: the fleet sizes of the side-by-side table (``--against``)
+#: the fleet sizes of the side-by-side table (``--against``), and its large scaled world
+#: (robots, belts: 16 a belt), a whole run only
 AGAINST_SIZES = (16, 34)
+BIG = {"robots": 10000, "belts": 625, "seeds": 3, "rounds": 2, "warmup": 10, "steps": 40}
+BIG_QUICK = {**BIG, "seeds": 1, "rounds": 1, "warmup": 2, "steps": 3}
 
 
 def main() -> None:
@@ -611,8 +625,16 @@ def against_section(args, a: dict, total, split) -> str:
          "(the app, a notebook's loop).", "",
          "| robots | stepped | this code µs/step | its µs/step | this / it |",
          "|---:|---|---:|---:|---:|"]
-    L += [f"| {n} | {'a whole run' if mode == 'run' else 'one step() at a time'} | {mine:.1f} | "
-          f"{theirs:.1f} | {ratio:.2f}× |" for n, mode, mine, theirs, ratio in a["steps"]]
+    L += [f"| {n:,} | {'a whole run' if mode == 'run' else 'one step() at a time'} | {mine:,.1f} | "
+          f"{theirs:,.1f} | {ratio:.2f}× |" for n, mode, mine, theirs, ratio in a["steps"]]
+    big = a.get("big")
+    if big:
+        _, _, mine, theirs, _ = next(row for row in a["steps"] if row[0] == big["robots"])
+        L += ["", f"{big['robots']:,} robots are the scaled world of {big['belts']} belts "
+              f"({big['robots'] // big['belts']} a belt), a whole run only: {big['warmup']} steps "
+              f"of warm-up, {big['steps']} timed, {big['seeds']} seeds, {big['rounds']} rounds; "
+              f"{1e6 / mine:.0f} steps/s against {1e6 / theirs:.0f} ({theirs / mine:.2f}× the "
+              "steps per second)."]
     if a["repro"]:
         mine, theirs = a["repro"]
         L += ["", f"`fleet reproduce` (the whole command): {mine:.0f} s against {theirs:.0f} s "
