@@ -173,7 +173,9 @@ def calibration(b: Build) -> dict:
     rows = {"contact": [], "soft": []}
     for name, path, options, change in candidates():
         fixed = tomllib.loads(path.read_text(encoding="utf-8"))["fixed"]
-        soft = all(fixed.get(k) == v for k, v in SOFT_WORLD.items())
+        # (the soft world's candidates change one of its parameters, e.g. k4: its footprints
+        # and its long working area tell them)
+        soft = fixed.get("contact") == "none" and fixed.get("k1") == SOFT_WORLD["k1"]
         folder = b.fresh(f"calibration/{name}")
         quick = ["--replicates", "1", "--duration", "60"] if b.quick else []
         fleet("sweep", "--config", path, "--out", folder, *options, *quick)
@@ -202,7 +204,7 @@ def describe(path: Path, fixed: dict) -> str:
     header = path.read_text(encoding="utf-8").splitlines()[0]
     if "): " in header:
         return header.split("): ", 1)[1]
-    return ", ".join(f"{k} = {v}" for k, v in fixed.items() if k not in SOFT_WORLD)
+    return ", ".join(f"{k} = {v}" for k, v in fixed.items() if SOFT_WORLD.get(k, ...) != v)
 
 
 CANDIDATE_HEADER = ("| candidate | change | rule | 4 | 16 | 24 | 30 | 32 | 34 | range 30–32 | "
@@ -410,11 +412,11 @@ def mutation(b: Build) -> dict:
             "mutation-survivors": "\n".join(f"- {s}" for s in survivors) or "- none"}
 
 
-PARTS = {"params": (params, "instant"), "reproduce": (reproduce, "3-4 min; --quick 40 s"),
-         "studies": (studies, "40 min; --quick 3 min"),
-         "sensitivity": (sensitivity, "75 min; --quick 5 min"),
-         "calibration": (calibration, "70 min; --quick 3 min"),
-         "performance": (performance, "12 min; --quick 1 min"),
+PARTS = {"params": (params, "instant"), "reproduce": (reproduce, "1-2 min; --quick 40 s"),
+         "studies": (studies, "15 min; --quick 3 min"),
+         "sensitivity": (sensitivity, "25 min; --quick 5 min"),
+         "calibration": (calibration, "22 min; --quick 3 min"),
+         "performance": (performance, "20 min; --quick 1 min"),
          "instructions": (instructions, "15 min, needs valgrind; --quick 5 min"),
          "controller": (controller, "2 min; --quick 30 s"),
          "app": (app, "7 min, needs Chromium; --quick 4 min"),

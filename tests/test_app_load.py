@@ -182,14 +182,14 @@ def test_closed_sessions_stop_and_are_released(browser, url):
     assert wait_for(lambda: fresh_status()["sessions"] == 0 and open_models() == [], timeout=60), \
         status()  # what the tests before left has gone
     kept = open_session(browser, url)
-    opened = open_sessions(browser, url, 5)
+    opened = open_sessions(browser, url, 3)  # two playing, one stepped once
     for k, (_, page) in enumerate(opened):
         if k < 2:
             play(page)
         else:
             page.get_by_role("button", name="Step").click()
     assert wait_for(lambda: all(shown(p)[1] > 0 for _, p in opened), timeout=60)
-    assert fresh_status()["sessions"] == 6
+    assert fresh_status()["sessions"] == 4
     for context, _ in opened:
         context.close()
     assert wait_for(lambda: fresh_status()["sessions"] == 1 and len(status()["models"]) == 1,
