@@ -372,5 +372,24 @@ def test_ctrl_c_exits_quietly():
     proc.stdin.flush()
     assert strict(proc.stdout.readline())["t"] == 0.0  # answered at once, before the input ends
     proc.send_signal(signal.SIGINT)  # while it waits for the next frame
-    assert proc.wait(timeout=60) == 130
+    try:
+        status = proc.wait(timeout=60)
+    except subprocess.TimeoutExpired:  # (seen twice on clean clones, never reproduced by hand)
+        where = _threads(proc.pid)
+        proc.kill()
+        pytest.fail(f"fleet control did not exit within 60 s of SIGINT; its threads: {where}")
+    assert status == 130
     assert proc.stderr.read() == ""
+
+
+def _threads(pid: int) -> str:
+    """What each thread of process ``pid`` waits in, and the process's signal masks (Linux)."""
+    base = Path(f"/proc/{pid}")
+    try:
+        masks = [line for line in (base / "status").read_text().splitlines()
+                 if line.startswith(("SigPnd", "ShdPnd", "SigBlk", "SigIgn", "SigCgt"))]
+        tasks = [f"{(t / 'comm').read_text().strip()} in {(t / 'wchan').read_text() or '?'}"
+                 for t in sorted((base / "task").iterdir())]
+    except OSError as err:
+        return f"unreadable ({err})"
+    return "; ".join(tasks + masks)
