@@ -365,16 +365,23 @@ def test_fleet_run_frames_refuses_what_it_cannot_write(tmp_path):
         writable_file("--frames", str(tmp_path))
 
 
+def _foreground():
+    """In the child before it starts: SIGINT's default action, as in a terminal's foreground job.
+    A process started with SIGINT ignored keeps it ignored (Python too), and a suite launched in
+    the background (``nohup ... &``) hands every child an ignored SIGINT."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_exits_quietly():
     proc = subprocess.Popen([FLEET, "control"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, preexec_fn=_foreground)
     proc.stdin.write(frame(0.0, [(1, 0.5, 0.5)]) + "\n")
     proc.stdin.flush()
     assert strict(proc.stdout.readline())["t"] == 0.0  # answered at once, before the input ends
     proc.send_signal(signal.SIGINT)  # while it waits for the next frame
     try:
         status = proc.wait(timeout=60)
-    except subprocess.TimeoutExpired:  # (seen twice on clean clones, never reproduced by hand)
+    except subprocess.TimeoutExpired:
         where = _threads(proc.pid)
         proc.kill()
         pytest.fail(f"fleet control did not exit within 60 s of SIGINT; its threads: {where}")
