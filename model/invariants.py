@@ -76,8 +76,8 @@ class InvariantChecker:
         items = list(model.belt)
         out += [f"item {item.unique_id} on the belt list has status {item.status}" for item in items
                 if item.status is not ItemStatus.ON_BELT]
-        ids = {item.unique_id for item in items}
-        for uid in sorted(ids & self._picked | ids & self._finished):
+        # (the items done with are among those picked: ``_item_problems``)
+        for uid in sorted({item.unique_id for item in items} & self._picked):
             out.append(f"item {uid} is back on the belt after being picked or lost")
         if items:  # (all items at once: each on its own belt's rectangle)
             xy = model.space.agent_positions[mesa_adapter.rows(model.space, items)]
@@ -223,10 +223,8 @@ class InvariantChecker:
         each cell of the floor (indexed by the cell's index and the state's value), padded to the
         number of robot areas with rectangles that contain nothing; made once."""
         if self._rects is None:
-            empty = (np.inf, -np.inf, np.inf, -np.inf)
-            self._rects = np.array([[empty] * len(ROBOT_AREAS)] * (max(State) + 1)
-                                   * len(model.floor.cells), dtype=float).reshape(
-                len(model.floor.cells), max(State) + 1, len(ROBOT_AREAS), 4)
+            self._rects = np.full((len(model.floor.cells), max(State) + 1, len(ROBOT_AREAS), 4),
+                                  (np.inf, -np.inf, np.inf, -np.inf))
             for cell in model.floor.cells:
                 for state in State:
                     for k, area in enumerate(sorted(cell.allowed_areas(state))):
