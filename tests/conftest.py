@@ -1,4 +1,6 @@
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -18,6 +20,31 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 WHOLE_SYSTEM = {"test_app.py", "test_app_load.py", "test_app_session.py", "test_cli.py",
                 "test_control.py", "test_distributed.py", "test_fuzz.py", "test_reliability.py",
                 "test_report.py", "test_sensitivity_runs.py", "test_studies.py", "test_sweep.py"}
+
+
+#: compiles every kernel into numba's cache: models that call each of them (the defaults, soft
+#: footprints, both central policies, the closed loop)
+WARM_UP = """
+from control.loop import ClosedLoopModel
+from model.fleet import FleetModel
+for options in ({}, {"contact": "none"}, {"policy": "greedy"}, {"policy": "assignment"}):
+    FleetModel(n_robots=8, duration=30, rng=1, **options).run()
+ClosedLoopModel(n_robots=8, duration=1, rng=1).run()
+"""
+
+
+def pytest_configure(config):
+    """On a clean clone numba's cache is empty, and every process of the suite that starts before
+    it is filled (the workers, the command lines they start) would compile the kernels itself,
+    some 15 s of CPU each: fill it once, before the workers start."""
+    if hasattr(config, "workerinput") or os.environ.get("NUMBA_DISABLE_JIT") == "1":
+        return
+    from model.compiling import CACHE, numba
+    if numba is None or CACHE is None or any(Path(CACHE).rglob("*.nbi")):
+        return
+    root = Path(__file__).resolve().parents[1]
+    subprocess.run([sys.executable, "-c", WARM_UP], cwd=root, capture_output=True, timeout=600,
+                   env={**os.environ, "PYTHONPATH": str(root)})  # (a failure shows in the tests)
 
 
 def pytest_collection_modifyitems(config, items):
