@@ -34,6 +34,11 @@ class Motion(NamedTuple):
     v_c: float  #: constant speed of Eq. 4
     dt: float  #: one step, in simulated seconds
     footprint: float  #: footprint diameter under rigid contact; 0: soft footprints (no contact)
+    #: actuation noise (``heading_error``): how much of a robot's heading error is left after a
+    #: step, how large each step's new part is (0: no noise, nothing drawn), and the run's key
+    noise_decay: float = 0.0
+    noise_kick: float = 0.0
+    noise_key: float = 0.0
 
 
 @compilable
@@ -282,8 +287,62 @@ def closest_feasible(ux, uy, limits, m, slack):
     return best_x, best_y
 
 
+# -- actuation noise (parameter ``motion_noise``; beyond the paper, docs/model.md) ----------------
+# A real robot does not drive exactly the heading it is commanded: wheels slip, the two motors
+# differ, the floor is uneven. Each robot's achieved heading is its commanded one (Eq. 4) turned
+# by a heading error e that wanders as an Ornstein-Uhlenbeck process: standard deviation sigma
+# (``motion_noise``) at any moment, correlation time tau (``motion_noise_time``). Its exact update
+# over a step, e' = a e + b z with a = exp(-dt / tau), b = sigma sqrt(1 - a^2), makes the process
+# the same at every ``steps_per_second``; z is a standard normal number that depends only on the
+# run's seed, the step and the robot's row (``standard_normal``), so both paths draw the same
+# numbers in any order, a run stepped one step at a time draws what a run going ahead does, and
+# two runs of one seed at different sigma share their draws, scaled.
+
+_MASK32 = 0xFFFFFFFF
+
+
 @compilable
-def motion(state, x, y, push_x, push_y, walls, r_edge, target_x, goals, k, obstacles, limits, m):
+def mix32(x):
+    """A 32-bit integer hash (of 0 <= x < 2^32, into the same range): two rounds of xor-shift and
+    multiply. Products stay below 2^59, so Python's integers and numba's int64 agree."""
+    x = (((x >> 16) ^ x) * 0x45D9F3B) & _MASK32
+    x = (((x >> 16) ^ x) * 0x45D9F3B) & _MASK32
+    return (x >> 16) ^ x
+
+
+@compilable
+def standard_normal(key, step, row):
+    """The standard normal number of robot ``row`` at step ``step`` of the run whose noise key is
+    ``key`` (0 <= key < 2^32): two uniform numbers hashed from the three (``mix32``), then
+    Box-Muller."""
+    h = mix32((key ^ mix32(step & _MASK32)) & _MASK32)
+    h = mix32((h ^ mix32((row * 0x9E3779B1) & _MASK32)) & _MASK32)
+    u1 = (mix32(h ^ 0x68E31DA4) + 1.0) / 4294967296.0  # (0, 1]
+    u2 = mix32(h ^ 0x1B56C4E9) / 4294967296.0  # [0, 1)
+    return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
+
+
+@compilable
+def heading_error(e, step, row, k):
+    """A robot's heading error (radians) after step ``step``, from ``e`` before it: the
+    Ornstein-Uhlenbeck update a e + b z above (``k``: ``Motion``'s noise_decay a, noise_kick
+    b, noise_key). Without noise (b = 0) it stays 0 and nothing is drawn."""
+    if k.noise_kick == 0.0:
+        return 0.0
+    return k.noise_decay * e + k.noise_kick * standard_normal(int(k.noise_key), step, row)
+
+
+@compilable
+def turned(vx, vy, angle):
+    """(vx, vy) turned by ``angle`` radians, counter-clockwise (its length kept)."""
+    c = math.cos(angle)
+    s = math.sin(angle)
+    return vx * c - vy * s, vx * s + vy * c
+
+
+@compilable
+def motion(state, x, y, push_x, push_y, walls, r_edge, target_x, goals, k, obstacles, limits, m,
+           heading=0.0):
     """One robot's step: R_i of Eq. 3 (s1) / Eq. 6 (s2) / §2.3-2.4 (s3, s4), Eq. 4, one step.
 
     (push_x, push_y) is the sum of Eq. 1 over the robots it perceives; ``walls`` are the edges of
@@ -292,8 +351,10 @@ def motion(state, x, y, push_x, push_y, walls, r_edge, target_x, goals, k, obsta
     contact (``k.footprint`` > 0) ``limits[:m]`` holds the limits the other robots set
     (``neighbour_forces`` gathers them); those of the walls its footprint may not cross
     (``obstacles``: every wall of the region its state may use, ``World.obstacles_for``) are
-    added here, and the robot achieves ``closest_feasible``. Returns (vx, vy, commanded speed:
-    v_c or 0), (vx, vy) the velocity it achieves.
+    added here, and the robot achieves ``closest_feasible``. With actuation noise, the robot
+    drives its commanded velocity turned by its ``heading`` error (``heading_error``), before
+    contact: a robot blocked head-on may slide off. Returns (vx, vy, commanded speed: v_c or 0),
+    (vx, vy) the velocity it achieves.
     """
     ex = 0.0
     ey = 0.0
@@ -306,6 +367,8 @@ def motion(state, x, y, push_x, push_y, walls, r_edge, target_x, goals, k, obsta
     ox, oy = own_force(state, x, y, target_x, goals, k)
     vx, vy = velocity(rx + ox, ry + oy, k.v_c)
     commanded = k.v_c if (vx != 0.0 or vy != 0.0) else 0.0
+    if heading != 0.0:
+        vx, vy = turned(vx, vy, heading)
     if k.footprint > 0.0:
         reach = k.v_c * k.dt
         for wall in obstacles:

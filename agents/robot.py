@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from agents.base import PlacedAgent
-from agents.forces import motion, neighbour_forces, stays
+from agents.forces import heading_error, motion, neighbour_forces, stays
 from agents.item import Item
 from agents.machine import StateMachine
 from agents.state import Area, State
@@ -50,7 +50,8 @@ class Robot(StateMachine, PlacedAgent):
         under rigid contact, within the reach of contact); the robots among them, in ascending
         row order (the fast path's order), give Eq. 1 and the limits of rigid contact
         (``forces.neighbour_forces``); the walls, its state's own force, Eq. 4 and contact are
-        ``forces.motion``. A robot that ``stays`` plans to stay.
+        ``forces.motion``, with its heading error of this step (``forces.heading_error``). A robot
+        that ``stays`` plans to stay.
         """
         m = self.model
         x, y, state = self.x, self.y, self.state
@@ -73,9 +74,10 @@ class Robot(StateMachine, PlacedAgent):
         push_x, push_y, n_limits = neighbour_forces(x, y, xy, range(len(others)), len(others),
                                                     states, m.p.failure_mode == "remove", r,
                                                     k.footprint, reach, limits)
+        m.heading[self.row] = e = heading_error(float(m.heading[self.row]), m.steps, self.row, k)
         vx, vy, m.commanded[self.row] = motion(state, x, y, push_x, push_y, walls, r_edge,
                                                self.target_x, self.cell.goals, k, obstacles,
-                                               limits, n_limits)
+                                               limits, n_limits, e)
         self._plan = (x, y, x + vx * k.dt, y + vy * k.dt)  # (one step at the velocity, as the
         # fast path and a commanded real robot)
 

@@ -7,6 +7,9 @@ name) and move one step at the commanded velocity. Under rigid contact they achi
 velocity that keeps the footprints clear (``Kernel.contact_filter``); ``World.confine`` keeps each
 in the areas its state allows. With an ideal camera this is the run of ``fleet run`` bit for bit.
 
+With actuation noise (``motion_noise``) each robot drives the velocity the controller commanded
+turned by its heading error, before contact.
+
 What the world does that the controller cannot know: a grip catches the item only if it really is
 in the grasping area (else the robot goes on in s3 empty: a missed grip), and a robot the
 controller lost track of stops where it is, shown as failed (the item it carried falls), until it
@@ -17,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from agents.forces import distance
+from agents.forces import distance, heading_error, stays, turned
 from agents.state import State
 from control.camera import Camera
 from control.controller import FleetController
@@ -65,6 +68,8 @@ class ClosedLoopModel(FleetModel):
         actions = self.actions(commands) if callable(self.actions) else self.actions
         if actions:
             self._use_actions(actions, V, commanded)
+        if self.motion.noise_kick > 0.0:
+            self._actuate(V)
         if self.motion.footprint > 0.0:
             V = self.kernel.contact_filter(P, V, self.state_codes, self.area_codes,
                                            self.belt_codes)
@@ -74,6 +79,19 @@ class ClosedLoopModel(FleetModel):
             new[:, 1] <= b[:, 3])
         self.commanded = commanded
         self.apply_moves(P, new, np.flatnonzero(~inside))
+
+    def _actuate(self, V) -> None:
+        """Actuation noise (``motion_noise``): each robot that moves drives the velocity it was
+        commanded turned by its heading error of this step, before contact, as in ``fleet run``
+        (``forces.heading_error``; here the controller's velocity is already its contact-safe
+        one)."""
+        k = self.motion
+        for robot in self.fleet:
+            if stays(robot.state):
+                continue
+            row = robot.row
+            self.heading[row] = e = heading_error(float(self.heading[row]), self.steps, row, k)
+            V[row] = turned(float(V[row, 0]), float(V[row, 1]), e)
 
     def _use_actions(self, actions: dict, V, commanded) -> None:
         """The given velocities replace the controller's, each kept to at most v_c."""

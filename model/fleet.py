@@ -79,7 +79,7 @@ class FleetModel(ReadOuts, Model):
         # Mesa's step, lean (the adapter), and running ahead where nothing looks (``run_ahead``)
         self.step = MethodType(partial(mesa_adapter.lean_step, ahead=self._run_ahead), self)
         self.seed = mesa_adapter.seed(self)
-        configure(self, p)  # the floor of Fig. 2a and the constants (model/rules.py)
+        configure(self, p, self.seed)  # the floor of Fig. 2a and the constants (model/rules.py)
         self.n_steps = max(1, round(p.duration * p.steps_per_second))
         self.space = ContinuousSpace(self.floor.dimensions, torus=False, random=self.random,
                                      n_agents=p.n_robots + 64 * p.belts)
@@ -93,6 +93,7 @@ class FleetModel(ReadOuts, Model):
         self.target_x = np.zeros(p.n_robots)  # x of the item each s2 robot engages (Eq. 5)
         self.target_item = np.full(p.n_robots, -1, dtype=np.int64)  # and that item's unique_id
         self.commanded = np.zeros(p.n_robots)  # each robot's commanded speed this step (Eq. 4)
+        self.heading = np.zeros(p.n_robots)  # each robot's heading error (motion_noise), radians
         self.state_counts = {s: 0 for s in State}
         self.state_counts[State.COVER] = p.n_robots
         self.conveyor = Conveyor(self)
@@ -171,7 +172,8 @@ class FleetModel(ReadOuts, Model):
             decide(self, *sees(self), self.random)
             P = self.perception.robot_xy  # the frame's copy: no robot has moved since it was taken
             new, self.commanded, outside = self.kernel.move(P, self.state_codes, self.area_codes,
-                                                            self.belt_codes, self.target_x)
+                                                            self.belt_codes, self.target_x,
+                                                            self.heading, self.steps)
             self.apply_moves(P, new, outside)
 
     # Most steps change nothing that Python decides: no item arrives or is lost, no robot fails

@@ -46,6 +46,7 @@ from agents.forces import (
     closest_feasible,
     distance,
     footprint_inside,
+    heading_error,
     motion,
     neighbour_forces,
     robot_limits,
@@ -201,14 +202,16 @@ def perceive(rxy, rbelt, ixy, ibelt, n_belts, r_ea, states, areas, bounds, radiu
 
 
 @compiled
-def move(P, states, areas, belts, target_x, walls, wall_start, obstacles, obstacle_start, bounds,
-         goals, radii, motion_k, grid, failed_taken_off, new, vel, commanded, outside):
+def move(P, states, areas, belts, target_x, heading, step, walls, wall_start, obstacles,
+         obstacle_start, bounds, goals, radii, motion_k, grid, failed_taken_off, new, vel, commanded,
+         outside):
     """Each robot's velocity (``forces.neighbour_forces`` over the robots around it, in ascending
     order, then ``forces.motion``) into ``vel``, its next position (one step at that velocity)
     into ``new``, its commanded speed into ``commanded``, and the rows whose new position leaves
     their area into ``outside``; returns how many rows left. (Output arrays given, not returned:
     numba boxes each returned array through a Python call.) A robot that ``stays`` keeps its
-    place."""
+    place. ``heading``: each robot's heading error (``forces.heading_error``), updated for the
+    step numbered ``step``."""
     k = Motion(*motion_k)
     g = Grid(*grid)
     reach = k.v_c * k.dt
@@ -232,9 +235,12 @@ def move(P, states, areas, belts, target_x, walls, wall_start, obstacles, obstac
         c = combo_index(b, s, a)
         goal = (goals[b, 0], goals[b, 1], goals[b, 2], goals[b, 3])  # (a tuple: no array view)
         o = b * N_STATES + s - 1
+        e = heading_error(heading[i], step, i, k)
+        heading[i] = e
         vx, vy, speed = motion(s, x, y, push_x, push_y, walls[wall_start[c]:wall_start[c + 1]],
                                radii[s, 1], target_x[i], goal, k,
-                               obstacles[obstacle_start[o]:obstacle_start[o + 1]], limits, n_limits)
+                               obstacles[obstacle_start[o]:obstacle_start[o + 1]], limits, n_limits,
+                               e)
         nx = x + vx * k.dt
         ny = y + vy * k.dt
         vel[i, 0] = vx
@@ -259,7 +265,8 @@ NEEDS_PYTHON, DONE, CONFINE, DUE = 0, 1, 2, 3
 @inline
 def quiet_step(pos, n, shift, top, belt_rows, item_belt, item_ids, item_engaged, carried_rows,
                carrier_rows, n_eng_max, target_item, grasp_radius, n_belts, r_ea, states, areas,
-               belts, target_x, bounds, radius, words, at, order, walls, wall_start, obstacles,
+               belts, target_x, heading, step, bounds, radius, words, at, order, walls, wall_start,
+               obstacles,
                obstacle_start, goals, radii, motion_k, grid, failed_taken_off, footprint, touch,
                dt, stall_run, frame_xy, new, vel, commanded, outside):
     """A step in which Python has nothing to decide, in one call: the belt moves ``shift`` up
@@ -310,9 +317,9 @@ def quiet_step(pos, n, shift, top, belt_rows, item_belt, item_ids, item_engaged,
         return NEEDS_PYTHON, at, 0, 0.0, 0, 0, 0, 0, 0
     for r in range(n, pos.shape[0]):
         pos[r, 1] += shift
-    n_out = move(frame_xy, states, areas, belts, target_x, walls, wall_start, obstacles,
-                 obstacle_start, bounds, goals, radii, motion_k, grid, failed_taken_off, new, vel,
-                 commanded, outside)
+    n_out = move(frame_xy, states, areas, belts, target_x, heading, step, walls, wall_start,
+                 obstacles, obstacle_start, bounds, goals, radii, motion_k, grid, failed_taken_off,
+                 new, vel, commanded, outside)
     if n_out > 0:
         return CONFINE, following, n_out, 0.0, 0, 0, 0, 0, 0
     for i in range(n):
@@ -329,8 +336,8 @@ def quiet_step(pos, n, shift, top, belt_rows, item_belt, item_ids, item_engaged,
 @compiled
 def quiet_steps(first, limit, per_second, next_due, ratio_total, pos, n, shift, top, belt_rows,
                 item_belt, item_ids, item_engaged, carried_rows, carrier_rows, n_eng_max,
-                target_item, grasp_radius, n_belts, r_ea, states, areas, belts, target_x, bounds,
-                radius, words, at, order, walls, wall_start, obstacles, obstacle_start, goals,
+                target_item, grasp_radius, n_belts, r_ea, states, areas, belts, target_x, heading,
+                bounds, radius, words, at, order, walls, wall_start, obstacles, obstacle_start, goals,
                 radii, motion_k, grid, failed_taken_off, footprint, touch, dt, stall_run,
                 frame_xy, new, vel, commanded, outside):
     """Steps ``first``, ``first`` + 1, ... (at most ``limit`` of them) while each is a
@@ -357,7 +364,8 @@ def quiet_steps(first, limit, per_second, next_due, ratio_total, pos, n, shift, 
         what, following, n_out, ratio, mv, st, lg, over, touching = quiet_step(
             pos, n, shift, top, belt_rows, item_belt, item_ids, item_engaged, carried_rows,
             carrier_rows, n_eng_max, target_item, grasp_radius, n_belts, r_ea, states, areas,
-            belts, target_x, bounds, radius, words, at, order, walls, wall_start, obstacles,
+            belts, target_x, heading, first + done, bounds, radius, words, at, order, walls,
+            wall_start, obstacles,
             obstacle_start, goals, radii, motion_k, grid, failed_taken_off, footprint, touch, dt,
             stall_run, frame_xy, new, vel, commanded, outside)
         at = following
@@ -622,7 +630,8 @@ class Kernel:
             model.space.agent_positions, n, self.belt_shift, self.top, belt_rows, item_belt,
             item_ids, item_engaged, carried_rows, carrier_rows, model.p.n_eng_max,
             model.target_item, model.grasp_radius, self.n_belts, model.r_ea, model.state_codes,
-            model.area_codes, model.belt_codes, model.target_x, self.bounds, self.arrival_margin,
+            model.area_codes, model.belt_codes, model.target_x, model.heading, self.bounds,
+            self.arrival_margin,
             words, at, order, self.walls, self.wall_start, self.obstacles, self.obstacle_start,
             self.goals, self.radii, self._motion, self._search, self.failed_taken_off,
             self.footprint, self.touch, self.dt, model.stats.stall_steps,
@@ -639,16 +648,16 @@ class Kernel:
         self._new, self._outside = np.empty((n, 2)), np.empty(n, dtype=np.int64)
         self._vel, self._commanded, self._frame = np.empty((n, 2)), np.empty(n), np.empty((n, 2))
 
-    def move(self, P, states, areas, belts, target_x):
+    def move(self, P, states, areas, belts, target_x, heading, step: int):
         """(new, commanded, outside): the fleet's next positions, commanded speeds and the rows
-        leaving their area, valid until the next call (the arrays are reused; the velocities
-        are ``velocities``)."""
+        leaving their area at step ``step``, valid until the next call (the arrays are reused;
+        the velocities are ``velocities``); ``heading``, the robots' heading errors, is updated."""
         if len(self._new) != len(P):
             self._allocate(len(P))
-        n_out = move(P, states, areas, belts, target_x, self.walls, self.wall_start, self.obstacles,
-                     self.obstacle_start, self.bounds, self.goals, self.radii, self._motion,
-                     self._search, self.failed_taken_off, self._new, self._vel, self._commanded,
-                     self._outside)
+        n_out = move(P, states, areas, belts, target_x, heading, step, self.walls, self.wall_start,
+                     self.obstacles, self.obstacle_start, self.bounds, self.goals, self.radii,
+                     self._motion, self._search, self.failed_taken_off, self._new, self._vel,
+                     self._commanded, self._outside)
         return self._new, self._commanded, self._outside[:n_out]
 
     @property

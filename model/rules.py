@@ -21,6 +21,8 @@ velocities from the same code; with an ideal camera the closed loop is the same 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from agents import allocation
@@ -31,10 +33,12 @@ from model.perception import Perception
 from model.world import Floor
 
 
-def configure(host, p: Parameters) -> None:
+def configure(host, p: Parameters, seed=None) -> None:
     """Set on ``host`` the geometry and constants both hosts derive from ``p`` (lengths in the
     model's units, multiples of L): the floor of Fig. 2a, the step dt, the radii of Eq. 10 and
-    Table 1, the grasping radius, the footprint, the belt speed and the constants of motion."""
+    Table 1, the grasping radius, the footprint, the belt speed and the constants of motion, with
+    the actuation noise of a simulated fleet whose run has ``seed`` (None: none, as for the
+    controller of a real fleet, whose robots err by themselves)."""
     host.p = p
     host.floor = Floor(p)  # `belts` copies of Fig. 2a side by side (one: the paper's world)
     host.world = host.floor.cells[0]  # the (first) belt's geometry
@@ -56,8 +60,25 @@ def configure(host, p: Parameters) -> None:
     rigid = p.contact == "rigid"
     #: the footprint's radius where it counts for walls and arrivals (0: soft footprints)
     host.contact_radius = host.footprint / 2 if rigid else 0.0
+    decay, kick, key = noise_constants(p, host.dt, seed)
     host.motion = Motion(p.k_a / (L * L), p.c_ua / L, p.c_ic / L, p.v_max * L, host.dt,
-                         host.footprint if rigid else 0.0)
+                         host.footprint if rigid else 0.0, decay, kick, key)
+
+
+#: the actuation noise's key beside the run's seed (``numpy.random.default_rng([seed, STREAM])``)
+NOISE_STREAM = 0x4D4F5645  # "MOVE"
+
+
+def noise_constants(p: Parameters, dt: float, seed) -> tuple[float, float, float]:
+    """(a, b, key) of ``forces.heading_error`` for ``motion_noise`` sigma and
+    ``motion_noise_time`` tau: a = exp(-dt / tau) (0 when tau = 0: a fresh error each step),
+    b = sigma sqrt(1 - a^2), and the run's 32-bit noise key, drawn from its seed; (0, 0, 0)
+    without noise or without a seed."""
+    if p.motion_noise == 0.0 or seed is None:
+        return 0.0, 0.0, 0.0
+    decay = math.exp(-dt / p.motion_noise_time) if p.motion_noise_time > 0 else 0.0
+    key = int(np.random.default_rng([int(seed), NOISE_STREAM]).integers(2 ** 32))
+    return decay, p.motion_noise * math.sqrt(1.0 - decay * decay), float(key)
 
 
 def decide(host, robot_xy: np.ndarray, items: list, item_xy: np.ndarray,
