@@ -1,5 +1,7 @@
 """Fig. 4c: the world at an instant of congestion around the unload area and the corridor, found
-by replaying a real run of a sweep (runs are exactly reproducible from their seed)."""
+by replaying a real run of a sweep (runs are exactly reproducible from their seed): the run with
+the most head-on encounters in the corridor, then the longest jam (``model/jams.py``), and in it
+the instant with the largest jam, then the most crowding of the corridor and unload area."""
 
 from __future__ import annotations
 
@@ -25,26 +27,33 @@ def congestion_score(model: FleetModel) -> int:
                + 2 * np.count_nonzero((areas == Area.IC) & (states == State.UNLOAD)))
 
 
+#: what makes a run the one to replay, in order (each column where the runs have it)
+PICK_BY = ("corridor_encounters", "jam_longest_s", "corridor_incursions", "lost_ratio", "n_robots")
+
+
 def pick_run(runs: pd.DataFrame) -> pd.Series:
-    """The run to replay: without the rule if there are such runs; the most s3 robots entering
-    the corridor against the flow (the congestion of §4), then the most items lost, then the
-    largest fleet, then the lowest run_id."""
+    """The run to replay: without the rule if there are such runs; the most head-on encounters
+    of s3 and s4 robots in the corridor (the congestion of §4), then the longest jam, then the
+    most s3 robots entering the corridor, the most items lost, the largest fleet, the lowest
+    run_id."""
     pool = runs[~runs["corridor_rule"]] if (~runs["corridor_rule"]).any() else runs
-    keys = [k for k in ("corridor_incursions", "lost_ratio", "n_robots") if k in pool.columns]
+    keys = [k for k in PICK_BY if k in pool.columns]
     order = pool.sort_values([*keys, "run_id"], ascending=[False] * len(keys) + [True])
     return order.iloc[0]
 
 
 def find_congestion(params: dict, seed: int) -> tuple[int, int]:
-    """(step, score) of the most congested step of the run (the first one, on ties)."""
+    """(step, score) of the most congested step of the run: the largest jam (robots in the
+    largest cluster of stalled robots, ``model.jam_robots``), then the highest
+    ``congestion_score``; the first one on ties."""
     model = FleetModel(rng=seed, **params)
-    best_step, best = 0, -1
+    best_step, best = 0, (-1, -1)
     while model.running:
         model.step()
-        score = congestion_score(model)
+        score = (model.jam_robots, congestion_score(model))
         if score > best:
             best_step, best = model.steps, score
-    return best_step, best
+    return best_step, best[1]
 
 
 def render_congestion(params: dict, seed: int, path: str | Path) -> dict:

@@ -49,6 +49,8 @@ METRICS = ["duration_s", "steps", "items_total", "items_collected", "items_lost"
            "overlap_pairs_mean", "overlap_pairs_max", "corridor_incursions",
            "contacts_mean", "contacts_max", "speed_ratio_mean", "stalled_share", "longest_stall_s",
            "coverage_mean", "s1_lower_share",
+           "jams", "jams_dissolved", "jam_time_share", "jam_longest_s",  # (model/jams.py)
+           "corridor_encounters", "lost_ratio_after_encounter",
            "robots_s1", "robots_s2", "robots_s3", "robots_s4",
            "robots_failed", "failures", "items_dropped",  # (failures, beyond the paper)
            "grip_misses", "tracks_lost"]  # (the closed loop)
@@ -235,6 +237,8 @@ class ResultsFolder:
             raise ConfigError(f"{self.path}: every run failed; the errors are in "
                               f"{self.path / 'failed.csv'}")
         runs = pd.DataFrame(rows).sort_values("run_id", kind="stable").reset_index(drop=True)
+        if "lost_ratio_after_encounter" in runs:  # (empty for a run without an encounter)
+            runs["lost_ratio_after_encounter"] = runs["lost_ratio_after_encounter"].astype(float)
         atomic_write(self.path / "runs.parquet", lambda tmp: runs.to_parquet(tmp, index=False))
         atomic_write(self.path / "runs.csv", lambda tmp: runs.to_csv(tmp, index=False))
         if specs and specs[0].series:

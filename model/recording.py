@@ -8,6 +8,19 @@ from __future__ import annotations
 from agents.state import State
 
 
+def _jam_figure(name: str):
+    def figure(model):
+        return model.stats.jam_watch.summary(model)[name]
+
+    figure.__name__ = name
+    return figure
+
+
+#: the jam and corridor-encounter figures of a run (``model.jams``)
+JAM_FIGURES = ("jams", "jams_dissolved", "jam_time_share", "jam_longest_s", "corridor_encounters",
+               "lost_ratio_after_encounter")
+
+
 def _state_count(state: State):
     def count(model) -> int:
         return model.state_counts[state]
@@ -48,6 +61,7 @@ class ReadOuts:
     stall_steps, longest_stall_steps, longest_stall_s = (_Of("stats") for _ in range(3))
     coverage, coverage_mean, s1_lower_share = (_Of("stats") for _ in range(3))
     corridor_incursions, grip_misses, tracks_lost = (_Of("stats") for _ in range(3))
+    jam_robots = _Of("stats")
 
     @property
     def sim_time(self) -> float:
@@ -102,6 +116,8 @@ MODEL_REPORTERS = {
     "coverage": "coverage",
     "coverage_mean": "coverage_mean",
     "s1_lower_share": "s1_lower_share",
+    "jam_robots": "jam_robots",  # stalled robots in the largest touching cluster (model/jams.py)
+    **{name: _jam_figure(name) for name in JAM_FIGURES},
     **{f"robots_{s.label}": _state_count(s) for s in State},  # (robots_failed: beyond the paper)
     "failures": "failures",
     # the closed loop: grips that missed, robots the controller lost track of

@@ -6,6 +6,7 @@
 * how fast the fleet moved against the speed Eq. 4 commanded, and stalls (``Kernel.crowding``);
 * s3 robots entering the inlet corridor (possible without the corridor rule of §4);
 * coverage of the working area by the s1 robots, once per simulated second (``model.coverage``);
+* jams and the corridor's head-on encounters, once per simulated second (``model.jams``);
 * in the closed loop: grips that missed and robots the controller lost track of;
 
 and ``summary`` gives the run's final figures (what ``fleet run --json`` prints).
@@ -17,6 +18,7 @@ import numpy as np
 
 from agents.state import State
 from model.coverage import Coverage
+from model.jams import JamWatch
 
 
 class RunStatistics:
@@ -36,6 +38,7 @@ class RunStatistics:
         self.grip_misses = 0  # closed loop: grips commanded with the item out of reach
         self.tracks_lost = 0  # closed loop: robots the controller lost track of
         self._coverage = Coverage(model)  # §2.1
+        self.jam_watch = JamWatch(model)
         self._dt = model.dt
         self._steps = 0  # steps ended (the model's steps)
 
@@ -98,7 +101,16 @@ class RunStatistics:
         return self._ratio_sum
 
     def measure_coverage(self, model) -> None:
+        """The measurements once a second: coverage, and jams (a model at its start, with no
+        step run, has no stalls to look at)."""
         self._coverage.measure(model)
+        if self._steps:
+            self.jam_watch.measure(model)
+
+    @property
+    def jam_robots(self) -> int:
+        """Stalled robots in the largest touching cluster, at the last measurement (``model.jams``)."""
+        return self.jam_watch.largest
 
     # -- read-outs --------------------------------------------------------------------------------
     @property
@@ -179,6 +191,8 @@ def summary(model) -> dict:
         "grip_misses": s.grip_misses,
         "tracks_lost": s.tracks_lost,
         "robots_by_state": {state.label: model.state_counts[state] for state in State},
+        **s.jam_watch.summary(model),
+        "motion_noise": p.motion_noise,
         "r_perc": model.r_perc,
         "r_perc_ea": model.r_perc_ea,
     }

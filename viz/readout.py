@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from agents.state import State
+from model.jams import JAM_ROBOTS
 
 
 def failures_line(model) -> str:
@@ -14,6 +15,17 @@ def failures_line(model) -> str:
             f"({p.failure_rate:g} per robot-hour, {p.failure_mode}, {repair}), repairs: "
             f"{model.repairs}, failed now: {model.state_counts[State.FAILED]}, items dropped: "
             f"{model.items_dropped}")
+
+
+def jam_line(model) -> str:
+    """The read-out of jams (``model/jams.py``): the one holding now, if any, and the run's."""
+    f = model.stats.jam_watch.summary(model)
+    now = (f"{model.jam_robots} stalled robots locked together now" if model.jam_robots >= JAM_ROBOTS
+           else "none now")
+    noise = f"; heading noise {model.p.motion_noise:g} rad" if model.p.motion_noise > 0 else ""
+    return (f"Jams: {now}; {f['jams']} so far ({f['jams_dissolved']} dissolved, longest "
+            f"{f['jam_longest_s']:.0f} s); corridor encounters s3/s4: "
+            f"{f['corridor_encounters']}{noise}")
 
 
 def readout_lines(model) -> tuple[str, ...]:
@@ -30,6 +42,7 @@ def readout_lines(model) -> tuple[str, ...]:
         f"Crowding: {model.contacts} pairs in contact, {model.stalled} robots stalled; "
         f"speed achieved / commanded {model.speed_ratio_mean:.3f}, longest stall "
         f"{model.longest_stall_s:.1f} s",
+        jam_line(model),
         f"Idle fleet covers {100 * model.coverage:.0f}% of the working area",
         failures_line(model),
     )
