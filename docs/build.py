@@ -158,7 +158,8 @@ SOFT_WORLD = dict(contact="none", k1=2.5, k4=0.15, corridor_length=0.7, corridor
 def candidates() -> list[tuple[str, Path, list[str], str | None]]:
     """(name, experiment file, extra ``fleet sweep`` options, change) of every 7-replicate
     candidate; the soft world's own defaults are grasp05's file with the default grasp radius."""
-    files = [p for p in sorted(CALIBRATION.glob("*.toml")) if not p.stem.startswith("lhs_")]
+    files = [p for p in sorted(CALIBRATION.glob("*.toml"))
+             if not p.stem.startswith(("lhs_", "noise_"))]
     soft = ("soft_default", CALIBRATION / "grasp05.toml",
             ["--set", "grasp_radius=0.1", "--name", "cal_soft_default"], "(none)")
     return [soft] + [(p.stem, p, [], None) for p in files]
@@ -205,6 +206,72 @@ def describe(path: Path, fixed: dict) -> str:
     if "): " in header:
         return header.split("): ", 1)[1]
     return ", ".join(f"{k} = {v}" for k, v in fixed.items() if SOFT_WORLD.get(k, ...) != v)
+
+
+def noise(b: Build) -> dict:
+    """The actuation-noise searches of experiments/calibration/noise_*.toml (grids and a Latin
+    hypercube), each candidate ranked by the findings it holds; then ``noise_on_paper``."""
+    from analysis.calibration import candidate_columns, rank
+    from analysis.report import load_runs
+
+    lines = ["| file | setting | findings held | g_e 30 / 32 / 34 on (%) | range 30–32 off (%) | "
+             "range 30–32 on (%) | range 14–24 off (%) | jam time 30–32 off / on (%) |",
+             "|---|---|---|---:|---:|---:|---:|---:|"]
+    for path in sorted(CALIBRATION.glob("noise_*.toml")):
+        folder = b.fresh(f"calibration/{path.stem}")
+        quick = ["--replicates", "2", "--duration", "60"] if b.quick else []
+        seconds = fleet("sweep", "--config", path, "--out", folder, *quick)
+        runs = load_runs(folder)
+        by = candidate_columns(runs)
+        ranked = rank(runs, by)
+        if "motion_noise" in by and "point" not in runs:  # (a grid: in the order of its values)
+            ranked = ranked.sort_values(by, kind="stable")
+        for r in ranked.itertuples():
+            setting = [getattr(r, c) for c in by]
+            mine = runs[(runs[by] == setting).all(axis=1)]
+            big = mine[mine["n_robots"].between(30, 32)]
+            jam = [100 * big[big["corridor_rule"] == rule]["jam_time_share"].mean()
+                   for rule in (False, True)]
+            held = ", ".join(str(i) for i in range(1, 5) if getattr(r, f"f{i}")) or "none"
+            lines.append(
+                f"| `{path.name}` | " + ", ".join(f"{c} {v:.3g}" for c, v in zip(by, setting))
+                + f" | {held} | " + " / ".join(f"{100 * g:.1f}" for g in (r.ge30_on, r.ge32_on, r.ge34_on))
+                + f" | {100 * r.spread30_32_off:.1f} | {100 * r.spread30_32_on:.1f} | "
+                f"{100 * r.spread14_24_off:.1f} | {jam[0]:.1f} / {jam[1]:.1f} |")
+        lines.append(f"| `{path.name}` | {len(runs):,} runs in {minutes(seconds)} |  |  |  |  |  |  |")
+    return {"calibration-noise": "\n".join(lines), "calibration-noise-paper": noise_on_paper(b)}
+
+
+#: noise settings of the searches checked on the paper's own sweep (experiments/paper_fig4.toml)
+NOISE_ON_PAPER_SWEEP = ((0.35, 2.0), (0.4, 1.0))
+
+
+def noise_on_paper(b: Build) -> str:
+    """The four findings at each of ``NOISE_ON_PAPER_SWEEP`` on the paper's sweep, with its 7
+    replicates (seeds 1..7) and with 21 others (seeds 101..121)."""
+    from analysis.metrics import global_evaluation
+    from analysis.report import check_findings, load_runs
+
+    lines = ["| motion_noise (rad) | motion_noise_time (s) | replicates (seeds) | findings held | "
+             "finding 3 (with the rule) | finding 4 | rule off at 30–32: s3 corridor entries, "
+             "encounters per run |", "|---:|---:|---|---|---|---|---|"]
+    for sigma, tau in NOISE_ON_PAPER_SWEEP:
+        for replicates, seed in ((7, 1), (21, 101)):
+            folder = b.fresh(f"calibration/noise_paper_{sigma:g}_{tau:g}_{replicates}")
+            quick = ["--replicates", "1", "--duration", "60", "--robots", "4,16,24,30,32,34"] \
+                if b.quick else ["--replicates", replicates]
+            fleet("sweep", "--config", ROOT / "experiments" / "paper_fig4.toml", "--set",
+                  f"motion_noise={sigma}", "--set", f"motion_noise_time={tau}", "--seed", seed,
+                  *quick, "--out", folder, "--name", f"noise_paper_{sigma:g}_{tau:g}")
+            runs = load_runs(folder)
+            found = check_findings(global_evaluation(runs, by=["n_robots", "corridor_rule"]), runs)
+            held = ", ".join(str(f.number) for f in found if f.holds) or "none"
+            big = runs[~runs["corridor_rule"] & runs["n_robots"].between(30, 32)]
+            lines.append(
+                f"| {sigma:g} | {tau:g} | {replicates} ({seed}..{seed + replicates - 1}) | {held} | "
+                f"{found[2].mark}: {found[2].evidence} | {found[3].mark}: {found[3].evidence} | "
+                f"{big['corridor_incursions'].mean():.1f}, {big['corridor_encounters'].mean():.1f} |")
+    return "\n".join(lines)
 
 
 CANDIDATE_HEADER = ("| candidate | change | rule | 4 | 16 | 24 | 30 | 32 | 34 | range 30–32 | "
@@ -416,6 +483,7 @@ PARTS = {"params": (params, "instant"), "reproduce": (reproduce, "1-2 min; --qui
          "studies": (studies, "15 min; --quick 3 min"),
          "sensitivity": (sensitivity, "25 min; --quick 5 min"),
          "calibration": (calibration, "22 min; --quick 3 min"),
+         "noise": (noise, "27 min; --quick 1 min"),
          "performance": (performance, "20 min; --quick 1 min"),
          "instructions": (instructions, "15 min, needs valgrind; --quick 5 min"),
          "controller": (controller, "2 min; --quick 30 s"),

@@ -36,6 +36,8 @@ JAM_ROBOTS = 3
 #: the shortest time such a cluster must hold to count as a jam
 JAM_LASTS_S = 5.0
 
+_IC, _UNLOAD, _RETURN = int(Area.IC), int(State.UNLOAD), int(State.RETURN)
+
 
 def clusters(xy: np.ndarray, touch: float) -> list[list[int]]:
     """The connected groups of the points ``xy`` (rows), two points connected when at most
@@ -72,14 +74,17 @@ class JamWatch:
         self._pairs: set[tuple[int, int]] = set()  # s3/s4 pairs touching in the corridor
         self.encounters = 0
         self._at_first: tuple[int, int] | None = None  # (items total, lost) at the first one
+        self.recorded: tuple[int, dict] | None = None  # (step, summary) the records last read
 
     def measure(self, model) -> None:
         """Look at the fleet where it stands now (at time ``model.sim_time``)."""
         n = model.p.n_robots
         xy = model.space.agent_positions[:n]
-        stalled = np.flatnonzero(model.stats.stall_steps >= self.stalled_steps)
-        groups = clusters(xy[stalled], self.touch) if len(stalled) else []
-        self.largest = max((len(g) for g in groups), default=0)
+        stalled = (model.stats.stall_steps >= self.stalled_steps).nonzero()[0]
+        if len(stalled) > 1:
+            self.largest = max(len(g) for g in clusters(xy[stalled], self.touch))
+        else:
+            self.largest = len(stalled)
         t = model.sim_time
         if self.largest >= JAM_ROBOTS:
             if self._since is None:
@@ -97,13 +102,15 @@ class JamWatch:
             self.longest = max(self.longest, lasted)
 
     def _encounters(self, model, xy) -> None:
-        in_corridor = model.area_codes == Area.IC
-        s3 = np.flatnonzero(in_corridor & (model.state_codes == State.UNLOAD))
-        s4 = np.flatnonzero(in_corridor & (model.state_codes == State.RETURN))
+        corridor = (model.area_codes == _IC).nonzero()[0].tolist()
         pairs = set()
-        if len(s3) and len(s4):
-            d2 = ((xy[s3][:, None, :] - xy[s4][None, :, :]) ** 2).sum(-1)
-            pairs = {(int(s3[a]), int(s4[b])) for a, b in np.argwhere(d2 <= self.touch ** 2).tolist()}
+        if len(corridor) > 1:  # (rarely more than a few robots: plain Python)
+            states = model.state_codes[corridor].tolist()
+            s3 = [i for i, s in zip(corridor, states) if s == _UNLOAD]
+            s4 = [i for i, s in zip(corridor, states) if s == _RETURN]
+            reach = self.touch * self.touch
+            pairs = {(a, b) for a in s3 for b in s4
+                     if (xy[a, 0] - xy[b, 0]) ** 2 + (xy[a, 1] - xy[b, 1]) ** 2 <= reach}
         new = pairs - self._pairs
         if new and self._at_first is None:
             self._at_first = (model.items_total, model.items_lost)

@@ -67,6 +67,15 @@ def test_a_cluster_that_holds_long_enough_is_a_jam_and_one_that_ends_dissolved()
     assert f["jam_time_share"] == pytest.approx((JAM_LASTS_S + 1) / s.sim_time)
 
 
+def test_a_cluster_of_exactly_the_shortest_time_is_a_jam():
+    s = Scene(LINE)
+    s.second()
+    for _ in range(int(JAM_LASTS_S)):  # (seen at t = 2, ..., 6 s; gone at 7 s: 5 s)
+        s.second(stalled=range(JAM_ROBOTS))
+    s.second()
+    assert s.figures()["jams"] == 1 and s.figures()["jam_longest_s"] == JAM_LASTS_S
+
+
 def test_too_few_too_short_or_apart_is_no_jam():
     short = Scene(LINE)
     for _ in range(int(JAM_LASTS_S) - 1):

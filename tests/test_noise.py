@@ -168,6 +168,7 @@ def test_noise_changes_the_run_only_through_the_heading():
     assert not np.array_equal(plain.space.agent_positions[:16], noisy.space.agent_positions[:16])
 
 
+@pytest.mark.slow  # (a subprocess)
 def test_a_noisy_run_is_the_same_in_a_fresh_process():
     code = ("import json; from model.fleet import FleetModel; "
             "m = FleetModel(rng=9, n_robots=20, duration=30, motion_noise=0.25); m.run(); "
@@ -178,6 +179,7 @@ def test_a_noisy_run_is_the_same_in_a_fresh_process():
     assert np.array(__import__("json").loads(out.stdout)).tolist() == m.space.agent_positions[:20].tolist()
 
 
+@pytest.mark.slow  # (a subprocess each)
 @pytest.mark.parametrize("option, value, says", [
     ("motion_noise", "-0.1", "motion_noise"), ("motion_noise", "4", "motion_noise"),
     ("motion_noise", "nan", "motion_noise"), ("motion_noise", "abc", "motion_noise"),
@@ -188,3 +190,18 @@ def test_bad_noise_values_are_one_clear_line_and_exit_2(option, value, says):
     assert res.returncode == 2, res.stderr
     assert says in res.stderr and "Traceback" not in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1, res.stderr
+
+
+def test_the_closed_loop_turns_the_controller_s_commands_and_a_seed_fixes_it():
+    from control.loop import ClosedLoopModel
+
+    def run(sigma):
+        m = ClosedLoopModel(rng=7, n_robots=12, duration=20, motion_noise=sigma)
+        m.run()
+        return m.space.agent_positions[:12].copy(), m.heading.copy(), m.controller.motion
+
+    plain, _, _ = run(0.0)
+    noisy, heading, controller_motion = run(0.3)
+    again, _, _ = run(0.3)
+    assert heading.any() and controller_motion.noise_kick == 0.0  # (the world errs, not it)
+    assert np.array_equal(noisy, again) and not np.array_equal(noisy, plain)
