@@ -158,3 +158,18 @@ def test_a_run_reports_its_jams_consistently():
     records = m.datacollector.get_model_vars_dataframe()
     assert {"jam_robots", "jams", "jam_time_share"} <= set(records.columns)
     assert records["jams"].iloc[-1] == f["jams"]
+
+
+def test_a_sweep_row_carries_the_jam_figures_of_its_run():
+    from batch.experiment import RunSpec
+    from batch.sweep import METRICS, run_one
+
+    params = {"n_robots": 32, "corridor_rule": True, "duration": 200.0}
+    row, _ = run_one(RunSpec(0, 0, 1, params, ("n_robots",)))
+    m = FleetModel(rng=1, **params)
+    f = m.run()
+    for name in ("jams", "jams_dissolved", "jam_time_share", "jam_longest_s", "corridor_encounters"):
+        assert name in METRICS and row[name] == f[name], name
+    after = f["lost_ratio_after_encounter"]
+    assert row["lost_ratio_after_encounter"] == after or (after is None and row[
+        "lost_ratio_after_encounter"] is None)
