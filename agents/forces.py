@@ -39,6 +39,8 @@ class Motion(NamedTuple):
     noise_decay: float = 0.0
     noise_kick: float = 0.0
     noise_key: float = 0.0
+    #: ``stall_escape`` in steps (0: never): a robot stalled this long steps aside (``motion``)
+    escape_steps: float = 0.0
 
 
 @compilable
@@ -341,8 +343,15 @@ def turned(vx, vy, angle):
 
 
 @compilable
+def steps_aside(stalled_steps, k):
+    """Whether a robot stalled for ``stalled_steps`` steps in a row steps aside this step
+    (``stall_escape``, an extension of the paper's controller; ``k``: ``Motion``)."""
+    return k.escape_steps > 0.0 and stalled_steps >= k.escape_steps
+
+
+@compilable
 def motion(state, x, y, push_x, push_y, walls, r_edge, target_x, goals, k, obstacles, limits, m,
-           heading=0.0):
+           heading=0.0, aside=False):
     """One robot's step: R_i of Eq. 3 (s1) / Eq. 6 (s2) / §2.3-2.4 (s3, s4), Eq. 4, one step.
 
     (push_x, push_y) is the sum of Eq. 1 over the robots it perceives; ``walls`` are the edges of
@@ -353,8 +362,9 @@ def motion(state, x, y, push_x, push_y, walls, r_edge, target_x, goals, k, obsta
     (``obstacles``: every wall of the region its state may use, ``World.obstacles_for``) are
     added here, and the robot achieves ``closest_feasible``. With actuation noise, the robot
     drives its commanded velocity turned by its ``heading`` error (``heading_error``), before
-    contact: a robot blocked head-on may slide off. Returns (vx, vy, commanded speed: v_c or 0),
-    (vx, vy) the velocity it achieves.
+    contact: a robot blocked head-on may slide off. A robot stepping ``aside`` (``steps_aside``)
+    commands Eq. 4's velocity turned 90 degrees to its right: of a head-on pair, each passes on
+    its own right. Returns (vx, vy, commanded speed: v_c or 0), (vx, vy) the velocity it achieves.
     """
     ex = 0.0
     ey = 0.0
@@ -367,6 +377,8 @@ def motion(state, x, y, push_x, push_y, walls, r_edge, target_x, goals, k, obsta
     ox, oy = own_force(state, x, y, target_x, goals, k)
     vx, vy = velocity(rx + ox, ry + oy, k.v_c)
     commanded = k.v_c if (vx != 0.0 or vy != 0.0) else 0.0
+    if aside:
+        vx, vy = vy, -vx
     if heading != 0.0:
         vx, vy = turned(vx, vy, heading)
     if k.footprint > 0.0:

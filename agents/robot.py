@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from agents.base import PlacedAgent
-from agents.forces import heading_error, motion, neighbour_forces, stays
+from agents.forces import heading_error, motion, neighbour_forces, stays, steps_aside
 from agents.item import Item
 from agents.machine import StateMachine
 from agents.state import Area, State
@@ -75,9 +75,10 @@ class Robot(StateMachine, PlacedAgent):
                                                     states, m.p.failure_mode == "remove", r,
                                                     k.footprint, reach, limits)
         m.heading[self.row] = e = heading_error(float(m.heading[self.row]), m.steps, self.row, k)
+        aside = steps_aside(int(m.stall_steps[self.row]), k)
         vx, vy, m.commanded[self.row] = motion(state, x, y, push_x, push_y, walls, r_edge,
                                                self.target_x, self.cell.goals, k, obstacles,
-                                               limits, n_limits, e)
+                                               limits, n_limits, e, aside)
         self._plan = (x, y, x + vx * k.dt, y + vy * k.dt)  # (one step at the velocity, as the
         # fast path and a commanded real robot)
 

@@ -50,7 +50,7 @@ measured = [
                                                          m.r_ea, m.state_codes, m.area_codes)),
     ("robot order (awake_in_order)", lambda: k.awake_in_order(m.random, awake)),
     ("motion (move)", lambda: k.move(P, m.state_codes, m.area_codes, m.belt_codes, m.target_x,
-                                     m.heading, m.steps)),
+                                     m.heading, m.steps, m.stall_steps)),
     ("overlap and contact count (pairs)", pairs),
     ("one whole step (FleetModel.step)", m.step),
 ]

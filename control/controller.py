@@ -190,9 +190,11 @@ class FleetController:
         item_belt = np.array([it.belt for it in items], dtype=np.int64)
         decide(self, robot_xy, items, item_xy, item_belt, self.random)
         if n:
-            # (no actuation noise: the controller commands; a real robot's errors are its own)
+            # (no actuation noise: the controller commands, a real robot's errors are its own;
+            # it keeps no stalls, so none steps aside: stall_escape is refused in the closed loop)
             _, commanded, _ = self.kernel.move(robot_xy, self.state_codes, self.area_codes,
-                                               self.belt_codes, self.target_x, np.zeros(n), 0)
+                                               self.belt_codes, self.target_x, np.zeros(n), 0,
+                                               np.zeros(n, dtype=np.int64))
             velocity, commanded = self.kernel.velocities.copy(), commanded.copy()
         else:
             velocity, commanded = np.zeros((0, 2)), np.zeros(0)

@@ -173,7 +173,8 @@ class FleetModel(ReadOuts, Model):
             P = self.perception.robot_xy  # the frame's copy: no robot has moved since it was taken
             new, self.commanded, outside = self.kernel.move(P, self.state_codes, self.area_codes,
                                                             self.belt_codes, self.target_x,
-                                                            self.heading, self.steps)
+                                                            self.heading, self.steps,
+                                                            self.stats.stall_steps)
             self.apply_moves(P, new, outside)
 
     # Most steps change nothing that Python decides: no item arrives or is lost, no robot fails

@@ -51,6 +51,7 @@ from agents.forces import (
     neighbour_forces,
     robot_limits,
     stays,
+    steps_aside,
     unseen,
     within_limits,
 )
@@ -202,16 +203,17 @@ def perceive(rxy, rbelt, ixy, ibelt, n_belts, r_ea, states, areas, bounds, radiu
 
 
 @compiled
-def move(P, states, areas, belts, target_x, heading, step, walls, wall_start, obstacles,
-         obstacle_start, bounds, goals, radii, motion_k, grid, failed_taken_off, new, vel, commanded,
-         outside):
+def move(P, states, areas, belts, target_x, heading, step, stall_run, walls, wall_start,
+         obstacles, obstacle_start, bounds, goals, radii, motion_k, grid, failed_taken_off, new, vel,
+         commanded, outside):
     """Each robot's velocity (``forces.neighbour_forces`` over the robots around it, in ascending
     order, then ``forces.motion``) into ``vel``, its next position (one step at that velocity)
     into ``new``, its commanded speed into ``commanded``, and the rows whose new position leaves
     their area into ``outside``; returns how many rows left. (Output arrays given, not returned:
     numba boxes each returned array through a Python call.) A robot that ``stays`` keeps its
     place. ``heading``: each robot's heading error (``forces.heading_error``), updated for the
-    step numbered ``step``."""
+    step numbered ``step``; ``stall_run``: each robot's stall so far, in steps
+    (``forces.steps_aside``)."""
     k = Motion(*motion_k)
     g = Grid(*grid)
     reach = k.v_c * k.dt
@@ -240,7 +242,7 @@ def move(P, states, areas, belts, target_x, heading, step, walls, wall_start, ob
         vx, vy, speed = motion(s, x, y, push_x, push_y, walls[wall_start[c]:wall_start[c + 1]],
                                radii[s, 1], target_x[i], goal, k,
                                obstacles[obstacle_start[o]:obstacle_start[o + 1]], limits, n_limits,
-                               e)
+                               e, steps_aside(stall_run[i], k))
         nx = x + vx * k.dt
         ny = y + vy * k.dt
         vel[i, 0] = vx
@@ -317,9 +319,9 @@ def quiet_step(pos, n, shift, top, belt_rows, item_belt, item_ids, item_engaged,
         return NEEDS_PYTHON, at, 0, 0.0, 0, 0, 0, 0, 0
     for r in range(n, pos.shape[0]):
         pos[r, 1] += shift
-    n_out = move(frame_xy, states, areas, belts, target_x, heading, step, walls, wall_start,
-                 obstacles, obstacle_start, bounds, goals, radii, motion_k, grid, failed_taken_off,
-                 new, vel, commanded, outside)
+    n_out = move(frame_xy, states, areas, belts, target_x, heading, step, stall_run, walls,
+                 wall_start, obstacles, obstacle_start, bounds, goals, radii, motion_k, grid,
+                 failed_taken_off, new, vel, commanded, outside)
     if n_out > 0:
         return CONFINE, following, n_out, 0.0, 0, 0, 0, 0, 0
     for i in range(n):
@@ -648,16 +650,17 @@ class Kernel:
         self._new, self._outside = np.empty((n, 2)), np.empty(n, dtype=np.int64)
         self._vel, self._commanded, self._frame = np.empty((n, 2)), np.empty(n), np.empty((n, 2))
 
-    def move(self, P, states, areas, belts, target_x, heading, step: int):
+    def move(self, P, states, areas, belts, target_x, heading, step: int, stall_run):
         """(new, commanded, outside): the fleet's next positions, commanded speeds and the rows
         leaving their area at step ``step``, valid until the next call (the arrays are reused;
-        the velocities are ``velocities``); ``heading``, the robots' heading errors, is updated."""
+        the velocities are ``velocities``); ``heading``, the robots' heading errors, is updated;
+        ``stall_run``: their stalls so far, in steps."""
         if len(self._new) != len(P):
             self._allocate(len(P))
-        n_out = move(P, states, areas, belts, target_x, heading, step, self.walls, self.wall_start,
-                     self.obstacles, self.obstacle_start, self.bounds, self.goals, self.radii,
-                     self._motion, self._search, self.failed_taken_off, self._new, self._vel,
-                     self._commanded, self._outside)
+        n_out = move(P, states, areas, belts, target_x, heading, step, stall_run, self.walls,
+                     self.wall_start, self.obstacles, self.obstacle_start, self.bounds, self.goals,
+                     self.radii, self._motion, self._search, self.failed_taken_off, self._new,
+                     self._vel, self._commanded, self._outside)
         return self._new, self._commanded, self._outside[:n_out]
 
     @property

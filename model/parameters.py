@@ -150,6 +150,12 @@ class Parameters:
                                   "steps_per_second; 0: a fresh error each step, whose effect then "
                                   "depends on steps_per_second)", "beyond the paper", lo=0, hi=3600)
 
+    stall_escape: float = _p(0.0, "s", "an extension of the paper's controller: a robot that has "
+                             "achieved under 10 % of its commanded speed for this many seconds in a "
+                             "row steps aside, its command turned 90 degrees to its right (keep "
+                             "right), until it moves again (0: never; not in the closed loop)",
+                             "beyond the paper", lo=0, hi=3600)
+
     # --- Beyond the paper: the controller and its camera (docs/controller.md) --------------------
     closed_loop: bool = _p(False, "", "run the fleet as a real one is run: each step the simulator "
                            "gives a camera frame of its true positions to a FleetController "
@@ -257,6 +263,9 @@ class Parameters:
         elif self.failure_rate > 0:
             raise ParameterError(f"failure_rate = {self.failure_rate}: failures are not "
                                  "simulated in the closed loop (closed_loop = true); use 0")
+        elif self.stall_escape > 0:
+            raise ParameterError(f"stall_escape = {self.stall_escape}: the controller of the "
+                                 "closed loop does not step aside (closed_loop = true); use 0")
         elif self.perception != "vectorised":
             raise ParameterError(f"perception = {self.perception!r}: the closed loop's controller "
                                  "runs the compiled path; use 'vectorised'")

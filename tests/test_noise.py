@@ -205,3 +205,56 @@ def test_the_closed_loop_turns_the_controller_s_commands_and_a_seed_fixes_it():
     again, _, _ = run(0.3)
     assert heading.any() and controller_motion.noise_kick == 0.0  # (the world errs, not it)
     assert np.array_equal(noisy, again) and not np.array_equal(noisy, plain)
+
+
+# -- stepping aside (stall_escape, an extension of the paper's controller) --------------------------
+def test_a_robot_steps_aside_once_stalled_for_stall_escape_seconds():
+    k = Motion(0.0, 0.0, 0.0, 0.1, 0.05, 0.0, escape_steps=40.0)  # (2 s at 20 steps/s)
+    assert not forces.steps_aside(39, k) and forces.steps_aside(40, k) and forces.steps_aside(41, k)
+    assert not forces.steps_aside(10 ** 6, Motion(0.0, 0.0, 0.0, 0.1, 0.05, 0.0))  # (0: never)
+    m = FleetModel(rng=1, n_robots=2, stall_escape=2.0, steps_per_second=10)
+    assert m.motion.escape_steps == 20.0
+
+
+def test_stepping_aside_turns_the_command_to_the_right():
+    k = Motion(k_a=100.0, c_ua=10.0, c_ic=10.0, v_c=0.1, dt=0.05, footprint=0.0)
+    goals = (2.0, 0.5, 0.0, 0.0)  # U along +x: the command is (v_c, 0)
+    assert motion(State.UNLOAD, 0.5, 0.5, 0.0, 0.0, (), 0.1, 0.0, goals, k, (), np.empty((0, 3)), 0,
+                  0.0, False) == (0.1, 0.0, 0.1)
+    assert motion(State.UNLOAD, 0.5, 0.5, 0.0, 0.0, (), 0.1, 0.0, goals, k, (), np.empty((0, 3)), 0,
+                  0.0, True) == (0.0, -0.1, 0.1)  # (to its right: -y)
+
+
+def test_a_head_on_stall_parts_when_the_robot_steps_aside():
+    m = head_on(0.0)
+    m2 = FleetModel(rng=2, n_robots=2, contact="rigid", duration=30, stall_escape=2.0,
+                    failure_rate=1e-9, **QUIET)
+    y = m2.world.U[1]
+    m2.place_robots([(0.5, y), (0.6, y)])
+    m2.failure_times.fails_at[1] = 0.0
+    carrier, item = m2.fleet[0], m2.add_item(0.5, y)
+    carrier.engage(item, item.x)
+    carrier.grasp()
+    m.run()
+    m2.run()
+    assert m.items_collected == 0 and m2.items_collected == 1
+
+
+@pytest.mark.parametrize("n_robots", [32])
+def test_both_paths_give_the_same_run_when_robots_step_aside(n_robots):
+    runs = []
+    for perception in ("vectorised", "reference"):
+        m = FleetModel(rng=1, n_robots=n_robots, duration=120, stall_escape=2.0,
+                       perception=perception)
+        runs.append((m.run(), m.space.agent_positions.copy()))
+    assert runs[0][0] == runs[1][0] and np.array_equal(runs[0][1], runs[1][1])
+    never = FleetModel(rng=1, n_robots=n_robots, duration=120)
+    never.run()
+    assert not np.array_equal(never.space.agent_positions, runs[0][1])  # (some robot stepped aside)
+
+
+def test_stall_escape_is_refused_in_the_closed_loop():
+    from model.parameters import ParameterError
+
+    with pytest.raises(ParameterError, match="stall_escape"):
+        Parameters(closed_loop=True, stall_escape=2.0)

@@ -151,7 +151,7 @@ def test_the_kernel_reports_exactly_the_rows_whose_move_leaves_their_area():
         areas = rng.integers(0, 3, 60)
         states = rng.integers(1, 5, 60)
         new, _, outside = m.kernel.move(P, states, areas, m.belt_codes, m.target_x, m.heading,
-                                        m.steps)
+                                        m.steps, m.stall_steps)
         expected = [i for i in range(60)
                     if not m.floor.cells[m.belt_codes[i]].rects[Area(areas[i])].contains(*new[i])]
         assert outside.tolist() == expected
