@@ -45,12 +45,14 @@ item_xy = m.space.agent_positions[n:n + len(items)].copy()
 item_belt = np.array([it.belt for it in items], dtype=np.int64)
 awake = np.ones(n, dtype=bool)
 pairs = (lambda: k.pairs(P)) if hasattr(k, "pairs") else (lambda: k.overlaps(P))  # (older commits)
+# (the heading errors, the step and the stalls: not in older commits' move)
+noise = (m.heading, m.steps, m.stall_steps) if hasattr(m, "heading") else ()
 measured = [
     ("perception frame (perceive)", lambda: k.perceive(P, m.belt_codes, item_xy, item_belt,
                                                          m.r_ea, m.state_codes, m.area_codes)),
     ("robot order (awake_in_order)", lambda: k.awake_in_order(m.random, awake)),
     ("motion (move)", lambda: k.move(P, m.state_codes, m.area_codes, m.belt_codes, m.target_x,
-                                     m.heading, m.steps, m.stall_steps)),
+                                     *noise)),
     ("overlap and contact count (pairs)", pairs),
     ("one whole step (FleetModel.step)", m.step),
 ]
