@@ -22,11 +22,10 @@ were lost (items lost since, over items arrived since; empty without an encounte
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from agents.state import Area, State
+from model.rules import steps_of
 
 #: a robot is stalled for a jam after this many seconds in a row achieving under 10 % of its
 #: commanded speed
@@ -66,7 +65,7 @@ class JamWatch:
 
     def __init__(self, model):
         self.touch = model.kernel.touch
-        self.stalled_steps = math.ceil(STALLED_S * model.p.steps_per_second - 1e-9)
+        self.stalled_steps = steps_of(model.p, STALLED_S)
         self.largest = 0  # stalled robots in the largest touching cluster, at the last measurement
         self.jams = self.dissolved = 0
         self.jam_time = self.longest = 0.0
@@ -74,7 +73,7 @@ class JamWatch:
         self._pairs: set[tuple[int, int]] = set()  # s3/s4 pairs touching in the corridor
         self.encounters = 0
         self._at_first: tuple[int, int] | None = None  # (items total, lost) at the first one
-        self.recorded: tuple[int, dict] | None = None  # (step, summary) the records last read
+        self._recorded: tuple[int, dict] | None = None  # (step, summary) the records last read
 
     def measure(self, model) -> None:
         """Look at the fleet where it stands now (at time ``model.sim_time``)."""
@@ -89,17 +88,21 @@ class JamWatch:
         if self.largest >= JAM_ROBOTS:
             if self._since is None:
                 self._since = t
-        elif self._since is not None:
-            self._end(t - self._since, dissolved=True)
+        elif self._since is not None:  # (it dissolved)
+            if self._long_enough(t - self._since):
+                self.dissolved += 1
+                self._add(t - self._since)
             self._since = None
         self._encounters(model, xy)
 
-    def _end(self, lasted: float, dissolved: bool) -> None:
-        if lasted >= JAM_LASTS_S - 1e-9:
-            self.jams += 1
-            self.dissolved += dissolved
-            self.jam_time += lasted
-            self.longest = max(self.longest, lasted)
+    @staticmethod
+    def _long_enough(lasted: float) -> bool:
+        return lasted >= JAM_LASTS_S - 1e-9
+
+    def _add(self, lasted: float) -> None:
+        self.jams += 1
+        self.jam_time += lasted
+        self.longest = max(self.longest, lasted)
 
     def _encounters(self, model, xy) -> None:
         corridor = (model.area_codes == _IC).nonzero()[0].tolist()
@@ -118,19 +121,24 @@ class JamWatch:
         self._pairs = pairs
 
     # -- read-outs ------------------------------------------------------------------------------
+    def recorded(self, model) -> dict:
+        """``summary`` for the DataCollector, which asks for each figure apart: once a step."""
+        if self._recorded is None or self._recorded[0] != model.steps:
+            self._recorded = (model.steps, self.summary(model))
+        return self._recorded[1]
+
     def summary(self, model) -> dict:
         """The run's jam and encounter figures so far (a cluster still holding counts as a jam
         that did not dissolve, if it has held long enough)."""
-        jams, dissolved, jam_time, longest = self.jams, self.dissolved, self.jam_time, self.longest
-        if self._since is not None:
+        jams, jam_time, longest = self.jams, self.jam_time, self.longest
+        if self._since is not None and self._long_enough(model.sim_time - self._since):
             lasted = model.sim_time - self._since
-            if lasted >= JAM_LASTS_S - 1e-9:
-                jams, jam_time, longest = jams + 1, jam_time + lasted, max(longest, lasted)
+            jams, jam_time, longest = jams + 1, jam_time + lasted, max(longest, lasted)
         after = None
         if self._at_first is not None:
             arrived = model.items_total - self._at_first[0]
             after = (model.items_lost - self._at_first[1]) / arrived if arrived else 0.0
-        return {"jams": jams, "jams_dissolved": dissolved,
+        return {"jams": jams, "jams_dissolved": self.dissolved,
                 "jam_time_share": jam_time / model.sim_time if model.sim_time > 0 else 0.0,
                 "jam_longest_s": longest, "corridor_encounters": self.encounters,
                 "lost_ratio_after_encounter": after}

@@ -268,9 +268,8 @@ NEEDS_PYTHON, DONE, CONFINE, DUE = 0, 1, 2, 3
 def quiet_step(pos, n, shift, top, belt_rows, item_belt, item_ids, item_engaged, carried_rows,
                carrier_rows, n_eng_max, target_item, grasp_radius, n_belts, r_ea, states, areas,
                belts, target_x, heading, step, bounds, radius, words, at, order, walls, wall_start,
-               obstacles,
-               obstacle_start, goals, radii, motion_k, grid, failed_taken_off, footprint, touch,
-               dt, stall_run, frame_xy, new, vel, commanded, outside):
+               obstacles, obstacle_start, goals, radii, motion_k, grid, failed_taken_off, footprint,
+               touch, dt, stall_run, frame_xy, new, vel, commanded, outside):
     """A step in which Python has nothing to decide, in one call: the belt moves ``shift`` up
     (every item row of ``pos``: carried items are put back on their robots after the move), the
     vision frame (``perceive``) into ``frame_xy``, the robots' order drawn as ``shuffle_do``
@@ -367,9 +366,8 @@ def quiet_steps(first, limit, per_second, next_due, ratio_total, pos, n, shift, 
             pos, n, shift, top, belt_rows, item_belt, item_ids, item_engaged, carried_rows,
             carrier_rows, n_eng_max, target_item, grasp_radius, n_belts, r_ea, states, areas,
             belts, target_x, heading, first + done, bounds, radius, words, at, order, walls,
-            wall_start, obstacles,
-            obstacle_start, goals, radii, motion_k, grid, failed_taken_off, footprint, touch, dt,
-            stall_run, frame_xy, new, vel, commanded, outside)
+            wall_start, obstacles, obstacle_start, goals, radii, motion_k, grid, failed_taken_off,
+            footprint, touch, dt, stall_run, frame_xy, new, vel, commanded, outside)
         at = following
         if what != DONE:
             break
@@ -633,9 +631,8 @@ class Kernel:
             item_ids, item_engaged, carried_rows, carrier_rows, model.p.n_eng_max,
             model.target_item, model.grasp_radius, self.n_belts, model.r_ea, model.state_codes,
             model.area_codes, model.belt_codes, model.target_x, model.heading, self.bounds,
-            self.arrival_margin,
-            words, at, order, self.walls, self.wall_start, self.obstacles, self.obstacle_start,
-            self.goals, self.radii, self._motion, self._search, self.failed_taken_off,
+            self.arrival_margin, words, at, order, self.walls, self.wall_start, self.obstacles,
+            self.obstacle_start, self.goals, self.radii, self._motion, self._search, self.failed_taken_off,
             self.footprint, self.touch, self.dt, model.stats.stall_steps,
             self._frame, self._new, self._vel, self._commanded, self._outside)
         self._order.advance(at)

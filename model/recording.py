@@ -9,11 +9,8 @@ from agents.state import State
 
 
 def _jam_figure(name: str):
-    def figure(model):  # (the DataCollector asks for each figure: the summary once a step)
-        watch = model.stats.jam_watch
-        if watch.recorded is None or watch.recorded[0] != model.steps:
-            watch.recorded = (model.steps, watch.summary(model))
-        return watch.recorded[1][name]
+    def figure(model):
+        return model.stats.jam_watch.recorded(model)[name]
 
     figure.__name__ = name
     return figure

@@ -63,7 +63,12 @@ def configure(host, p: Parameters, seed=None) -> None:
     decay, kick, key = noise_constants(p, host.dt, seed)
     host.motion = Motion(p.k_a / (L * L), p.c_ua / L, p.c_ic / L, p.v_max * L, host.dt,
                          host.footprint if rigid else 0.0, decay, kick, key,
-                         float(math.ceil(p.stall_escape * p.steps_per_second - 1e-9)))
+                         float(steps_of(p, p.stall_escape)))
+
+
+def steps_of(p: Parameters, seconds: float) -> int:
+    """The fewest whole steps that last at least ``seconds`` (up to rounding)."""
+    return math.ceil(seconds * p.steps_per_second - 1e-9)
 
 
 #: the actuation noise's key beside the run's seed (``numpy.random.default_rng([seed, STREAM])``)

@@ -99,11 +99,11 @@ def test_motion_turns_the_command_before_contact():
 
 
 # -- in a run -------------------------------------------------------------------------------------------
-def head_on(noise: float) -> FleetModel:
+def head_on(noise: float, **options) -> FleetModel:
     """An s3 robot carrying an item at x = 0.5 on the line to U (1.25, 0.85), touching a failed
     robot at x = 0.6 that stays where it is; every force along that line; 30 s."""
     m = FleetModel(rng=2, n_robots=2, contact="rigid", duration=30, motion_noise=noise,
-                   failure_rate=1e-9, **QUIET)
+                   failure_rate=1e-9, **QUIET, **options)
     y = m.world.U[1]
     m.place_robots([(0.5, y), (0.6, y)])
     m.failure_times.fails_at[1] = 0.0  # (fails at the first step)
@@ -226,15 +226,7 @@ def test_stepping_aside_turns_the_command_to_the_right():
 
 
 def test_a_head_on_stall_parts_when_the_robot_steps_aside():
-    m = head_on(0.0)
-    m2 = FleetModel(rng=2, n_robots=2, contact="rigid", duration=30, stall_escape=2.0,
-                    failure_rate=1e-9, **QUIET)
-    y = m2.world.U[1]
-    m2.place_robots([(0.5, y), (0.6, y)])
-    m2.failure_times.fails_at[1] = 0.0
-    carrier, item = m2.fleet[0], m2.add_item(0.5, y)
-    carrier.engage(item, item.x)
-    carrier.grasp()
+    m, m2 = head_on(0.0), head_on(0.0, stall_escape=2.0)
     m.run()
     m2.run()
     assert m.items_collected == 0 and m2.items_collected == 1
