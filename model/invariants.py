@@ -40,6 +40,7 @@ class InvariantChecker:
         self._failed_at: dict[int, tuple[float, float]] = {}  # where each failed robot stands
         self._finished: set[int] = set()
         self._rects: np.ndarray | None = None  # the allowed areas' bounds (contact_problems)
+        self._cells: np.ndarray | None = None  # each robot's belt (contact_problems)
         self._belts: np.ndarray | None = None  # each belt's bounds (_belt_problems)
         #: the states robots were seen in after a step (s1 from the start: every robot starts in it)
         self.states_seen: set[State] = {State.COVER}
@@ -57,11 +58,12 @@ class InvariantChecker:
         out = self._belt_problems(model)
         engaged = self._robot_problems(model, out)
         out += self._item_problems(model, engaged)
-        if [int(r.state) for r in model.fleet] != model.state_codes.tolist() or \
+        states = [int(r.state) for r in model.fleet]  # (the robots' own, not the model's arrays)
+        if states != model.state_codes.tolist() or \
                 [int(r.area) for r in model.fleet] != model.area_codes.tolist():
             out.append("the model's state/area arrays disagree with the robots")
         if model.p.contact == "rigid":
-            out += self.contact_problems(model)
+            out += self.contact_problems(model, states)
         return out + self._count_problems(model)
 
     def _belt_problems(self, model) -> list[str]:
@@ -181,16 +183,18 @@ class InvariantChecker:
     #: points on a footprint's rim checked against the areas its state allows
     RIM = np.exp(2j * np.pi * np.arange(32) / 32)
 
-    def contact_problems(self, model) -> list[str]:
+    def contact_problems(self, model, states: list[int] | None = None) -> list[str]:
         """Under rigid contact: no two footprints overlap, and every footprint lies in the areas
         its robot's state allows (checked at 32 points of its rim), computed here from the
-        positions, independently of the kernels."""
+        positions and the robots' ``states`` (their values; None: read from the robots),
+        independently of the kernels."""
         out = []
         n = model.p.n_robots
         P = model.space.agent_positions[:n]
         diameter = model.footprint
-        d2 = ((P[:, None, :] - P[None, :, :]) ** 2).sum(-1)  # (squared centre distances)
-        states = np.array([int(r.state) for r in model.fleet])
+        dx, dy = P[:, None, 0] - P[None, :, 0], P[:, None, 1] - P[None, :, 1]
+        d2 = dx * dx + dy * dy  # (squared centre distances)
+        states = np.array([int(r.state) for r in model.fleet] if states is None else states)
         # a robot taken off the ceiling (failure_mode "remove") is in nobody's way
         on = ~((states == State.FAILED) & (model.p.failure_mode == "remove"))
         reach = max(diameter - self.TOLERANCE, 0.0)
@@ -198,24 +202,33 @@ class InvariantChecker:
         for i, j in close[:3].tolist():
             out.append(f"robots {model.fleet[i].unique_id} and {model.fleet[j].unique_id} overlap "
                        f"(centres {np.sqrt(d2[i, j]):.12f} apart, footprint {diameter})")
-        # the rims of all footprints at once, (n, 32), against the rectangles of each robot's
-        # allowed areas, (n, K), padded with empty ones
-        radius = diameter / 2 - self.TOLERANCE
-        X = P[:, :1] + radius * self.RIM.real
-        Y = P[:, 1:] + radius * self.RIM.imag
         # (in the closed loop a state may change where it does not allow the footprint, by a
         # camera's error, see ``problems``: there the walls are those of the navigation area)
         if model.p.closed_loop:
             states[:] = State.RETURN
-        cells = np.array([r.cell.index for r in model.fleet])
-        B = self._allowed_rects(model)[cells, states][:, None]  # (n, 1, K, 4)
+        if self._cells is None:  # (a robot's belt never changes)
+            self._cells = np.array([r.cell.index for r in model.fleet])
+        B = self._allowed_rects(model)[self._cells, states]  # (n, K, 4), padded with empty ones
+        radius = diameter / 2 - self.TOLERANCE
+        # a footprint within one allowed rectangle with its whole disc has its whole rim there:
+        # only the others are checked point by point
+        x, y = P[:, :1], P[:, 1:]
+        whole = ((B[..., 0] <= x - radius) & (x + radius <= B[..., 1]) & (B[..., 2] <= y - radius)
+                 & (y + radius <= B[..., 3])).any(-1)
+        near = np.flatnonzero(on & ~whole)
+        if not len(near):
+            return out
+        # their rims, (m, 32), against the rectangles of their allowed areas, (m, 1, K, 4)
+        X = P[near, :1] + radius * self.RIM.real
+        Y = P[near, 1:] + radius * self.RIM.imag
+        B = B[near][:, None]
         x, y = X[:, :, None], Y[:, :, None]
         inside = ((B[..., 0] <= x) & (x <= B[..., 1]) & (B[..., 2] <= y) & (y <= B[..., 3])).any(-1)
-        for i in np.flatnonzero(on & ~inside.all(-1)).tolist():
-            robot, k = model.fleet[i], int(np.argmin(inside[i]))
+        for m in np.flatnonzero(~inside.all(-1)).tolist():
+            robot, k = model.fleet[near[m]], int(np.argmin(inside[m]))
             out.append(f"robot {robot.unique_id} in {robot.state.label} at "
                        f"({robot.x}, {robot.y}): its footprint leaves the areas its state "
-                       f"allows at ({X[i, k]:.6f}, {Y[i, k]:.6f})")
+                       f"allows at ({X[m, k]:.6f}, {Y[m, k]:.6f})")
         return out
 
     def _allowed_rects(self, model) -> np.ndarray:
