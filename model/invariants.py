@@ -42,8 +42,9 @@ class InvariantChecker:
         self._rects: np.ndarray | None = None  # the allowed areas' bounds (contact_problems)
         self._cells: np.ndarray | None = None  # each robot's belt (contact_problems)
         self._belts: np.ndarray | None = None  # each belt's bounds (_belt_problems)
-        #: the states robots were seen in after a step (s1 from the start: every robot starts in it)
-        self.states_seen: set[State] = {State.COVER}
+        #: the states robots were seen in after a step (s1 from the start: every robot starts in it;
+        #: a state is added when a robot changes to it)
+        self.states_seen: set[State] = {State.COVER, *self._robot_state.values()}
         #: how often each (old, new) state change was seen from one step to the next. A robot makes
         #: at most one transition a step (``Robot.step``), so none is missed.
         self.transitions_seen: Counter[tuple[State, State]] = Counter()
@@ -101,37 +102,38 @@ class InvariantChecker:
         # in the closed loop a camera's error may leave a robot, for a while, in an
         # area its state does not allow, and a grip may miss (the robot goes on in s3, empty)
         ideal = not p.closed_loop
-        FAILED, ENGAGE, UNLOAD = State.FAILED, State.ENGAGE, State.UNLOAD
+        COVER, FAILED, ENGAGE, UNLOAD = State.COVER, State.FAILED, State.ENGAGE, State.UNLOAD
+        allowed = {state: world.allowed_areas(state) for state in State}
+        previous, seen = self._robot_state, self.states_seen
         # (rows 0..n-1 of the positions are the robots, in fleet order)
         xy = model.space.agent_positions[:p.n_robots].tolist()
         for robot, (x, y) in zip(model.fleet, xy, strict=True):
-            rect = robot.cell.rects[robot.area]
+            state, area, uid, item = robot.state, robot.area, robot.unique_id, robot.item
+            rect = robot.cell.rects[area]
             if not (rect.x0 <= x <= rect.x1 and rect.y0 <= y <= rect.y1):
-                out.append(f"robot {robot.unique_id} at ({x}, {y}) is not in its area "
-                           f"{robot.area.name}")
-            if ideal and robot.area not in world.allowed_areas(robot.state):
-                out.append(f"robot {robot.unique_id} in {robot.state.label} is in "
-                           f"{robot.area.name}, not allowed")
-            before = self._robot_state.get(robot.unique_id, State.COVER)
-            if before is not robot.state:
-                self.transitions_seen[before, robot.state] += 1
-                if (before, robot.state) not in ALLOWED_TRANSITIONS and not (
-                        p.closed_loop and before is State.FAILED and robot.state in _AFTER_TRACK):
-                    out.append(f"robot {robot.unique_id} went {before.label} -> {robot.state.label}")
-            if robot.state is FAILED:  # beyond the paper: it never moves, never engages
-                if before is FAILED and self._failed_at.get(robot.unique_id) != (x, y):
-                    out.append(f"failed robot {robot.unique_id} moved from "
-                               f"{self._failed_at.get(robot.unique_id)} to ({x}, {y})")
-                self._failed_at[robot.unique_id] = (x, y)
-                if robot.item is not None:
-                    out.append(f"failed robot {robot.unique_id} holds item {robot.item.unique_id}")
-            self.states_seen.add(robot.state)
-            self._robot_state[robot.unique_id] = robot.state
-            if robot.state is ENGAGE and (ideal or robot.item is not None):
-                engaged[robot.item] = engaged.get(robot.item, 0) + 1
-            if robot.state is UNLOAD and (robot.item is None and ideal or robot.item
-                                                is not None and robot.item.carrier is not robot):
-                out.append(f"robot {robot.unique_id} in s3 carries no item")
+                out.append(f"robot {uid} at ({x}, {y}) is not in its area {area.name}")
+            if ideal and area not in allowed[state]:
+                out.append(f"robot {uid} in {state.label} is in {area.name}, not allowed")
+            before = previous.get(uid, COVER)
+            if before is not state:
+                self.transitions_seen[before, state] += 1
+                if (before, state) not in ALLOWED_TRANSITIONS and not (
+                        p.closed_loop and before is FAILED and state in _AFTER_TRACK):
+                    out.append(f"robot {uid} went {before.label} -> {state.label}")
+                previous[uid] = state
+                seen.add(state)
+            if state is FAILED:  # beyond the paper: it never moves, never engages
+                if before is FAILED and self._failed_at.get(uid) != (x, y):
+                    out.append(f"failed robot {uid} moved from {self._failed_at.get(uid)} to "
+                               f"({x}, {y})")
+                self._failed_at[uid] = (x, y)
+                if item is not None:
+                    out.append(f"failed robot {uid} holds item {item.unique_id}")
+            elif state is ENGAGE and (ideal or item is not None):
+                engaged[item] = engaged.get(item, 0) + 1
+            elif state is UNLOAD and (item is None and ideal or item is not None
+                                      and item.carrier is not robot):
+                out.append(f"robot {uid} in s3 carries no item")
         return engaged
 
     def _item_problems(self, model, engaged: dict) -> list[str]:
