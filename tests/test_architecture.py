@@ -220,16 +220,20 @@ def tree(tmp_path_factory):
 
 @pytest.mark.slow  # (it compiles the kernels)
 def test_editing_a_rule_recompiles_the_kernels(tree):
-    before = probe(tree)
+    # before the edit: the tree's code is this checkout's, whose kernels the suite has compiled
+    # already (the same sources, so the same folder name; one compile less for the test)
+    before = probe(ROOT)
+    if not before["hits"]:  # (run alone on a clean clone: this process compiled them)
+        before = probe(ROOT)
     assert before["vectorised"] == before["reference"]
-    assert probe(tree)["hits"] > 0  # the second process uses the cache
+    assert before["hits"] > 0  # a process after the first uses the cache
     forces = tree / "agents" / "forces.py"
     text = forces.read_text()
     planted = text.replace("weight = 1.0 / (d * d)  # f(d, r) / d", "weight = 1.0 / (d * d * d)")
     assert planted != text
     forces.write_text(planted)  # Eq. 1 with 1/d^2: numba's own cache would not notice
     after = probe(tree)
-    assert after["cache"] != before["cache"] and after["hits"] == 0
+    assert Path(after["cache"]).name != Path(before["cache"]).name and after["hits"] == 0
     assert after["vectorised"] == after["reference"] != before["vectorised"]
 
 
