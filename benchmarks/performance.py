@@ -381,13 +381,18 @@ import mesa
 t1 = time.perf_counter()
 from model.fleet import FleetModel
 t2 = time.perf_counter()
-m = FleetModel(rng=1)
+# numba's own set-up at its first compiled call in a process (its typing and target registries),
+# which the first kernel a model calls would otherwise pay
+from numba.core.registry import cpu_target
+cpu_target.target_context.refresh()
 t3 = time.perf_counter()
-m.step()
+m = FleetModel(rng=1)
 t4 = time.perf_counter()
+m.step()
+t5 = time.perf_counter()
 heavy = sorted({name.split(".")[0] for name in sys.modules} & set(sys.argv[1:]))
-print(json.dumps({"mesa": t1 - t0, "model": t2 - t1, "build": t3 - t2, "step": t4 - t3,
-                  "loaded": heavy}))
+print(json.dumps({"mesa": t1 - t0, "model": t2 - t1, "numba": t3 - t2, "build": t4 - t3,
+                  "step": t5 - t4, "loaded": heavy}))
 """
 
 
@@ -407,7 +412,8 @@ def startup(root: Path = ROOT, repeats: int = 5) -> dict:
     splits = [json.loads(subprocess.run([sys.executable, "-c", STARTUP_SPLIT, *HEAVY], cwd=root,
                                         check=True, capture_output=True, text=True).stdout)
               for _ in range(repeats)]
-    out["split"] = {k: statistics.median(s[k] for s in splits) for k in ("mesa", "model", "build", "step")}
+    out["split"] = {k: statistics.median(s[k] for s in splits)
+                    for k in ("mesa", "model", "numba", "build", "step")}
     out["loaded"] = splits[0]["loaded"]
     # which heavy packages `fleet params` imports (Python's own account, -X importtime)
     log = subprocess.run([sys.executable, "-X", "importtime", "-m", "cli", "params"], cwd=root,
@@ -726,7 +732,10 @@ def startup_section(st: dict, repeats: int) -> str:
           f"| `import mesa` (Mesa 3.5's package imports its discrete spaces, scipy, networkx, pandas) "
           f"| {split['mesa']:.2f} |",
           f"| then `import model.fleet` (numba, the kernels' module) | {split['model']:.2f} |",
-          f"| building a model at the defaults (numba's first load of the kernels' cache) "
+          f"| then numba's own set-up at its first compiled call (its typing and target "
+          f"registries, once a process, whichever compiled function is called first) "
+          f"| {split['numba']:.2f} |",
+          f"| then building a model at the defaults (its kernels loaded from numba's cache) "
           f"| {split['build']:.2f} |",
           f"| its first step | {split['step']:.3f} |", "",
           f"Of the heavy packages ({', '.join(HEAVY)}), that process had loaded "
