@@ -268,3 +268,25 @@ def test_the_reference_path_and_central_policies_decide_every_step_in_python():
     from control.loop import ClosedLoopModel
 
     assert not ClosedLoopModel(rng=1, n_robots=4).quiet_steps
+
+
+# -- a neighbour at the edge of the perception radius ------------------------------------------------
+def test_a_robot_at_the_edge_of_the_perception_radius_counts_the_same_on_both_paths():
+    """Two robots in s1, 1e-10 of r_perc inside (then outside) each other's radius: Eq. 1's f = 1/d
+    holds up to d = r inclusive, so inside, each pushes the other by about 1/r, on both paths. The
+    reference path asks Mesa's space for a little more than the radius and keeps the exact test
+    of the fast path; asking for a little less would drop the neighbour and move the robots
+    otherwise."""
+    kw = dict(n_robots=2, arrival_mean=1e6, arrival_sd=0.0, duration=1.0)
+    after = {}
+    for inside in (True, False):
+        fast, ref = fast_model(1, **kw), FleetModel(rng=1, perception="reference", **kw)
+        r = fast.radii[fast.fleet[0].state][0]
+        d = r * (1 - 1e-10 if inside else 1 + 1e-10)
+        for m in (fast, ref):
+            m.place_robots([(0.1, 0.1), (0.1 + d / np.sqrt(2), 0.1 + d / np.sqrt(2))])
+            m.step()
+        assert np.array_equal(fast.space.agent_positions[:2], ref.space.agent_positions[:2])
+        after[inside] = fast.space.agent_positions[:2].copy()
+    # (robot 0 sits on the corner's diagonal, which every force keeps it on; robot 1 does not)
+    assert np.abs(after[True][1] - after[False][1]).max() > 1e-6  # inside, the push counted
