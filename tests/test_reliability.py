@@ -62,8 +62,10 @@ def test_sigkill_at_random_moments_then_resume_equals_an_uninterrupted_sweep(tmp
         assert not (out / "runs.parquet").exists()
         seen.append(len(parts))
     assert seen == sorted(seen) and 0 < seen[-1] < 24, seen  # nothing finished is ever lost
+    finished = {p: p.stat().st_mtime_ns for p in _parts(out)}
     res = fleet(*SWEEP, "--out", str(out))
     assert res.returncode == 0, res.stderr
+    assert {p: p.stat().st_mtime_ns for p in finished} == finished  # none of them run again
     resumed = pd.read_parquet(out / "runs.parquet")
     pd.testing.assert_frame_equal(resumed, whole)
     assert list(resumed.run_id) == list(range(24))  # none lost, none twice

@@ -1,4 +1,5 @@
-"""Sweeps end to end through the CLI: tidy rows, determinism, processes, resume after a real kill."""
+"""Sweeps end to end through the CLI: tidy rows, determinism, processes, Ctrl-C and resume (a real
+kill at random moments and its resume: test_reliability.py)."""
 
 import json
 import os
@@ -70,34 +71,6 @@ def test_rerunning_a_complete_sweep_runs_nothing(tmp_path):
     mtimes = [p.stat().st_mtime_ns for p in parts]
     sweep(tmp_path / "a")
     assert [p.stat().st_mtime_ns for p in parts] == mtimes
-
-
-def test_resume_after_a_real_kill_gives_the_rows_of_an_uninterrupted_sweep(tmp_path):
-    args = ["sweep", "--robots", "6,10,14", "--replicates", "3", "--rule", "both",
-            "--duration", "90", "--processes", "2", "--no-progress"]
-    out = tmp_path / "killed"
-    proc = subprocess.Popen([FLEET, *args, "--out", str(out)], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, start_new_session=True)
-    parts = out / "parts"
-    deadline = time.time() + 120
-    while time.time() < deadline and len(list(parts.glob("run-*.json"))) < 4:
-        time.sleep(0.05)
-    os.killpg(proc.pid, signal.SIGKILL)  # the sweep and its worker processes, no clean-up
-    proc.wait()
-    kept = sorted(parts.glob("run-*.json"))
-    assert 4 <= len(kept) < 18, "the kill must land mid-sweep"
-    assert not (out / "runs.parquet").exists()
-    before = {p.name: p.stat().st_mtime_ns for p in kept}
-    res = fleet(*args, "--out", str(out))
-    assert res.returncode == 0, res.stderr
-    for p in kept:  # finished runs were not run again
-        assert p.stat().st_mtime_ns == before[p.name]
-    resumed = pd.read_parquet(out / "runs.parquet")
-    res = fleet(*args, "--out", str(tmp_path / "whole"))
-    assert res.returncode == 0, res.stderr
-    whole = pd.read_parquet(tmp_path / "whole" / "runs.parquet")
-    pd.testing.assert_frame_equal(resumed, whole)
-    assert not list(out.rglob("*.tmp"))
 
 
 def test_series_table(tmp_path):
