@@ -1,6 +1,7 @@
 """Interrupted and damaged work: SIGKILL at random moments, corrupt or locked results folders,
 unwritable outputs. Nothing already written is lost or damaged; every refusal is one line."""
 
+import fcntl
 import json
 import os
 import random
@@ -141,8 +142,9 @@ def test_a_second_sweep_into_a_folder_in_use_is_refused(tmp_path):
     finally:
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
-    res = fleet(*SWEEP, "--out", str(out))  # the lock died with its process
-    assert res.returncode == 0, res.stderr
+    with open(out / ".lock", "a+") as lock:  # the lock died with its process: the folder is free
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)  # (a sweep into it after a kill runs:
+        # the random-kill test above resumes five times into the folder of a killed sweep)
 
 
 @pytest.mark.parametrize("args, message", [
