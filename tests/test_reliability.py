@@ -33,8 +33,13 @@ def _parts(out: Path) -> list[Path]:
     return sorted((out / "parts").glob("run-*.json")) if (out / "parts").exists() else []
 
 
+#: the same sweep in one process (the uninterrupted run and the last resume: the rows do not depend
+#: on the processes, ``test_sweep.py``; the kills hit a sweep with its worker processes)
+INLINE = [*SWEEP[:SWEEP.index("--processes")], "--processes", "1", "--no-progress"]
+
+
 def test_sigkill_at_random_moments_then_resume_equals_an_uninterrupted_sweep(tmp_path):
-    res = fleet(*SWEEP, "--out", str(tmp_path / "whole"))
+    res = fleet(*INLINE, "--out", str(tmp_path / "whole"))
     assert res.returncode == 0, res.stderr
     whole = pd.read_parquet(tmp_path / "whole" / "runs.parquet")
     out = tmp_path / "killed"
@@ -64,7 +69,7 @@ def test_sigkill_at_random_moments_then_resume_equals_an_uninterrupted_sweep(tmp
         seen.append(len(parts))
     assert seen == sorted(seen) and 0 < seen[-1] < 24, seen  # nothing finished is ever lost
     finished = {p: p.stat().st_mtime_ns for p in _parts(out)}
-    res = fleet(*SWEEP, "--out", str(out))
+    res = fleet(*INLINE, "--out", str(out))
     assert res.returncode == 0, res.stderr
     assert {p: p.stat().st_mtime_ns for p in finished} == finished  # none of them run again
     resumed = pd.read_parquet(out / "runs.parquet")

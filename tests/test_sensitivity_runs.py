@@ -71,9 +71,11 @@ def test_resume_after_sigkill_gives_the_indices_of_an_uninterrupted_run(tmp_path
     kept = len(list(parts.glob("run-*.json")))
     assert 5 <= kept < 4 * 4 * 2 * 2, "the kill must land mid-run"
     assert not (out / "indices.csv").exists()
-    res = fleet(*args, "--out", str(out))
+    # (resumed and run whole in one process: the indices do not depend on the processes)
+    inline = [*args[:args.index("--processes")], "--processes", "1", "--no-progress"]
+    res = fleet(*inline, "--out", str(out))
     assert res.returncode == 0, res.stderr
-    whole = fleet(*args, "--out", str(tmp_path / "whole"))
+    whole = fleet(*inline, "--out", str(tmp_path / "whole"))
     assert whole.returncode == 0, whole.stderr
     pd.testing.assert_frame_equal(pd.read_csv(out / "indices.csv"),
                                   pd.read_csv(tmp_path / "whole" / "indices.csv"))
