@@ -736,7 +736,7 @@ def startup_section(st: dict, repeats: int) -> str:
           f"registries, once a process, whichever compiled function is called first) "
           f"| {split['numba']:.2f} |",
           f"| then building a model at the defaults (its kernels loaded from numba's cache) "
-          f"| {split['build']:.2f} |",
+          f"| {split['build']:.3f} |",
           f"| its first step | {split['step']:.3f} |", "",
           f"Of the heavy packages ({', '.join(HEAVY)}), that process had loaded "
           f"{', '.join(st['loaded']) or 'none'}, and not "
