@@ -103,7 +103,6 @@ class InvariantChecker:
         # area its state does not allow, and a grip may miss (the robot goes on in s3, empty)
         ideal = not p.closed_loop
         COVER, FAILED, ENGAGE, UNLOAD = State.COVER, State.FAILED, State.ENGAGE, State.UNLOAD
-        allowed = {state: world.allowed_areas(state) for state in State}
         previous, seen = self._robot_state, self.states_seen
         # (rows 0..n-1 of the positions are the robots, in fleet order)
         xy = model.space.agent_positions[:p.n_robots].tolist()
@@ -112,7 +111,7 @@ class InvariantChecker:
             rect = robot.cell.rects[area]
             if not (rect.x0 <= x <= rect.x1 and rect.y0 <= y <= rect.y1):
                 out.append(f"robot {uid} at ({x}, {y}) is not in its area {area.name}")
-            if ideal and area not in allowed[state]:
+            if ideal and area not in world.allowed_areas(state):
                 out.append(f"robot {uid} in {state.label} is in {area.name}, not allowed")
             before = previous.get(uid, COVER)
             if before is not state:
@@ -185,18 +184,18 @@ class InvariantChecker:
     #: points on a footprint's rim checked against the areas its state allows
     RIM = np.exp(2j * np.pi * np.arange(32) / 32)
 
-    def contact_problems(self, model, states: list[int] | None = None) -> list[str]:
+    def contact_problems(self, model, states: list[int]) -> list[str]:
         """Under rigid contact: no two footprints overlap, and every footprint lies in the areas
         its robot's state allows (checked at 32 points of its rim), computed here from the
-        positions and the robots' ``states`` (their values; None: read from the robots),
-        independently of the kernels."""
+        positions and the robots' ``states`` (their values, read from the robots), independently
+        of the kernels."""
         out = []
         n = model.p.n_robots
         P = model.space.agent_positions[:n]
         diameter = model.footprint
         dx, dy = P[:, None, 0] - P[None, :, 0], P[:, None, 1] - P[None, :, 1]
         d2 = dx * dx + dy * dy  # (squared centre distances)
-        states = np.array([int(r.state) for r in model.fleet] if states is None else states)
+        states = np.array(states)
         # a robot taken off the ceiling (failure_mode "remove") is in nobody's way
         on = ~((states == State.FAILED) & (model.p.failure_mode == "remove"))
         reach = max(diameter - self.TOLERANCE, 0.0)
