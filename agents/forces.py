@@ -350,6 +350,16 @@ def steps_aside(stalled_steps, k):
 
 
 @compilable
+def wall_row(walls, q):
+    """Wall ``q`` of a table of walls (rows of six numbers, ``edge_repulsion``'s segment) as a
+    tuple. (Compiled, a row handed on as an array view costs a reference count, taken and given
+    back, at each wall of each robot of each step: on the fast path at 10,000 robots over a
+    quarter of the fleet's move. Six numbers cost nothing.)"""
+    w = walls[q]
+    return (w[0], w[1], w[2], w[3], w[4], w[5])
+
+
+@compilable
 def motion(state, x, y, push_x, push_y, walls, r_edge, target_x, goals, k, obstacles, limits, m,
            heading=0.0, aside=False):
     """One robot's step: R_i of Eq. 3 (s1) / Eq. 6 (s2) / §2.3-2.4 (s3, s4), Eq. 4, one step.
@@ -368,8 +378,8 @@ def motion(state, x, y, push_x, push_y, walls, r_edge, target_x, goals, k, obsta
     """
     ex = 0.0
     ey = 0.0
-    for wall in walls:
-        fx, fy = edge_repulsion(x, y, wall, r_edge)
+    for q in range(len(walls)):
+        fx, fy = edge_repulsion(x, y, wall_row(walls, q), r_edge)
         ex += fx
         ey += fy
     rx = push_x + ex
@@ -383,8 +393,8 @@ def motion(state, x, y, push_x, push_y, walls, r_edge, target_x, goals, k, obsta
         vx, vy = turned(vx, vy, heading)
     if k.footprint > 0.0:
         reach = k.v_c * k.dt
-        for wall in obstacles:
-            m = add_wall_limit(limits, m, x, y, wall, k.footprint / 2.0, reach)
+        for q in range(len(obstacles)):
+            m = add_wall_limit(limits, m, x, y, wall_row(obstacles, q), k.footprint / 2.0, reach)
         ux, uy = closest_feasible(vx * k.dt, vy * k.dt, limits, m, CONTACT_SLACK * k.footprint)
         vx = ux / k.dt
         vy = uy / k.dt

@@ -53,6 +53,7 @@ from agents.forces import (
     stays,
     steps_aside,
     unseen,
+    wall_row,
     within_limits,
 )
 from agents.state import (
@@ -132,16 +133,17 @@ def grid_cells(P, g):
 
 
 @inline
-def candidates(i, cid, start, members, g, buf):
-    """The robots in the 3 x 3 cells around robot i (itself included), ascending, into buf."""
-    cx, cy = cid[i] % g.nx, cid[i] // g.nx
+def candidates(c, start, members, g, buf):
+    """The robots in the 3 x 3 cells around cell c (a robot's own), ascending, into buf; returns
+    how many. (The three cells of a row are consecutive in ``members``: one range each.)"""
+    cx, cy = c % g.nx, c // g.nx
+    x0, x1 = max(cx - 1, 0), min(cx + 1, g.nx - 1)
     m = 0
     for yy in range(max(cy - 1, 0), min(cy + 2, g.ny)):
-        for xx in range(max(cx - 1, 0), min(cx + 2, g.nx)):
-            c = yy * g.nx + xx
-            for q in range(start[c], start[c + 1]):
-                buf[m] = members[q]
-                m += 1
+        row = yy * g.nx
+        for q in range(start[row + x0], start[row + x1 + 1]):
+            buf[m] = members[q]
+            m += 1
     for q in range(1, m):  # insertion sort: a few runs, each ascending already
         j = buf[q]
         p = q
@@ -154,8 +156,9 @@ def candidates(i, cid, start, members, g, buf):
 
 @inline
 def neighbour_search(P, g):
-    """(cid, start, members, buf): the cells of the ``Grid`` g, and a buffer for ``candidates``;
-    without the grid the candidates of every robot are buf = 0..n-1 itself."""
+    """(cid, start, members, buf): the cells of the ``Grid`` g (``members``: the robots cell by
+    cell), and a buffer for ``candidates``; without the grid the candidates of every robot are
+    buf = 0..n-1 itself, and so is ``members``."""
     buf = np.arange(P.shape[0])
     if g.enabled:
         cid, start, members = grid_cells(P, g)
@@ -218,11 +221,16 @@ def move(P, states, areas, belts, target_x, heading, step, stall_run, walls, wal
     g = Grid(*grid)
     reach = k.v_c * k.dt
     limits = np.empty((P.shape[0] + obstacles.shape[0] if k.footprint > 0.0 else 0, 3))
+    leaves = np.empty(P.shape[0], dtype=np.bool_)
     cid, start, members, buf = neighbour_search(P, g)
-    n_out = 0
+    # the robots cell by cell: those of a cell share their candidates, found once (each robot's
+    # move depends on the frame alone, not on the order in which the robots are moved)
     m = P.shape[0]
-    for i in range(P.shape[0]):
+    cell = -1
+    for q in range(P.shape[0]):
+        i = members[q]
         x, y, s, b, a = P[i, 0], P[i, 1], states[i], belts[i], areas[i]
+        leaves[i] = False
         if stays(s):
             new[i, 0] = x
             new[i, 1] = y
@@ -230,8 +238,9 @@ def move(P, states, areas, belts, target_x, heading, step, stall_run, walls, wal
             vel[i, 1] = 0.0
             commanded[i] = 0.0
             continue
-        if g.enabled:
-            m = candidates(i, cid, start, members, g, buf)
+        if g.enabled and cid[i] != cell:
+            cell = cid[i]
+            m = candidates(cell, start, members, g, buf)
         push_x, push_y, n_limits = neighbour_forces(x, y, P, buf, m, states, failed_taken_off,
                                                     radii[s, 0], k.footprint, reach, limits)
         c = combo_index(b, s, a)
@@ -251,7 +260,10 @@ def move(P, states, areas, belts, target_x, heading, step, stall_run, walls, wal
         new[i, 1] = ny
         commanded[i] = speed
         x0, x1, y0, y1 = bounds[b, a, 0], bounds[b, a, 1], bounds[b, a, 2], bounds[b, a, 3]
-        if not (x0 <= nx <= x1 and y0 <= ny <= y1):
+        leaves[i] = not (x0 <= nx <= x1 and y0 <= ny <= y1)
+    n_out = 0
+    for i in range(P.shape[0]):  # (in ascending order)
+        if leaves[i]:
             outside[n_out] = i
             n_out += 1
     return n_out
@@ -408,13 +420,13 @@ def contact_filter(P, V, region_state, belts, obstacles, obstacle_start, motion_
         if vx == 0.0 and vy == 0.0:  # standing still always keeps clear
             continue
         if g.enabled:
-            m = candidates(i, cid, start, members, g, buf)
+            m = candidates(cid[i], start, members, g, buf)
         n_limits = robot_limits(P[i, 0], P[i, 1], P, buf, m, region_state, False, k.footprint,
                                 reach, limits)  # (every robot blocks: none is unseen)
         o = belts[i] * N_STATES + region_state[i] - 1
-        for wall in obstacles[obstacle_start[o]:obstacle_start[o + 1]]:
-            n_limits = add_wall_limit(limits, n_limits, P[i, 0], P[i, 1], wall, k.footprint / 2.0,
-                                      reach)
+        for w in range(obstacle_start[o], obstacle_start[o + 1]):
+            n_limits = add_wall_limit(limits, n_limits, P[i, 0], P[i, 1], wall_row(obstacles, w),
+                                      k.footprint / 2.0, reach)
         ux = vx * k.dt
         uy = vy * k.dt
         if not within_limits(ux, uy, limits, n_limits, slack):
