@@ -51,6 +51,9 @@ def rank(runs: pd.DataFrame, by: list[str]) -> pd.DataFrame:
         row = dict(zip(by, key))
         row.update({f"f{f.number}": f.holds for f in findings})
         row["held"] = sum(bool(f.holds) for f in findings)
+        row.update({f"m{f.number}": f.margin for f in findings})
+        margins = [f.margin for f in findings if f.margin is not None]
+        row["shortfall"] = sum(min(m, 0.0) for m in margins) if margins else float("nan")
         row.update({
             "ge4_off": ge.get((4, False)), "ge4_on": ge.get((4, True)),
             "ge16_off": ge.get((16, False)), "ge16_on": ge.get((16, True)),
@@ -65,6 +68,15 @@ def rank(runs: pd.DataFrame, by: list[str]) -> pd.DataFrame:
         rows.append(row)
     out = pd.DataFrame(rows)
     return out.sort_values(["held", "margin4"], ascending=False, kind="stable").reset_index(drop=True)
+
+
+def search_order(ranked: pd.DataFrame) -> pd.DataFrame:
+    """The candidates from nearest to the paper's four findings to farthest, as a calibration
+    search reads them (``batch/search.py``): the most findings held first, then the smallest
+    shortfall (the margins of the findings that fail, summed: how far they are from holding, in
+    lost-ratio units), then the widest margin of finding 4."""
+    return ranked.sort_values(["held", "shortfall", "margin4"], ascending=False,
+                              kind="stable").reset_index(drop=True)
 
 
 def main(argv: list[str] | None = None) -> int:

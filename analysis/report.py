@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,6 +26,10 @@ class Finding:
     claim: str
     holds: bool | None  # None: the sweep does not have what it takes to decide
     evidence: str
+    #: by how much the finding's tightest condition holds (> 0) or fails (< 0), in lost-ratio
+    #: units (0.05: 5 points); None when not decided. A calibration search moves towards it
+    #: (``analysis/calibration.py``); the verdict is ``holds``, not its sign
+    margin: float | None = None
 
     @property
     def mark(self) -> str:
@@ -78,6 +83,29 @@ def _above(a: float, b: float) -> bool:
     return a > b + EDGE
 
 
+class Conditions:
+    """The conditions of one finding, each asked once: whether they all hold (compared up to
+    ``EDGE``) and the margin of the tightest (how far a is beyond b, in the direction asked)."""
+
+    def __init__(self):
+        self.holds = True
+        self.margin = math.inf
+
+    def _add(self, ok: bool, margin: float) -> bool:
+        self.holds = self.holds and ok
+        self.margin = min(self.margin, margin)
+        return ok
+
+    def at_least(self, a: float, b: float) -> bool:
+        return self._add(_at_least(a, b), a - b)
+
+    def at_most(self, a: float, b: float) -> bool:
+        return self._add(_at_most(a, b), b - a)
+
+    def above(self, a: float, b: float) -> bool:
+        return self._add(_above(a, b), a - b)
+
+
 def check_findings(table: pd.DataFrame, runs: pd.DataFrame) -> list[Finding]:
     """The four findings of the paper's §4, decided from the sweep's numbers (each threshold
     compared up to ``EDGE``)."""
@@ -93,31 +121,33 @@ def _pct(ratio: float) -> str:
 
 def _falls_towards_16(table: pd.DataFrame, sizes: list[int]) -> Finding:
     """Finding 1: the lost ratio falls from the smallest fleet towards 16."""
-    ev, ok = [], []
+    ev, c = [], Conditions()
     small = [n for n in sizes if n <= 16]
     for rule in (False, True):
         ges = [_ge(table, n, rule) for n in small]
         if len(small) >= 2 and 16 in small and all(g is not None for g in ges):
-            falls = _at_least(ges[0] - ges[-1], 0.05) and all(
-                _at_most(b - a, 0.005) for a, b in zip(ges, ges[1:]))
-            ok.append(falls)
+            c.at_least(ges[0] - ges[-1], 0.05)
+            for a, b in zip(ges, ges[1:]):
+                c.at_most(b - a, 0.005)
             ev.append(f"rule {'on' if rule else 'off'}: " + ", ".join(
                 f"{n}: {_pct(g)}" for n, g in zip(small, ges)))
     return Finding(1, "the lost ratio falls as the fleet grows from 4 towards 16 robots "
                    "(by at least 5 points, never rising by more than 0.5)",
-                   all(ok) if ok else None, "; ".join(ev) or "needs sizes up to 16")
+                   c.holds if ev else None, "; ".join(ev) or "needs sizes up to 16",
+                   c.margin if ev else None)
 
 
 def _all_items_at_16(table: pd.DataFrame) -> Finding:
     """Finding 2: 16 robots intercept (nearly) all items."""
-    ev, ok = [], []
+    ev, c = [], Conditions()
     for rule in (False, True):
         g = _ge(table, 16, rule)
         if g is not None:
-            ok.append(_at_most(g, 0.01))
+            c.at_most(g, 0.01)
             ev.append(f"g_e(16, rule {'on' if rule else 'off'}) = {_pct(g)}")
     return Finding(2, "about 16 robots intercept (nearly) all items: g_e at 16 ≤ 1%",
-                   all(ok) if ok else None, "; ".join(ev) or "needs 16 robots")
+                   c.holds if ev else None, "; ".join(ev) or "needs 16 robots",
+                   c.margin if ev else None)
 
 
 def _reliable_14_to_30(table: pd.DataFrame, sizes: list[int]) -> Finding:
@@ -129,12 +159,16 @@ def _reliable_14_to_30(table: pd.DataFrame, sizes: list[int]) -> Finding:
         return Finding(3, "with the rule reliable from 14 to 30 robots, degrading beyond",
                        None, "needs sizes 14..30 and above 30 with the rule")
     worst_mid = max(mid)
-    holds = _at_most(worst_mid, 0.01) and all(_above(g, on[30]) for g in beyond.values()) \
-        and _above(max(beyond.values()), 0.01)
+    c = Conditions()
+    c.at_most(worst_mid, 0.01)
+    for g in beyond.values():
+        c.above(g, on[30])
+    c.above(max(beyond.values()), 0.01)
     ev = (f"with the rule, worst g_e for 14..30 robots = {_pct(worst_mid)}; beyond 30: "
           + ", ".join(f"{n}: {_pct(g)}" for n, g in beyond.items()))
     return Finding(3, "with the rule the fleet is reliable (g_e ≤ 1%) from 14 to 30 "
-                   "robots and degrades (g_e > 1% and above g_e(30)) beyond 30", holds, ev)
+                   "robots and degrades (g_e > 1% and above g_e(30)) beyond 30", c.holds, ev,
+                   c.margin)
 
 
 def _variable_at_30_32(runs: pd.DataFrame) -> Finding:
@@ -151,7 +185,9 @@ def _variable_at_30_32(runs: pd.DataFrame) -> Finding:
     s_on = spread(big_on) if len(big_on) >= 2 else 0.0
     corr = big_off[["corridor_incursions", "lost_ratio"]].corr().iloc[0, 1] \
         if "corridor_incursions" in big_off and big_off["lost_ratio"].std() > 0 else float("nan")
-    holds = _at_least(s_big, 0.05) and _above(s_big, 2 * max(s_mid, s_on))
+    c = Conditions()
+    c.at_least(s_big, 0.05)
+    c.above(s_big, 2 * max(s_mid, s_on))
     ev = (f"without the rule, range of lost ratios at 30-32 robots = {_pct(s_big)} "
           f"(worst run {_pct(big_off['lost_ratio'].max())}) against {_pct(s_mid)} at 14-24 "
           f"robots and {_pct(s_on)} at 30-32 with the rule; mean s3 corridor entries per run "
@@ -159,7 +195,7 @@ def _variable_at_30_32(runs: pd.DataFrame) -> Finding:
           f"{corr:.2f}")
     return Finding(4, "without the rule, fleets of 30-32 robots vary strongly from run to "
                    "run (range ≥ 5 points and over twice that at 14-24 robots or with the "
-                   "rule), through s3 robots in the corridor", holds, ev)
+                   "rule), through s3 robots in the corridor", c.holds, ev, c.margin)
 
 
 def write_report(folder: str | Path, command: str | None = None, fig4c: bool = True) -> dict:

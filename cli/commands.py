@@ -2,8 +2,9 @@
 
 ``fleet run`` runs one simulation and prints a summary (``--json`` for one JSON object); ``sweep``
 runs an experiment into a resumable results folder; ``report`` and ``reproduce`` turn one into the
-paper's tables and figures; ``sensitivity`` ranks the parameters that decide them; ``study`` runs a
-study beyond the paper; ``app`` serves the browser app; ``params`` lists the parameters.
+paper's tables and figures; ``sensitivity`` ranks the parameters that decide them; ``calibrate``
+searches them for the paper's findings; ``study`` runs a study beyond the paper; ``app`` serves
+the browser app; ``params`` lists the parameters.
 ``fleet control`` is in ``cli.control``.
 """
 
@@ -236,6 +237,75 @@ def cmd_sensitivity(args) -> int:
               "see summary.md", file=sys.stderr)
         return 1
     return 0
+
+
+def cmd_calibrate(args) -> int:
+    """Search the open parameters for the paper's four findings: Latin hypercubes one after the
+    other, each in the box where the one before came nearest (docs/calibration.md).
+
+    The search file is an experiment file with an [lhs] box and a [search] table (rounds, keep,
+    pad; experiments/calibration/search_crowding.toml). Each round is a resumable sweep in
+    OUT/round-N; candidates.csv ranks the candidates of every round, search.md says what each
+    round found. The same command resumes an interrupted search."""
+    from batch.search import next_box, read_search
+
+    processes = _processes(args.processes)
+    search = read_search(args.config)  # (checked before the heavy imports)
+    import pandas as pd
+
+    from analysis.calibration import rank, search_order
+    from model.files import atomic_write, atomic_write_text
+
+    out = Path(args.out or search.experiment.out or f"results/{search.experiment.name}")
+    box, names, rounds = search.box, list(search.box), []
+    for r in range(1, search.rounds + 1):
+        exp = search.round_experiment(r, box)
+        runs, _, wall = _run_sweep(exp, str(out / f"round-{r}"), processes, not args.no_progress,
+                                   args.scheduler)
+        ranked = search_order(rank(runs, names))
+        ranked.insert(0, "round", r)
+        rounds.append((box, ranked, len(runs), wall))
+        best = ranked.iloc[0]
+        print(f"round {r}: {len(runs)} runs ({wall:.1f} s wall this time); nearest: findings "
+              f"{_held(best)}, shortfall {best['shortfall']:.3f}; "
+              + ", ".join(f"{n} {best[n]:.3g}" for n in names))
+        box = next_box(box, ranked.head(search.keep)[names].to_dict("records"), search.pad)
+    every = search_order(pd.concat([ranked for _, ranked, _, _ in rounds], ignore_index=True))
+    atomic_write(out / "candidates.csv", lambda tmp: every.to_csv(tmp, index=False))
+    atomic_write_text(out / "search.md", _search_markdown(args.config, search, rounds, every))
+    print(f"candidates: {out / 'candidates.csv'}")
+    print(f"summary:    {out / 'search.md'}")
+    return 0
+
+
+def _held(row) -> str:
+    held = [str(k) for k in (1, 2, 3, 4) if row.get(f"f{k}") is True]
+    return ", ".join(held) or "none"
+
+
+def _search_markdown(config, search, rounds, every) -> str:
+    """search.md: each round's box and its nearest candidates, then the nearest of all."""
+    names = list(search.box)
+    cols = ["held", "shortfall", "m1", "m2", "m3", "m4"]
+    lines = [f"# Calibration search `{config}`", "",
+             f"{search.rounds} rounds of {search.experiment.lhs['points']} candidates; each round's "
+             f"box spans its {search.keep} nearest candidates, widened by {search.pad:g} of its "
+             "width on each side. Margins in lost-ratio units (> 0: the finding holds by that much; "
+             "the shortfall sums the margins of the findings that fail).", ""]
+    for r, (box, ranked, n_runs, _) in enumerate(rounds, start=1):
+        lines += [f"## Round {r}: {n_runs} runs", "",
+                  "Box: " + "; ".join(f"{n} [{lo:.4g}, {hi:.4g}]" for n, (lo, hi) in box.items()),
+                  "", "| " + " | ".join(names + ["findings"] + cols[1:]) + " |",
+                  "|" + "---:|" * (len(names) + len(cols)) ]
+        for _, row in ranked.head(search.keep).iterrows():
+            lines.append("| " + " | ".join(f"{row[n]:.4g}" for n in names) + f" | {_held(row)} | "
+                         + " | ".join(f"{row[c]:.3f}" for c in cols[1:]) + " |")
+        lines.append("")
+    best = every.iloc[0]
+    lines += ["## Nearest candidate", "",
+              f"Round {int(best['round'])}: " + ", ".join(f"{n} = {best[n]:.4g}" for n in names)
+              + f"; findings held: {_held(best)}; shortfall {best['shortfall']:.3f}.", ""]
+    return "\n".join(lines)
 
 
 def cmd_study(args) -> int:

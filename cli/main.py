@@ -107,6 +107,15 @@ def _sensitivity(sub) -> None:
     _add_runner_options(sens)
 
 
+def _calibrate(sub) -> None:
+    cal = _command(sub, "calibrate", commands.cmd_calibrate)
+    cal.add_argument("--config", metavar="FILE.toml", required=True, help="search file (see "
+                     "experiments/calibration/search_crowding.toml)")
+    cal.add_argument("--out", metavar="DIR", help="results folder (default: the file's `out`, "
+                     "else results/NAME)")
+    _add_runner_options(cal)
+
+
 def _study(sub) -> None:
     from analysis.studies import STUDY_NAMES  # the studies' registry (it imports no pandas)
 
@@ -149,7 +158,7 @@ def _params(sub) -> None:
 
 
 #: the sub-commands, in the order of ``fleet --help``
-COMMANDS = (_run, _sweep, _report, _reproduce, _sensitivity, _study, _app, _control, _params)
+COMMANDS = (_run, _sweep, _report, _reproduce, _sensitivity, _calibrate, _study, _app, _control, _params)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -274,6 +274,56 @@ def noise_on_paper(b: Build) -> str:
     return "\n".join(lines)
 
 
+#: the calibration search of ``fleet calibrate`` (successive Latin hypercubes)
+SEARCH_FILE = CALIBRATION / "search_crowding.toml"
+
+
+def search(b: Build) -> dict:
+    """``fleet calibrate`` on experiments/calibration/search_crowding.toml: each round's box and
+    nearest candidates; then the nearest of all on the paper's own sweep, with its 7 replicates
+    and with 21 others."""
+    from analysis.metrics import global_evaluation
+    from analysis.report import check_findings, load_runs
+    from batch.search import read_search
+
+    config = SEARCH_FILE
+    if b.quick:  # (a small search of the same file: 2 rounds of 3 points, 1 replicate, 60 s)
+        text = SEARCH_FILE.read_text(encoding="utf-8")
+        text = re.sub(r"(?m)^replicates = .*$", "replicates = 1", text)
+        text = re.sub(r"(?m)^duration = .*$", "duration = 60", text)
+        text = re.sub(r"(?m)^points = .*$", "points = 3", text)
+        text = re.sub(r"(?m)^rounds = .*$", "rounds = 2", text)
+        text = re.sub(r"(?m)^keep = .*$", "keep = 2", text)
+        config = b.results / "search_quick.toml"
+        config.parent.mkdir(parents=True, exist_ok=True)
+        config.write_text(text, encoding="utf-8")
+    folder = b.fresh("calibration/search")
+    seconds = fleet("calibrate", "--config", config, "--out", folder)
+    report = (folder / "search.md").read_text(encoding="utf-8").split("\n", 2)[2].strip()
+    report = report.replace("## ", "#### ")
+    every = pd.read_csv(folder / "candidates.csv")
+    names = list(read_search(SEARCH_FILE).box)
+    best = every.iloc[0]
+    lines = [f"`fleet calibrate --config experiments/calibration/{SEARCH_FILE.name}`: "
+             f"{sum(1 for _ in folder.glob('round-*'))} rounds in {minutes(seconds)}.", "", report,
+             "", "The nearest candidate on the paper's sweep (`experiments/paper_fig4.toml`):", "",
+             "| replicates (seeds) | findings held | finding 3 (with the rule) | finding 4 |",
+             "|---|---|---|---|"]
+    sets = [x for n in names for x in ("--set", f"{n}={float(best[n]):.4g}")]
+    for replicates, seed in ((7, 1), (21, 101)):
+        out = b.fresh(f"calibration/search_paper_{replicates}")
+        quick = ["--replicates", "1", "--duration", "60", "--robots", "4,16,24,30,32,34"] \
+            if b.quick else ["--replicates", replicates]
+        fleet("sweep", "--config", ROOT / "experiments" / "paper_fig4.toml", *sets, "--seed", seed,
+              *quick, "--out", out, "--name", "search_paper")
+        runs = load_runs(out)
+        found = check_findings(global_evaluation(runs, by=["n_robots", "corridor_rule"]), runs)
+        held = ", ".join(str(f.number) for f in found if f.holds) or "none"
+        lines.append(f"| {replicates} ({seed}..{seed + replicates - 1}) | {held} | {found[2].mark}: "
+                     f"{found[2].evidence} | {found[3].mark}: {found[3].evidence} |")
+    return {"calibration-search": "\n".join(lines)}
+
+
 CANDIDATE_HEADER = ("| candidate | change | rule | 4 | 16 | 24 | 30 | 32 | 34 | range 30–32 | "
                     "s3 corridor entries 30–32 | findings held |\n"
                     "|---|---|:---:|---:|---:|---:|---:|---:|---:|---:|---:|---|\n")
@@ -484,6 +534,7 @@ PARTS = {"params": (params, "instant"), "reproduce": (reproduce, "1-2 min; --qui
          "sensitivity": (sensitivity, "25 min; --quick 5 min"),
          "calibration": (calibration, "22 min; --quick 3 min"),
          "noise": (noise, "27 min; --quick 1 min"),
+         "search": (search, "40 min; --quick 2 min"),
          "performance": (performance, "20 min; --quick 1 min"),
          "instructions": (instructions, "15 min, needs valgrind; --quick 5 min"),
          "controller": (controller, "2 min; --quick 30 s"),

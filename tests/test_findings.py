@@ -9,6 +9,8 @@ chosen so that the comparison the code makes is exact in binary (e.g. 0.05 - 0.0
 
 import pandas as pd
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import analysis.report as report
 from analysis.report import Finding, check_findings, write_report
@@ -385,3 +387,58 @@ def test_finding_4_counts_31_robots_among_30_32_and_a_range_up_to_rounding():
     r = runs([(31, False, 0.25, 3), (31, False, 0.30, 5), (20, False, 0.1, 0), (20, False, 0.1, 0)])
     f = finding(4, table({}, {}), r)
     assert f.holds is True  # 0.30 - 0.25 is a range of 5 points, over twice the 0 at 20 robots
+
+
+# -- margins: how far each finding is from its thresholds (what a calibration search reads) ----------
+def test_finding_margins_are_the_tightest_condition_by_hand():
+    """Each margin, computed by hand: the smallest of the finding's conditions' slack."""
+    t = table({4: 0.30, 8: 0.10, 16: 0.0}, {4: 0.20, 8: 0.05, 16: 0.004})
+    # off: fall 0.30 - 0.05 = 0.25; rises -0.20, -0.10 -> 0.205, 0.105; on: fall 0.196 - 0.05 =
+    # 0.146; rises -0.15, -0.046 -> 0.155, 0.051: the tightest is 0.051
+    assert finding(1, t).margin == pytest.approx(0.051)
+    assert finding(2, t).margin == pytest.approx(0.006)  # on: 0.01 - 0.004 (off: 0.01)
+    t3 = table({}, {14: 0.0, 24: 0.002, 30: 0.004, 32: 0.03, 34: 0.05})
+    # 0.01 - 0.004 = 0.006; 0.03 - 0.004, 0.05 - 0.004; 0.05 - 0.01: the tightest is 0.006
+    assert finding(3, t3).margin == pytest.approx(0.006)
+    r = runs([(30, False, 0.0, 0), (32, False, 0.4, 3), (16, False, 0.0, 0), (24, False, 0.05, 0),
+              (30, True, 0.0, 0), (32, True, 0.1, 0)])
+    # range 0.4: 0.4 - 0.05 = 0.35; against twice max(0.05, 0.1): 0.4 - 0.2 = 0.2
+    assert finding(4, t, r).margin == pytest.approx(0.2)
+
+
+def test_failing_findings_have_negative_margins_by_hand():
+    t = table({4: 0.30, 16: 0.0}, {4: 0.20, 8: 0.22, 16: 0.03})
+    assert finding(1, table({4: 0.30, 16: 0.0}, {4: 0.20, 8: 0.22, 16: 0.0})).margin == \
+        pytest.approx(0.005 - 0.02)  # the rise of 2 points at 8 robots
+    assert finding(2, t).margin == pytest.approx(0.01 - 0.03)
+    t3 = table({}, {14: 0.0, 30: 0.004, 32: 0.003, 34: 0.02})
+    assert finding(3, t3).margin == pytest.approx(0.003 - 0.004)  # 32 does not lose more than 30
+    r = runs([(30, False, 0.0, 0), (32, False, 0.04, 0), (16, False, 0.0, 0), (24, False, 0.0, 0)])
+    assert finding(4, t, r).margin == pytest.approx(0.04 - 0.05)
+
+
+def test_undecided_findings_have_no_margin():
+    found = check_findings(table({8: 0.1}, {8: 0.1}), runs())
+    assert [f.margin for f in found] == [None, None, None, None]
+
+
+ratios = st.sampled_from([0.0, 0.004, 0.01, 0.02, 0.05, 0.1, 0.3, 0.5, 0.8])
+
+
+@settings(max_examples=100, deadline=None)
+@given(off=st.lists(ratios, min_size=7, max_size=7), on=st.lists(ratios, min_size=7, max_size=7),
+       lost=st.lists(st.tuples(st.sampled_from([16, 24, 30, 32]), st.booleans(), ratios),
+                     min_size=4, max_size=12))
+def test_a_margin_is_positive_exactly_when_its_finding_holds(off, on, lost):
+    """Whatever the numbers: a finding that holds has a margin of at least -EDGE, one that fails
+    at most EDGE (the verdict compares up to rounding; the margin is the slack itself)."""
+    sizes = [4, 8, 16, 24, 30, 32, 34]
+    found = check_findings(table(dict(zip(sizes, off)), dict(zip(sizes, on))),
+                           runs([(n, rule, g, 0) for n, rule, g in lost]))
+    for f in found:
+        if f.holds is None:
+            assert f.margin is None
+        elif f.holds:
+            assert f.margin >= -report.EDGE
+        else:
+            assert f.margin <= report.EDGE
