@@ -33,8 +33,16 @@ def sweep(out, *extra, processes=2):
     return pd.read_parquet(out / "runs.parquet")
 
 
-def test_small_sweep_rows_columns_seeds(tmp_path):
-    runs = sweep(tmp_path / "a")
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory):
+    """The small sweep in two processes and in one ({processes: (folder, rows)}), each run once
+    for the tests of this file that read it or run it again."""
+    base = tmp_path_factory.mktemp("swept")
+    return {p: (base / f"p{p}", sweep(base / f"p{p}", processes=p)) for p in (2, 1)}
+
+
+def test_small_sweep_rows_columns_seeds(swept):
+    folder, runs = swept[2]
     assert len(runs) == 2 * 2 * 2
     assert set(REQUIRED) <= set(runs.columns)
     assert not runs.duplicated(["n_robots", "corridor_rule", "replicate"]).any()
@@ -44,20 +52,20 @@ def test_small_sweep_rows_columns_seeds(tmp_path):
     assert (runs["items_total"] == runs["items_collected"] + runs["items_lost"]
             + runs["items_in_flight"]).all()
     assert (runs["duration_s"] == 40.0).all() and (runs["steps"] == 800).all()
-    csv = pd.read_csv(tmp_path / "a" / "runs.csv")
+    csv = pd.read_csv(folder / "runs.csv")
     pd.testing.assert_frame_equal(csv, runs, check_dtype=False)
 
 
-def test_same_sweep_twice_and_one_or_two_processes_give_identical_rows(tmp_path):
-    a = sweep(tmp_path / "a", processes=2)
+def test_same_sweep_twice_and_one_or_two_processes_give_identical_rows(tmp_path, swept):
+    a = swept[2][1]
     b = sweep(tmp_path / "b", processes=2)
-    c = sweep(tmp_path / "c", processes=1)
+    c = swept[1][1]
     pd.testing.assert_frame_equal(a, b)
     pd.testing.assert_frame_equal(a, c)
 
 
-def test_a_run_of_the_sweep_equals_fleet_run_with_its_seed(tmp_path):
-    runs = sweep(tmp_path / "a", processes=1)
+def test_a_run_of_the_sweep_equals_fleet_run_with_its_seed(swept):
+    runs = swept[1][1]
     row = runs[(runs["n_robots"] == 8) & (~runs["corridor_rule"]) & (runs["replicate"] == 1)].iloc[0]
     one = json.loads(fleet("run", "--robots", "8", "--no-corridor-rule", "--duration", "40",
                            "--seed", str(row["seed"]), "--json").stdout)
@@ -65,11 +73,11 @@ def test_a_run_of_the_sweep_equals_fleet_run_with_its_seed(tmp_path):
         assert one[key] == row[key]
 
 
-def test_rerunning_a_complete_sweep_runs_nothing(tmp_path):
-    sweep(tmp_path / "a")
-    parts = sorted((tmp_path / "a" / "parts").iterdir())
+def test_rerunning_a_complete_sweep_runs_nothing(swept):
+    folder, runs = swept[2]
+    parts = sorted((folder / "parts").iterdir())
     mtimes = [p.stat().st_mtime_ns for p in parts]
-    sweep(tmp_path / "a")
+    pd.testing.assert_frame_equal(sweep(folder), runs)
     assert [p.stat().st_mtime_ns for p in parts] == mtimes
 
 
@@ -115,12 +123,12 @@ def test_bad_sweep_input(tmp_path, args, message):
     assert not (tmp_path / "o").exists()  # nothing was started
 
 
-def test_resuming_into_a_folder_of_another_experiment_is_refused(tmp_path):
-    sweep(tmp_path / "a")
+def test_resuming_into_a_folder_of_another_experiment_is_refused(tmp_path, swept):
+    folder = swept[2][0]
     res = fleet("sweep", "--robots", "4", "--replicates", "1", "--duration", "40",
-                "--out", str(tmp_path / "a"))
+                "--out", str(folder))
     assert res.returncode == 2 and "holds results of a different experiment" in res.stderr
-    assert len(list((tmp_path / "a" / "parts").iterdir())) == 8  # untouched
+    assert len(list((folder / "parts").iterdir())) == 8  # untouched
     (tmp_path / "f").write_text("x")
     res = fleet("sweep", "--robots", "4", "--duration", "5", "--out", str(tmp_path / "f"))
     assert res.returncode == 2 and "is a file" in res.stderr
