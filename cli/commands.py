@@ -279,7 +279,9 @@ def cmd_calibrate(args) -> int:
 
 
 def _held(row) -> str:
-    held = [str(k) for k in (1, 2, 3, 4) if row.get(f"f{k}") is True]
+    """The findings a candidate's row holds ("1, 2"; its f1..f4 are True, False or undecided)."""
+    marks = [row.get(f"f{k}") for k in (1, 2, 3, 4)]
+    held = [str(k) for k, v in zip((1, 2, 3, 4), marks) if v is not None and v == v and bool(v)]
     return ", ".join(held) or "none"
 
 

@@ -130,6 +130,9 @@ def test_fleet_calibrate_runs_its_rounds_each_in_the_box_the_last_one_chose(tmp_
     text = (out / "search.md").read_text()
     assert "## Round 1: 30 runs" in text and "## Round 2: 30 runs" in text
     assert "## Nearest candidate" in text
+    first = every.iloc[0]
+    held = ", ".join(str(k) for k in (1, 2, 3, 4) if first[f"f{k}"] is True or first[f"f{k}"] == 1)
+    assert f"findings held: {held or 'none'}; shortfall {first['shortfall']:.3f}" in text
     assert "round 1: 30 runs" in stdout and "round 2: 30 runs" in stdout
     # the same command again finds every run done and writes the same candidates
     parts = sorted((out / "round-2" / "parts").glob("run-*.json"))
