@@ -41,6 +41,9 @@ class Motion(NamedTuple):
     noise_key: float = 0.0
     #: ``stall_escape`` in steps (0: never): a robot stalled this long steps aside (``motion``)
     escape_steps: float = 0.0
+    #: ``contact_compliance`` (0: none): the share of a blocked push that displaces the robot
+    #: pushed (``push_from``)
+    compliance: float = 0.0
 
 
 @compilable
@@ -196,6 +199,10 @@ def own_force(state, x, y, target_x, goals, k):
 # half the gap to another robot (the other closes at most the other half, so the pair never
 # overlaps) and the whole gap to a wall. The nearest point of the feasible polygon to the commanded
 # displacement is found exactly: a robot slides along a contact and stops head-on.
+
+#: footprints closer than a diameter plus this share of one touch (a pushed pair, the touching
+#: pairs counted by ``kernels.pairs``)
+TOUCH_MARGIN = 0.05
 
 #: slack of the limits, as a share of the footprint's diameter (1e-12 L at 0.1 L): a displacement may
 #: exceed a limit by this much (rounding), and each limit is set this much tighter, so footprints
@@ -362,19 +369,28 @@ def wall_row(walls, q):
 @compilable
 def motion(state, x, y, push_x, push_y, walls, r_edge, target_x, goals, k, obstacles, limits, m,
            heading=0.0, aside=False):
-    """One robot's step: R_i of Eq. 3 (s1) / Eq. 6 (s2) / §2.3-2.4 (s3, s4), Eq. 4, one step.
+    """One robot's step: R_i of Eq. 3 (s1) / Eq. 6 (s2) / §2.3-2.4 (s3, s4), Eq. 4, one step:
+    the velocity it ``command``s, then the velocity it ``achieve``s of it under rigid contact.
+    Returns (vx, vy, commanded speed: v_c or 0), (vx, vy) the velocity it achieves."""
+    vx, vy, commanded = command(state, x, y, push_x, push_y, walls, r_edge, target_x, goals, k,
+                                heading, aside)
+    vx, vy = achieve(vx, vy, x, y, k, obstacles, limits, m)
+    return vx, vy, commanded
+
+
+@compilable
+def command(state, x, y, push_x, push_y, walls, r_edge, target_x, goals, k, heading=0.0,
+            aside=False):
+    """The velocity a robot commands: R_i of Eq. 3 (s1) / Eq. 6 (s2) / §2.3-2.4 (s3, s4) and
+    Eq. 4.
 
     (push_x, push_y) is the sum of Eq. 1 over the robots it perceives; ``walls`` are the edges of
     its area in its state (``World.walls_for``), each adding Eq. 2 within ``r_edge``; then the
-    state's ``own_force``. The robot commands v_c along R_i for ``k.dt`` seconds. Under rigid
-    contact (``k.footprint`` > 0) ``limits[:m]`` holds the limits the other robots set
-    (``neighbour_forces`` gathers them); those of the walls its footprint may not cross
-    (``obstacles``: every wall of the region its state may use, ``World.obstacles_for``) are
-    added here, and the robot achieves ``closest_feasible``. With actuation noise, the robot
-    drives its commanded velocity turned by its ``heading`` error (``heading_error``), before
-    contact: a robot blocked head-on may slide off. A robot stepping ``aside`` (``steps_aside``)
-    commands Eq. 4's velocity turned 90 degrees to its right: of a head-on pair, each passes on
-    its own right. Returns (vx, vy, commanded speed: v_c or 0), (vx, vy) the velocity it achieves.
+    state's ``own_force``. The robot commands v_c along R_i for ``k.dt`` seconds. With actuation
+    noise, the robot drives its commanded velocity turned by its ``heading`` error
+    (``heading_error``), before contact: a robot blocked head-on may slide off. A robot stepping
+    ``aside`` (``steps_aside``) commands Eq. 4's velocity turned 90 degrees to its right: of a
+    head-on pair, each passes on its own right. Returns (vx, vy, commanded speed: v_c or 0).
     """
     ex = 0.0
     ey = 0.0
@@ -391,6 +407,17 @@ def motion(state, x, y, push_x, push_y, walls, r_edge, target_x, goals, k, obsta
         vx, vy = vy, -vx
     if heading != 0.0:
         vx, vy = turned(vx, vy, heading)
+    return vx, vy, commanded
+
+
+@compilable
+def achieve(vx, vy, x, y, k, obstacles, limits, m):
+    """The velocity a robot at (x, y) commanded (vx, vy) achieves. Under rigid contact
+    (``k.footprint`` > 0) ``limits[:m]`` holds the limits the other robots set
+    (``neighbour_forces`` gathers them); those of the walls its footprint may not cross
+    (``obstacles``: every wall of the region its state may use, ``World.obstacles_for``) are
+    added here (``limits[:returned count]``), and the robot achieves ``closest_feasible``. With
+    soft footprints, the command itself."""
     if k.footprint > 0.0:
         reach = k.v_c * k.dt
         for q in range(len(obstacles)):
@@ -398,7 +425,74 @@ def motion(state, x, y, push_x, push_y, walls, r_edge, target_x, goals, k, obsta
         ux, uy = closest_feasible(vx * k.dt, vy * k.dt, limits, m, CONTACT_SLACK * k.footprint)
         vx = ux / k.dt
         vy = uy / k.dt
-    return vx, vy, commanded
+    return vx, vy
+
+
+# -- compliant contact (parameter ``contact_compliance``; beyond the paper, docs/model.md) ----
+# A robot hangs by its magnets: a neighbour that pushes it harder than its adhesion holds slides
+# it along the ceiling. Under rigid contact a robot blocked by a touching neighbour has an
+# *excess*: the part of its commanded step it could not make (commanded minus achieved
+# displacement). Of a touching pair, each presses towards the other with its excess along the
+# line between them; the harder presser displaces the other by ``compliance`` times the
+# difference, as far as the other's own contact limits allow (``yields``). Equal pushes head-on
+# cancel: a symmetric standstill stays, a robot pressed from behind by a crowd does not.
+@compilable
+def push_from(x, y, ex, ey, xy, excess, rows, count, states, touch, compliance):
+    """The displacement the touching neighbours push onto a robot at (x, y) whose excess is
+    (ex, ey): over the others at ``xy[rows[q]]`` (q < ``count``, ascending; the robot itself may
+    be among them) closer than ``touch``, each with its excess ``excess[rows[q]]``, the sum of
+    ``compliance`` (e_other - e_own) along the line from the other to this robot where the
+    other presses harder, e_other and e_own each one's excess towards the other (at least 0).
+    Others that ``stays`` do not push (and a robot that stays is not asked: it is not pushed)."""
+    px = 0.0
+    py = 0.0
+    for q in range(count):
+        j = rows[q]
+        if stays(states[j]):
+            continue
+        dx = x - xy[j, 0]
+        dy = y - xy[j, 1]
+        if beyond(dx, dy, touch):
+            continue
+        d = math.sqrt(dx * dx + dy * dy)
+        if d <= 0.0 or d >= touch:
+            continue
+        nx = dx / d  # from the other towards this robot
+        ny = dy / d
+        e_other = max(0.0, excess[j, 0] * nx + excess[j, 1] * ny)
+        e_own = max(0.0, -(ex * nx + ey * ny))
+        net = compliance * (e_other - e_own)
+        if net > 0.0:
+            px += net * nx
+            py += net * ny
+    return px, py
+
+
+@compilable
+def contact_limits(x, y, xy, rows, count, states, failed_taken_off, k, obstacles, limits):
+    """The limits of rigid contact on a robot at (x, y) (those ``achieve`` meets: the robots
+    given, as ``robot_limits``, then the walls of ``obstacles``) into ``limits``; returns how
+    many."""
+    reach = k.v_c * k.dt
+    m = robot_limits(x, y, xy, rows, count, states, failed_taken_off, k.footprint, reach, limits)
+    for q in range(len(obstacles)):
+        m = add_wall_limit(limits, m, x, y, wall_row(obstacles, q), k.footprint / 2.0, reach)
+    return m
+
+
+@compilable
+def yields(ux, uy, px, py, k, limits, m):
+    """The displacement of a robot that would make (ux, uy) and is pushed by (px, py): their sum,
+    no longer than one step at v_c (the reach every contact limit assumes of every robot), then
+    the closest to it that meets its contact limits ``limits[:m]`` (those of ``achieve``)."""
+    wx = ux + px
+    wy = uy + py
+    reach = k.v_c * k.dt
+    length = math.sqrt(wx * wx + wy * wy)
+    if length > reach:
+        wx = wx * (reach / length)
+        wy = wy * (reach / length)
+    return closest_feasible(wx, wy, limits, m, CONTACT_SLACK * k.footprint)
 
 
 @compilable

@@ -20,7 +20,18 @@ from __future__ import annotations
 import numpy as np
 
 from agents.base import PlacedAgent
-from agents.forces import heading_error, motion, neighbour_forces, stays, steps_aside
+from agents.forces import (
+    TOUCH_MARGIN,
+    achieve,
+    command,
+    contact_limits,
+    heading_error,
+    neighbour_forces,
+    push_from,
+    stays,
+    steps_aside,
+    yields,
+)
 from agents.item import Item
 from agents.machine import StateMachine
 from agents.state import Area, State
@@ -58,6 +69,7 @@ class Robot(StateMachine, PlacedAgent):
         if stays(state):
             m.commanded[self.row] = 0.0
             self._plan = (x, y, x, y)
+            self._excess = (0.0, 0.0)
             return
         r, r_edge = m.radii[state]
         k = m.motion
@@ -76,11 +88,43 @@ class Robot(StateMachine, PlacedAgent):
                                                     k.footprint, reach, limits)
         m.heading[self.row] = e = heading_error(float(m.heading[self.row]), m.steps, self.row, k)
         aside = steps_aside(int(m.stall_steps[self.row]), k)
-        vx, vy, m.commanded[self.row] = motion(state, x, y, push_x, push_y, walls, r_edge,
-                                               self.target_x, self.cell.goals, k, obstacles,
-                                               limits, n_limits, e, aside)
+        cvx, cvy, m.commanded[self.row] = command(state, x, y, push_x, push_y, walls, r_edge,
+                                                  self.target_x, self.cell.goals, k, e, aside)
+        vx, vy = achieve(cvx, cvy, x, y, k, obstacles, limits, n_limits)
+        self._velocity = (vx, vy)
+        self._excess = ((cvx - vx) * k.dt, (cvy - vy) * k.dt)  # (what contact held back)
         self._plan = (x, y, x + vx * k.dt, y + vy * k.dt)  # (one step at the velocity, as the
         # fast path and a commanded real robot)
+
+    def feel_pushes(self) -> None:
+        """Under compliant contact, after every robot planned (``plan_move``): pushed by its
+        touching neighbours (``forces.push_from``, from what contact held back of their
+        commands), this robot goes as far as its contact limits allow (``forces.yields``)."""
+        m = self.model
+        k = m.motion
+        x, y = self.x, self.y
+        if stays(self.state):
+            return
+        touch = k.footprint * (1.0 + TOUCH_MARGIN)
+        reach = k.footprint + 2 * k.v_c * k.dt  # (the limits' reach: a diameter plus two steps)
+        near, _ = self.get_neighbors_in_radius(max(touch, reach) * (1 + 1e-9))
+        others = sorted((a for a in near if isinstance(a, Robot)), key=lambda a: a.row)
+        xy = np.array([(a.x, a.y) for a in others]).reshape(-1, 2)
+        excess = np.array([a._excess for a in others]).reshape(-1, 2)
+        states = [a.state for a in others]
+        ex, ey = self._excess
+        px, py = push_from(x, y, ex, ey, xy, excess, range(len(others)), len(others), states,
+                           touch, k.compliance)
+        if px == 0.0 and py == 0.0:
+            return
+        obstacles = self.cell.obstacles_for(self.state)
+        limits = np.empty((len(others) + len(obstacles), 3))
+        n_limits = contact_limits(x, y, xy, range(len(others)), len(others), states,
+                                  m.p.failure_mode == "remove", k, obstacles, limits)
+        vx, vy = self._velocity
+        ux, uy = yields(vx * k.dt, vy * k.dt, px, py, k, limits, n_limits)
+        vx, vy = ux / k.dt, uy / k.dt
+        self._plan = (x, y, x + vx * k.dt, y + vy * k.dt)
 
     def advance(self) -> None:
         """Move to the planned point, kept in the areas this state allows (``World.confine``)."""

@@ -165,6 +165,8 @@ class FleetModel(ReadOuts, Model):
             self.robots.shuffle_do("step")
             before = self.space.agent_positions[:self.p.n_robots].copy()
             self.robots.do("plan_move")  # every robot plans from the same positions ...
+            if self.motion.compliance > 0.0:
+                self.robots.do("feel_pushes")  # (from the plans of all: compliant contact)
             self.robots.do("advance")  # ... then all move
             self.conveyor.carry()
             self.stats.tally_moves(self, before, self.space.agent_positions[:self.p.n_robots])

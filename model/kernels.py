@@ -40,21 +40,26 @@ import numpy as np
 from agents.allocation import choose, greedy_pairs, intercept_costs
 from agents.forces import (
     CONTACT_SLACK,
+    TOUCH_MARGIN,
     Motion,
+    achieve,
     add_wall_limit,
     beyond,
     closest_feasible,
+    command,
+    contact_limits,
     distance,
     footprint_inside,
     heading_error,
-    motion,
     neighbour_forces,
+    push_from,
     robot_limits,
     stays,
     steps_aside,
     unseen,
     wall_row,
     within_limits,
+    yields,
 )
 from agents.state import (
     FSM_STATES,
@@ -84,7 +89,6 @@ STALLED_BELOW = 0.1
 #: footprints closer than a diameter by more than this overlap (rounding of the contact limits
 #: aside, ``forces.CONTACT_SLACK``); within a diameter plus ``TOUCH_MARGIN`` of one they touch
 CONTACT_TOLERANCE = 1e-9
-TOUCH_MARGIN = 0.05  # of the footprint diameter
 
 #: fleet size from which neighbour search uses a cell grid instead of all pairs: near where it
 #: starts paying off (``benchmarks/performance.py``, docs/performance.md)
@@ -205,6 +209,44 @@ def perceive(rxy, rbelt, ixy, ibelt, n_belts, r_ea, states, areas, bounds, radiu
     return start, cols[:count].copy(), awake
 
 
+@inline
+def yield_to_pushes(P, states, areas, belts, obstacles, obstacle_start, bounds, k, g,
+                    failed_taken_off, cid, start, members, buf, limits, excess, new, vel, leaves):
+    """Compliant contact, after every robot's move of this step is known (``move``): each robot
+    pushed by its touching neighbours (``forces.push_from``, from their ``excess``: commanded
+    minus achieved displacement) moves as far as its contact limits allow (``forces.yields``)."""
+    touch = k.footprint * (1.0 + TOUCH_MARGIN)
+    m = P.shape[0]
+    cell = -1
+    for q in range(P.shape[0]):
+        i = members[q]
+        x, y, s = P[i, 0], P[i, 1], states[i]
+        if stays(s):
+            continue
+        if g.enabled and cid[i] != cell:
+            cell = cid[i]
+            m = candidates(cell, start, members, g, buf)
+        px, py = push_from(x, y, excess[i, 0], excess[i, 1], P, excess, buf, m, states, touch,
+                           k.compliance)
+        if px == 0.0 and py == 0.0:
+            continue
+        b, a = belts[i], areas[i]
+        o = b * N_STATES + s - 1
+        n_limits = contact_limits(x, y, P, buf, m, states, failed_taken_off, k,
+                                  obstacles[obstacle_start[o]:obstacle_start[o + 1]], limits)
+        ux, uy = yields(vel[i, 0] * k.dt, vel[i, 1] * k.dt, px, py, k, limits, n_limits)
+        vx = ux / k.dt
+        vy = uy / k.dt
+        nx = x + vx * k.dt
+        ny = y + vy * k.dt
+        vel[i, 0] = vx
+        vel[i, 1] = vy
+        new[i, 0] = nx
+        new[i, 1] = ny
+        x0, x1, y0, y1 = bounds[b, a, 0], bounds[b, a, 1], bounds[b, a, 2], bounds[b, a, 3]
+        leaves[i] = not (x0 <= nx <= x1 and y0 <= ny <= y1)
+
+
 @compiled
 def move(P, states, areas, belts, target_x, heading, step, stall_run, walls, wall_start,
          obstacles, obstacle_start, bounds, goals, radii, motion_k, grid, failed_taken_off, new, vel,
@@ -222,6 +264,8 @@ def move(P, states, areas, belts, target_x, heading, step, stall_run, walls, wal
     reach = k.v_c * k.dt
     limits = np.empty((P.shape[0] + obstacles.shape[0] if k.footprint > 0.0 else 0, 3))
     leaves = np.empty(P.shape[0], dtype=np.bool_)
+    compliant = k.compliance > 0.0
+    excess = np.zeros((P.shape[0] if compliant else 0, 2))
     cid, start, members, buf = neighbour_search(P, g)
     # the robots cell by cell: those of a cell share their candidates, found once (each robot's
     # move depends on the frame alone, not on the order in which the robots are moved)
@@ -248,10 +292,13 @@ def move(P, states, areas, belts, target_x, heading, step, stall_run, walls, wal
         o = b * N_STATES + s - 1
         e = heading_error(heading[i], step, i, k)
         heading[i] = e
-        vx, vy, speed = motion(s, x, y, push_x, push_y, walls[wall_start[c]:wall_start[c + 1]],
-                               radii[s, 1], target_x[i], goal, k,
-                               obstacles[obstacle_start[o]:obstacle_start[o + 1]], limits, n_limits,
-                               e, steps_aside(stall_run[i], k))
+        cvx, cvy, speed = command(s, x, y, push_x, push_y, walls[wall_start[c]:wall_start[c + 1]],
+                                  radii[s, 1], target_x[i], goal, k, e, steps_aside(stall_run[i], k))
+        vx, vy = achieve(cvx, cvy, x, y, k, obstacles[obstacle_start[o]:obstacle_start[o + 1]],
+                         limits, n_limits)
+        if compliant:
+            excess[i, 0] = (cvx - vx) * k.dt
+            excess[i, 1] = (cvy - vy) * k.dt
         nx = x + vx * k.dt
         ny = y + vy * k.dt
         vel[i, 0] = vx
@@ -261,6 +308,9 @@ def move(P, states, areas, belts, target_x, heading, step, stall_run, walls, wal
         commanded[i] = speed
         x0, x1, y0, y1 = bounds[b, a, 0], bounds[b, a, 1], bounds[b, a, 2], bounds[b, a, 3]
         leaves[i] = not (x0 <= nx <= x1 and y0 <= ny <= y1)
+    if compliant:
+        yield_to_pushes(P, states, areas, belts, obstacles, obstacle_start, bounds, k, g,
+                        failed_taken_off, cid, start, members, buf, limits, excess, new, vel, leaves)
     n_out = 0
     for i in range(P.shape[0]):  # (in ascending order)
         if leaves[i]:

@@ -156,6 +156,14 @@ class Parameters:
                              "right), until it moves again (0: never; not in the closed loop)",
                              "beyond the paper", lo=0, hi=3600)
 
+    contact_compliance: float = _p(0.0, "", "compliant contact (rigid contact only): a robot "
+                                   "blocked by a touching neighbour pushes it, and the harder "
+                                   "presser of a pair slides the other by this share of the "
+                                   "difference of their blocked pushes, as far as the other's own "
+                                   "contact allows (magnetic adhesion overcome; equal pushes "
+                                   "head-on cancel); 0: rigid footprints never push (not in the "
+                                   "closed loop)", "beyond the paper", lo=0, hi=1)
+
     # --- Beyond the paper: the controller and its camera (docs/controller.md) --------------------
     closed_loop: bool = _p(False, "", "run the fleet as a real one is run: each step the simulator "
                            "gives a camera frame of its true positions to a FleetController "
@@ -230,6 +238,10 @@ class Parameters:
         if self.layout == "upper_unload" and self.corridor_opening > self.corridor_length:
             raise ParameterError(f"corridor_opening = {self.corridor_opening}: must be at most "
                                  f"corridor_length = {self.corridor_length}")
+        if self.contact_compliance > 0 and self.contact != "rigid":
+            raise ParameterError(f"contact_compliance = {self.contact_compliance}: footprints "
+                                 f"push only under rigid contact (contact = {self.contact!r}); "
+                                 "set contact = 'rigid' or use 0")
         if self.footprint_diameter >= min(1.0, self.k1):
             raise ParameterError(f"footprint_diameter = {self.footprint_diameter}: must be smaller "
                                  f"than the working area (1 x k1 = {self.k1})")
@@ -266,6 +278,9 @@ class Parameters:
         elif self.stall_escape > 0:
             raise ParameterError(f"stall_escape = {self.stall_escape}: the controller of the "
                                  "closed loop does not step aside (closed_loop = true); use 0")
+        elif self.contact_compliance > 0:
+            raise ParameterError(f"contact_compliance = {self.contact_compliance}: the closed "
+                                 "loop's contact is rigid (closed_loop = true); use 0")
         elif self.perception != "vectorised":
             raise ParameterError(f"perception = {self.perception!r}: the closed loop's controller "
                                  "runs the compiled path; use 'vectorised'")

@@ -63,7 +63,8 @@ def configure(host, p: Parameters, seed=None) -> None:
     decay, kick, key = noise_constants(p, host.dt, seed)
     host.motion = Motion(p.k_a / (L * L), p.c_ua / L, p.c_ic / L, p.v_max * L, host.dt,
                          host.footprint if rigid else 0.0, decay, kick, key,
-                         float(steps_of(p, p.stall_escape)))
+                         float(steps_of(p, p.stall_escape)),
+                         p.contact_compliance if rigid else 0.0)
 
 
 def steps_of(p: Parameters, seconds: float) -> int:

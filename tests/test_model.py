@@ -17,10 +17,10 @@ from model.spawning import interarrival, place_fleet
 
 @given(n=st.integers(1, 40), rule=st.booleans(), seed=st.integers(0, 2**32 - 1),
        belt=st.floats(0.02, 0.15), mean=st.floats(0.5, 8.0), sd=st.just(0.0) | st.floats(1e-9, 4.0),
-       n_eng_max=st.integers(1, 3))
-def test_invariants_hold_on_random_runs(n, rule, seed, belt, mean, sd, n_eng_max):
+       n_eng_max=st.integers(1, 3), compliance=st.sampled_from([0.0, 0.0, 0.5, 1.0]))
+def test_invariants_hold_on_random_runs(n, rule, seed, belt, mean, sd, n_eng_max, compliance):
     m = FleetModel(rng=seed, n_robots=n, corridor_rule=rule, belt_speed=belt, arrival_mean=mean,
-                   arrival_sd=sd, n_eng_max=n_eng_max, duration=60)
+                   arrival_sd=sd, n_eng_max=n_eng_max, duration=60, contact_compliance=compliance)
     m.checker = InvariantChecker()  # raises on any violation, after every step
     s = m.run()
     assert s["items_total"] == s["items_collected"] + s["items_lost"] + s["items_in_flight"]
@@ -29,10 +29,11 @@ def test_invariants_hold_on_random_runs(n, rule, seed, belt, mean, sd, n_eng_max
 
 
 @given(belts=st.integers(2, 4), per_belt=st.integers(1, 20), rule=st.booleans(),
-       seed=st.integers(0, 2**32 - 1), grid=st.booleans())
-def test_invariants_hold_in_the_scaled_world(belts, per_belt, rule, seed, grid):
+       seed=st.integers(0, 2**32 - 1), grid=st.booleans(),
+       compliance=st.sampled_from([0.0, 0.5]))
+def test_invariants_hold_in_the_scaled_world(belts, per_belt, rule, seed, grid, compliance):
     m = FleetModel(rng=seed, n_robots=belts * per_belt, belts=belts, corridor_rule=rule,
-                   arrival_mean=2.0, duration=40)
+                   arrival_mean=2.0, duration=40, contact_compliance=compliance)
     m.kernel = kernels.Kernel(m, grid=grid)
     m.checker = InvariantChecker()  # robots stay in their own belt's areas, items on their belts
     s = m.run()
