@@ -72,7 +72,8 @@ GROUPS = {
 _MODEL_TESTS = ["tests/test_forces.py", "tests/test_wiring.py", "tests/test_contact.py",
                 "tests/test_parameters.py", "tests/test_world.py", "tests/test_fsm.py",
                 "tests/test_compiled_equations.py", "tests/test_model.py", "tests/test_reference.py",
-                "tests/test_tables.py", "tests/test_noise.py", "tests/test_jams.py"]
+                "tests/test_tables.py", "tests/test_noise.py", "tests/test_jams.py",
+                "tests/test_compliance.py"]
 # (tests/test_report.py, 50 s, renders every figure: too slow to run per mutant)
 _ANALYSIS_TESTS = ["tests/test_tables.py", "tests/test_findings.py", "tests/test_report_order.py"]
 TESTS = {"agents": _MODEL_TESTS, "model": _MODEL_TESTS,
