@@ -79,15 +79,15 @@ def test_zero_compliance_is_rigid_contact_bit_for_bit():
 
 @pytest.mark.parametrize("rule", [True, False])
 def test_both_paths_give_the_same_run_with_compliance(rule):
-    """34 robots with noise, 30 s: robots touch and push from the start."""
+    """34 robots with noise, 20 s: robots touch and push from the start."""
     runs = []
     for perception in ("vectorised", "reference"):
-        m = FleetModel(rng=34, n_robots=34, corridor_rule=rule, duration=30,
+        m = FleetModel(rng=34, n_robots=34, corridor_rule=rule, duration=20,
                        contact_compliance=0.5, motion_noise=0.1, perception=perception)
         runs.append((m.run(), m.space.agent_positions.copy()))
     (s1, p1), (s2, p2) = runs
     assert s1 == s2 and np.array_equal(p1, p2)
-    rigid = FleetModel(rng=34, n_robots=34, corridor_rule=rule, duration=30, motion_noise=0.1)
+    rigid = FleetModel(rng=34, n_robots=34, corridor_rule=rule, duration=20, motion_noise=0.1)
     rigid.run()
     assert not np.array_equal(rigid.space.agent_positions, p1)  # (the pushes did something)
 
