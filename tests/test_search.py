@@ -142,6 +142,7 @@ def test_fleet_calibrate_runs_its_rounds_each_in_the_box_the_last_one_chose(tmp_
     assert pd.read_csv(out / "candidates.csv").equals(every)
 
 
+@pytest.mark.slow  # (a subprocess)
 def test_fleet_calibrate_with_a_bad_file_is_one_line_and_exit_2(tmp_path, capsys):
     res = calibrate("--config", str(write(tmp_path, SEARCH.replace("keep = 2", "keep = 9"))))
     assert res.returncode == 2
