@@ -76,10 +76,7 @@ class Robot(StateMachine, PlacedAgent):
         reach = k.v_c * k.dt
         rigid = k.footprint > 0.0
         search = max(r, k.footprint + 2 * reach) if rigid else r
-        near, _ = self.get_neighbors_in_radius(search * (1 + 1e-9))  # a superset; exact tests below
-        others = sorted((a for a in near if isinstance(a, Robot)), key=lambda a: a.row)
-        xy = np.array([(a.x, a.y) for a in others]).reshape(-1, 2)
-        states = [a.state for a in others]
+        others, xy, states = self._robots_near(search)
         walls = self.cell.walls_for(state, self.area)
         obstacles = self.cell.obstacles_for(state)
         limits = np.empty((len(others) + len(obstacles) if rigid else 0, 3))
@@ -96,6 +93,14 @@ class Robot(StateMachine, PlacedAgent):
         self._plan = (x, y, x + vx * k.dt, y + vy * k.dt)  # (one step at the velocity, as the
         # fast path and a commanded real robot)
 
+    def _robots_near(self, radius: float):
+        """(robots, their positions, their states): the robots Mesa's space finds within a hair
+        more than ``radius`` (a superset; the rules test the distances exactly), in ascending row
+        order, the fast path's order (the robot itself may be among them)."""
+        near, _ = self.get_neighbors_in_radius(radius * (1 + 1e-9))
+        others = sorted((a for a in near if isinstance(a, Robot)), key=lambda a: a.row)
+        return others, np.array([(a.x, a.y) for a in others]).reshape(-1, 2), [a.state for a in others]
+
     def feel_pushes(self) -> None:
         """Under compliant contact, after every robot planned (``plan_move``): pushed by its
         touching neighbours (``forces.push_from``, from what contact held back of their
@@ -107,11 +112,8 @@ class Robot(StateMachine, PlacedAgent):
             return
         touch = k.footprint * (1.0 + TOUCH_MARGIN)
         reach = k.footprint + 2 * k.v_c * k.dt  # (the limits' reach: a diameter plus two steps)
-        near, _ = self.get_neighbors_in_radius(max(touch, reach) * (1 + 1e-9))
-        others = sorted((a for a in near if isinstance(a, Robot)), key=lambda a: a.row)
-        xy = np.array([(a.x, a.y) for a in others]).reshape(-1, 2)
+        others, xy, states = self._robots_near(max(touch, reach))
         excess = np.array([a._excess for a in others]).reshape(-1, 2)
-        states = [a.state for a in others]
         ex, ey = self._excess
         px, py = push_from(x, y, ex, ey, xy, excess, range(len(others)), len(others), states,
                            touch, k.compliance)

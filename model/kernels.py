@@ -210,6 +210,26 @@ def perceive(rxy, rbelt, ixy, ibelt, n_belts, r_ea, states, areas, bounds, radiu
 
 
 @inline
+def area_box(bounds, b, a):
+    """(x0, x1, y0, y1) of area a of belt b, as numbers (a tuple: no array view)."""
+    return bounds[b, a, 0], bounds[b, a, 1], bounds[b, a, 2], bounds[b, a, 3]
+
+
+@inline
+def step_at(i, x, y, vx, vy, dt, box, new, vel):
+    """Robot i, at (x, y), moves one step at (vx, vy): its velocity into ``vel``, its next
+    position into ``new``; returns whether that leaves its area's rectangle ``box``
+    (x0, x1, y0, y1)."""
+    nx = x + vx * dt
+    ny = y + vy * dt
+    vel[i, 0] = vx
+    vel[i, 1] = vy
+    new[i, 0] = nx
+    new[i, 1] = ny
+    return not (box[0] <= nx <= box[1] and box[2] <= ny <= box[3])
+
+
+@inline
 def yield_to_pushes(P, states, areas, belts, obstacles, obstacle_start, bounds, k, g,
                     failed_taken_off, cid, start, members, buf, limits, excess, new, vel, leaves):
     """Compliant contact, after every robot's move of this step is known (``move``): each robot
@@ -235,16 +255,7 @@ def yield_to_pushes(P, states, areas, belts, obstacles, obstacle_start, bounds, 
         n_limits = contact_limits(x, y, P, buf, m, states, failed_taken_off, k,
                                   obstacles[obstacle_start[o]:obstacle_start[o + 1]], limits)
         ux, uy = yields(vel[i, 0] * k.dt, vel[i, 1] * k.dt, px, py, k, limits, n_limits)
-        vx = ux / k.dt
-        vy = uy / k.dt
-        nx = x + vx * k.dt
-        ny = y + vy * k.dt
-        vel[i, 0] = vx
-        vel[i, 1] = vy
-        new[i, 0] = nx
-        new[i, 1] = ny
-        x0, x1, y0, y1 = bounds[b, a, 0], bounds[b, a, 1], bounds[b, a, 2], bounds[b, a, 3]
-        leaves[i] = not (x0 <= nx <= x1 and y0 <= ny <= y1)
+        leaves[i] = step_at(i, x, y, ux / k.dt, uy / k.dt, k.dt, area_box(bounds, b, a), new, vel)
 
 
 @compiled
@@ -299,15 +310,8 @@ def move(P, states, areas, belts, target_x, heading, step, stall_run, walls, wal
         if compliant:
             excess[i, 0] = (cvx - vx) * k.dt
             excess[i, 1] = (cvy - vy) * k.dt
-        nx = x + vx * k.dt
-        ny = y + vy * k.dt
-        vel[i, 0] = vx
-        vel[i, 1] = vy
-        new[i, 0] = nx
-        new[i, 1] = ny
         commanded[i] = speed
-        x0, x1, y0, y1 = bounds[b, a, 0], bounds[b, a, 1], bounds[b, a, 2], bounds[b, a, 3]
-        leaves[i] = not (x0 <= nx <= x1 and y0 <= ny <= y1)
+        leaves[i] = step_at(i, x, y, vx, vy, k.dt, area_box(bounds, b, a), new, vel)
     if compliant:
         yield_to_pushes(P, states, areas, belts, obstacles, obstacle_start, bounds, k, g,
                         failed_taken_off, cid, start, members, buf, limits, excess, new, vel, leaves)
