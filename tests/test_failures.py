@@ -233,3 +233,20 @@ def test_fleet_run_reports_failures_and_a_seed_fixes_them_in_any_process():
     text = subprocess.run([*FLEET, "run", *args], capture_output=True, text=True, timeout=120)
     assert (f"allocation: assignment; failures {s['failures']}, repairs {s['repairs']}"
             in text.stdout)
+
+
+def test_a_failure_or_repair_due_exactly_now_happens_now():
+    # fail_due and repair_due act on every time up to now (with 1e-12 of slack for the sum of
+    # steps): a robot due at exactly that instant changes this step, not the next
+    m = FleetModel(rng=0, n_robots=2, failure_rate=RARE, repair_time=10.0, **QUIET)
+    m.place_robots(PAIR)
+    for _ in range(3):
+        m.step()
+    times = m.failure_times
+    times.fails_at[1] = m.sim_time + 1e-12
+    times.fail_due(m)
+    assert m.fleet[1].state is State.FAILED and m.fleet[0].state is State.COVER
+    assert times.count == 1 and times.repaired_at[1] == pytest.approx(m.sim_time + 10.0)
+    times.repaired_at[1] = m.sim_time + 1e-12
+    assert times.repair_due(m) == 1
+    assert m.fleet[1].state is State.COVER and times.repairs == 1

@@ -81,6 +81,32 @@ def test_the_summary_says_how_many_runs_failed(tmp_path, monkeypatch):
     assert "runs failed" not in report.write_report(tmp_path, fig4c=False)["summary"].read_text()
 
 
+def test_the_report_writes_the_g_e_table_as_csv_and_replays_fig4c_only_when_asked(tmp_path,
+                                                                                   monkeypatch):
+    runs = hand_runs().drop(columns="k_a")
+    runs["run_id"], runs["seed"], runs["duration_s"] = range(5), range(1, 6), 600.0
+    runs.to_parquet(tmp_path / "runs.parquet")
+    monkeypatch.setattr(report, "boxplot_figures", lambda runs, folder: [])
+    replayed = []
+    monkeypatch.setattr(report, "_fig4c", lambda folder, runs: replayed.append(folder) or {})
+    out = report.write_report(tmp_path, fig4c=False)
+    assert replayed == [] and out["fig4c"] is None
+    written = pd.read_csv(tmp_path / "summary.csv")
+    assert written["g_e"].tolist() == pytest.approx([0.2, 0.02])
+    assert written["replicates"].tolist() == [2, 3]
+    assert list(written.columns) == list(out["table"].columns)
+    assert report.write_report(tmp_path)["fig4c"] == {} and replayed == [tmp_path]
+
+
+def test_a_table_without_the_read_outs_shows_them_as_nan_and_an_empty_one_is_refused():
+    t = global_evaluation(hand_runs().drop(columns=["overlap_pairs_mean", "corridor_incursions"]),
+                          by=["n_robots", "corridor_rule"])
+    assert summary_markdown(t).splitlines()[2] == (
+        "| 16 | off | 2 | 20.00 | 20.00 | 15.00–25.00 | 10.00–30.00 | nan | nan |")
+    with pytest.raises(ValueError, match="^global_evaluation: the results table has no runs$"):
+        global_evaluation(hand_runs().iloc[:0])
+
+
 @pytest.mark.parametrize("seed, n_robots, matches", [(3, 16, True), (4, 16, False),
                                                      (3, 20, False)])
 def test_fig4c_replays_only_the_run_that_runs_parquet_names(tmp_path, monkeypatch, seed,
