@@ -209,23 +209,31 @@ def test_each_browser_session_has_its_own_model(app, context, app_url):
     assert sim_time(other) == 0.0 and sim_time(app) > 0
 
 
-@pytest.mark.parametrize("typed", ["abc", "-3", "1.5", " ", "²"])
-def test_a_bad_seed_is_a_clear_message_not_a_broken_page(app, typed):
+#: seeds a user may type that are not whole numbers >= 0
+BAD_SEEDS = ["abc", "-3", "1.5", " ", "²"]
+
+
+def test_a_bad_seed_is_a_clear_message_not_a_broken_page(app):
+    """Each bad seed in turn, on one page: Reset shows what was wrong and what is allowed, keeps the
+    model it has, the page still steps, and a good seed clears the message."""
     seed = app.get_by_label("Seed")
-    seed.fill(typed)
-    seed.press("Enter")
-    app.wait_for_timeout(500)
-    app.get_by_role("button", name="Reset").click()
-    assert wait_for(lambda: "whole number >= 0" in readout(app, "Input error"))
-    assert "is not allowed" in readout(app, "Input error")
-    assert readout(app, "Robots").startswith("16 (s1 16") and sim_time(app) == 0.0
-    app.get_by_role("button", name="Step").click()  # the page still works
-    assert wait_for(lambda: sim_time(app) > 0)
-    seed.fill("7")
-    seed.press("Enter")
-    app.wait_for_timeout(500)
-    app.get_by_role("button", name="Reset").click()
-    assert wait_for(lambda: app.get_by_text(re.compile("^Input error:")).count() == 0)
+    for typed in BAD_SEEDS:
+        seed.fill(typed)
+        seed.press("Enter")
+        app.wait_for_timeout(500)
+        app.get_by_role("button", name="Reset").click()
+        assert wait_for(lambda: app.get_by_text(re.compile("^Input error:")).count() == 1), typed
+        message = readout(app, "Input error")
+        assert "whole number >= 0" in message and "is not allowed" in message, (typed, message)
+        assert readout(app, "Robots").startswith("16 (s1 16") and sim_time(app) == 0.0, typed
+        app.get_by_role("button", name="Step").click()  # the page still works
+        assert wait_for(lambda: sim_time(app) > 0), typed
+        seed.fill("7")
+        seed.press("Enter")
+        app.wait_for_timeout(500)
+        app.get_by_role("button", name="Reset").click()
+        assert wait_for(lambda: app.get_by_text(re.compile("^Input error:")).count() == 0), typed
+        assert wait_for(lambda: sim_time(app) == 0.0), typed  # (Reset with seed 7: a new model)
     assert app.errors == [], app.errors
 
 
