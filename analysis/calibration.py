@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+import numpy as np
 import pandas as pd
 
 from analysis.metrics import global_evaluation
@@ -30,14 +31,42 @@ def candidate_columns(runs: pd.DataFrame) -> list[str]:
     return [c for c in runs.columns if c in names]
 
 
+#: bootstrap resamples behind a candidate's hold shares (``hold_shares``)
+DRAWS = 100
+
+
+def hold_shares(group: pd.DataFrame, draws: int = DRAWS, seed: int = 0) -> dict[str, float]:
+    """How much a candidate's verdicts rest on a few of its runs: in ``draws`` bootstrap resamples
+    of its runs (the replicates of each fleet size and rule drawn with replacement, as many as it
+    has; seeded, so the same runs give the same shares), the share in which each finding holds
+    (``p1``..``p4``) and in which all four hold at once (``p_all``).
+
+    A crowded outcome is a rare collapse or none: a verdict that one run decides holds in about
+    half the resamples, one that no single run decides in (nearly) all. The verdicts themselves
+    stay ``check_findings``' on the runs as they are; the shares only steer the search."""
+    rng = np.random.default_rng(seed)
+    cells = [np.asarray(rows) for rows in group.groupby(["n_robots", "corridor_rule"],
+                                                        sort=True).indices.values()]
+    held = np.zeros((draws, 4), dtype=bool)
+    for d in range(draws):
+        sample = group.iloc[np.concatenate([rng.choice(rows, size=len(rows)) for rows in cells])]
+        findings = check_findings(global_evaluation(sample, by=["n_robots", "corridor_rule"]),
+                                  sample)
+        held[d] = [bool(f.holds) for f in findings]
+    shares = {f"p{k + 1}": float(held[:, k].mean()) for k in range(4)}
+    shares["p_all"] = float(held.all(axis=1).mean())
+    return shares
+
+
 def _spread(d: pd.DataFrame) -> float:
     return float(d["lost_ratio"].max() - d["lost_ratio"].min()) if len(d) else float("nan")
 
 
-def rank(runs: pd.DataFrame, by: list[str]) -> pd.DataFrame:
+def rank(runs: pd.DataFrame, by: list[str], draws: int = 0) -> pd.DataFrame:
     """One row per candidate: its parameters, which findings hold, and the numbers they rest on;
     the most findings first, then the widest margin of finding 4 (its spread at 30-32 robots
-    without the rule over twice the larger of the other two spreads)."""
+    without the rule over twice the larger of the other two spreads). With ``draws`` > 0 also
+    its ``hold_shares`` from that many resamples."""
     rows = []
     for key, group in runs.groupby(by, sort=True) if by else [((), runs)]:
         key = key if isinstance(key, tuple) else (key,)
@@ -54,6 +83,8 @@ def rank(runs: pd.DataFrame, by: list[str]) -> pd.DataFrame:
         row.update({f"m{f.number}": f.margin for f in findings})
         margins = [f.margin for f in findings if f.margin is not None]
         row["shortfall"] = sum(min(m, 0.0) for m in margins) if margins else float("nan")
+        if draws:
+            row.update(hold_shares(group, draws))
         row.update({
             "ge4_off": ge.get((4, False)), "ge4_on": ge.get((4, True)),
             "ge16_off": ge.get((16, False)), "ge16_on": ge.get((16, True)),
@@ -72,11 +103,15 @@ def rank(runs: pd.DataFrame, by: list[str]) -> pd.DataFrame:
 
 def search_order(ranked: pd.DataFrame) -> pd.DataFrame:
     """The candidates from nearest to the paper's four findings to farthest, as a calibration
-    search reads them (``batch/search.py``): the most findings held first, then the smallest
-    shortfall (the margins of the findings that fail, summed: how far they are from holding, in
-    lost-ratio units), then the widest margin of finding 4."""
-    return ranked.sort_values(["held", "shortfall", "margin4"], ascending=False,
-                              kind="stable").reset_index(drop=True)
+    search reads them (``batch/search.py``). With hold shares (``rank(..., draws)``): the largest
+    share of resamples holding all four first, then the most findings expected to hold (the sum
+    of p1..p4). Then, and alone without them: the most findings held, then the smallest shortfall
+    (the margins of the findings that fail, summed: how far they are from holding, in lost-ratio
+    units), then the widest margin of finding 4."""
+    keys = (["p_all", "p_sum"] if "p_all" in ranked else []) + ["held", "shortfall", "margin4"]
+    if "p_all" in ranked:
+        ranked = ranked.assign(p_sum=ranked[["p1", "p2", "p3", "p4"]].sum(axis=1))
+    return ranked.sort_values(keys, ascending=False, kind="stable").reset_index(drop=True)
 
 
 def main(argv: list[str] | None = None) -> int:

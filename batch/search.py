@@ -8,13 +8,17 @@ box, with a ``[search]`` table::
     rounds = 3      # Latin hypercubes, one after the other
     keep = 4        # the best candidates of a round span the next round's box
     pad = 0.1       # ... widened by this share of the round's box on each side
+    draws = 100     # bootstrap resamples behind each candidate's hold shares (0: none)
 
 Round r is the experiment with its ``[lhs]`` over box r and seeded ``lhs.seed + r - 1``; its runs
 go into ``OUT/round-r``, a results folder of its own (it resumes as any sweep does). Box r + 1
 spans, parameter by parameter, the ``keep`` best candidates of round r (``analysis.calibration``
 ranks them; the caller hands them here), widened by ``pad`` times box r's width on each side and
-kept within box r. So a search is fixed by its file: the same file gives the same rounds, boxes
-and runs, and an interrupted search, run again, goes on where it stopped.
+kept within box r. The order is by the hold shares (``analysis.calibration.hold_shares``: how
+often the findings hold when a candidate's replicates are resampled) when ``draws`` > 0, so that a
+candidate whose verdicts one lucky run decides ranks below one they hold on. So a search is
+fixed by its file: the same file gives the same rounds, boxes and runs, and an interrupted
+search, run again, goes on where it stopped.
 """
 
 from __future__ import annotations
@@ -27,7 +31,7 @@ from batch.config import ConfigError, read_toml
 from batch.experiment import Experiment
 from model.parameters import Parameters
 
-SEARCH_KEYS = {"rounds", "keep", "pad"}
+SEARCH_KEYS = {"rounds", "keep", "pad", "draws"}
 
 
 @dataclass
@@ -38,6 +42,7 @@ class Search:
     rounds: int
     keep: int
     pad: float
+    draws: int = 0
 
     @property
     def box(self) -> dict[str, list[float]]:
@@ -68,7 +73,8 @@ def read_search(path: str | Path) -> Search:
         raise ConfigError(f"{source}: [search]: unknown key '{sorted(unknown)[0]}' (allowed: "
                           f"{', '.join(sorted(SEARCH_KEYS))})")
     rounds, keep, pad = table.get("rounds", 3), table.get("keep", 4), table.get("pad", 0.1)
-    for name, value, low in (("rounds", rounds, 1), ("keep", keep, 1)):
+    draws = table.get("draws", 0)
+    for name, value, low in (("rounds", rounds, 1), ("keep", keep, 1), ("draws", draws, 0)):
         if isinstance(value, bool) or not isinstance(value, int) or value < low:
             raise ConfigError(f"{source}: [search] {name} = {value!r}: must be a whole number "
                               f"of at least {low}")
@@ -84,7 +90,7 @@ def read_search(path: str | Path) -> Search:
     if keep > exp.lhs["points"]:
         raise ConfigError(f"{source}: [search] keep = {keep} is more than the {exp.lhs['points']} "
                           "points of a round ([lhs] points)")
-    return Search(exp, rounds, keep, float(pad))
+    return Search(exp, rounds, keep, float(pad), draws)
 
 
 def next_box(box: dict[str, list[float]], best: list[dict], pad: float) -> dict[str, list[float]]:

@@ -262,12 +262,13 @@ def cmd_calibrate(args) -> int:
         exp = search.round_experiment(r, box)
         runs, _, wall = _run_sweep(exp, str(out / f"round-{r}"), processes, not args.no_progress,
                                    args.scheduler)
-        ranked = search_order(rank(runs, names))
+        ranked = search_order(rank(runs, names, search.draws))
         ranked.insert(0, "round", r)
         rounds.append((box, ranked, len(runs), wall))
         best = ranked.iloc[0]
         print(f"round {r}: {len(runs)} runs ({wall:.1f} s wall this time); nearest: findings "
-              f"{_held(best)}, shortfall {best['shortfall']:.3f}; "
+              f"{_held(best)}, shortfall {best['shortfall']:.3f}"
+              + (f", all four in {best['p_all']:.0%} of resamples; " if search.draws else "; ")
               + ", ".join(f"{n} {best[n]:.3g}" for n in names))
         box = next_box(box, ranked.head(search.keep)[names].to_dict("records"), search.pad)
     every = search_order(pd.concat([ranked for _, ranked, _, _ in rounds], ignore_index=True))
@@ -289,24 +290,31 @@ def _search_markdown(config, search, rounds, every) -> str:
     """search.md: each round's box and its nearest candidates, then the nearest of all."""
     names = list(search.box)
     cols = ["held", "shortfall", "m1", "m2", "m3", "m4"]
+    shares = ["p1", "p2", "p3", "p4", "p_all"] if search.draws else []
     lines = [f"# Calibration search `{config}`", "",
              f"{search.rounds} rounds of {search.experiment.lhs['points']} candidates; each round's "
              f"box spans its {search.keep} nearest candidates, widened by {search.pad:g} of its "
              "width on each side. Margins in lost-ratio units (> 0: the finding holds by that much; "
-             "the shortfall sums the margins of the findings that fail).", ""]
+             "the shortfall sums the margins of the findings that fail)."
+             + (f" p1..p4: the share of {search.draws} bootstrap resamples of a candidate's "
+                "replicates in which each finding holds; p_all: all four at once (the order: "
+                "p_all, then p1 + ... + p4)." if search.draws else ""), ""]
     for r, (box, ranked, n_runs, _) in enumerate(rounds, start=1):
         lines += [f"## Round {r}: {n_runs} runs", "",
                   "Box: " + "; ".join(f"{n} [{lo:.4g}, {hi:.4g}]" for n, (lo, hi) in box.items()),
-                  "", "| " + " | ".join(names + ["findings"] + cols[1:]) + " |",
-                  "|" + "---:|" * (len(names) + len(cols)) ]
+                  "", "| " + " | ".join(names + ["findings"] + cols[1:] + shares) + " |",
+                  "|" + "---:|" * (len(names) + len(cols) + len(shares))]
         for _, row in ranked.head(search.keep).iterrows():
             lines.append("| " + " | ".join(f"{row[n]:.4g}" for n in names) + f" | {_held(row)} | "
-                         + " | ".join(f"{row[c]:.3f}" for c in cols[1:]) + " |")
+                         + " | ".join(f"{row[c]:.3f}" for c in cols[1:])
+                         + "".join(f" | {row[c]:.2f}" for c in shares) + " |")
         lines.append("")
     best = every.iloc[0]
     lines += ["## Nearest candidate", "",
               f"Round {int(best['round'])}: " + ", ".join(f"{n} = {best[n]:.4g}" for n in names)
-              + f"; findings held: {_held(best)}; shortfall {best['shortfall']:.3f}.", ""]
+              + f"; findings held: {_held(best)}; shortfall {best['shortfall']:.3f}"
+              + (f"; all four in {best['p_all']:.0%} of resamples" if search.draws else "")
+              + ".", ""]
     return "\n".join(lines)
 
 

@@ -282,6 +282,7 @@ def search(b: Build) -> dict:
     """``fleet calibrate`` on experiments/calibration/search_crowding.toml: each round's box and
     nearest candidates; then the nearest of all on the paper's own sweep, with its 7 replicates
     and with 21 others."""
+    from analysis.calibration import DRAWS, hold_shares
     from analysis.metrics import global_evaluation
     from analysis.report import check_findings, load_runs
     from batch.search import read_search
@@ -307,8 +308,9 @@ def search(b: Build) -> dict:
     lines = [f"`fleet calibrate --config experiments/calibration/{SEARCH_FILE.name}`: "
              f"{sum(1 for _ in folder.glob('round-*'))} rounds in {minutes(seconds)}.", "", report,
              "", "The nearest candidate on the paper's sweep (`experiments/paper_fig4.toml`):", "",
-             "| replicates (seeds) | findings held | finding 3 (with the rule) | finding 4 |",
-             "|---|---|---|---|"]
+             f"| replicates (seeds) | findings held | all four in resamples (of {DRAWS}) | "
+             "finding 3 (with the rule) | finding 4 |",
+             "|---|---|---:|---|---|"]
     sets = [x for n in names for x in ("--set", f"{n}={float(best[n]):.4g}")]
     for replicates, seed in ((7, 1), (21, 101)):
         out = b.fresh(f"calibration/search_paper_{replicates}")
@@ -319,7 +321,9 @@ def search(b: Build) -> dict:
         runs = load_runs(out)
         found = check_findings(global_evaluation(runs, by=["n_robots", "corridor_rule"]), runs)
         held = ", ".join(str(f.number) for f in found if f.holds) or "none"
-        lines.append(f"| {replicates} ({seed}..{seed + replicates - 1}) | {held} | {found[2].mark}: "
+        p_all = hold_shares(runs)["p_all"]
+        lines.append(f"| {replicates} ({seed}..{seed + replicates - 1}) | {held} | {p_all:.0%} | "
+                     f"{found[2].mark}: "
                      f"{found[2].evidence} | {found[3].mark}: {found[3].evidence} |")
     return {"calibration-search": "\n".join(lines)}
 

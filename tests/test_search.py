@@ -8,7 +8,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from analysis.calibration import search_order
+from analysis.calibration import hold_shares, rank, search_order
 from batch.config import ConfigError
 from batch.search import next_box, read_search
 from cli.main import main
@@ -31,6 +31,7 @@ k1 = [1.0, 1.2]
 rounds = 2
 keep = 2
 pad = 0.1
+draws = 4
 """
 
 
@@ -66,10 +67,50 @@ def test_the_search_order_puts_more_findings_first_then_the_smaller_shortfall():
     assert search_order(ranked)["name"].tolist() == ["y", "x", "w", "z"]
 
 
+def test_with_hold_shares_the_search_order_puts_all_four_most_often_first():
+    ranked = pd.DataFrame({"held": [4, 3, 3, 2], "shortfall": [0.0, -0.01, -0.2, -0.5],
+                           "margin4": [0.0] * 4, "p1": [1.0, 1.0, 1.0, 1.0],
+                           "p2": [1.0, 1.0, 1.0, 1.0], "p3": [0.5, 0.9, 0.7, 0.9],
+                           "p4": [0.5, 0.9, 0.9, 0.2], "p_all": [0.3, 0.8, 0.6, 0.2],
+                           "name": ["lucky", "robust", "second", "far"]})
+    out = search_order(ranked)
+    assert out["name"].tolist() == ["robust", "second", "lucky", "far"]
+    assert out["p_sum"].tolist() == pytest.approx([3.8, 3.6, 3.0, 3.1])
+    tie = ranked.assign(p_all=0.0)  # then the most findings expected to hold
+    assert search_order(tie)["name"].tolist() == ["robust", "second", "far", "lucky"]
+
+
+def crowded_runs(collapses: int) -> pd.DataFrame:
+    """15 replicates at each size, both rules: every finding holds; without the rule at 30 robots
+    ``collapses`` runs lose 40 % (finding 4 rests on them)."""
+    ge = {4: 0.3, 16: 0.0, 24: 0.0, 30: 0.0, 32: 0.05, 34: 0.1}
+    rows = []
+    for n, g in ge.items():
+        for rule in (False, True):
+            for r in range(15):
+                lost = 0.4 if not rule and n == 30 and r < collapses else g
+                rows.append((n, rule, lost, 0))
+    return pd.DataFrame(rows, columns=["n_robots", "corridor_rule", "lost_ratio",
+                                       "corridor_incursions"])
+
+
+def test_hold_shares_say_how_often_a_finding_holds_when_the_replicates_are_redrawn():
+    robust, lucky = crowded_runs(8), crowded_runs(1)
+    assert rank(robust, [])[["f1", "f2", "f3", "f4"]].iloc[0].tolist() == [True] * 4
+    assert rank(lucky, [])[["f1", "f2", "f3", "f4"]].iloc[0].tolist() == [True] * 4
+    assert hold_shares(robust, 50) == {"p1": 1.0, "p2": 1.0, "p3": 1.0, "p4": 1.0, "p_all": 1.0}
+    # one collapse in 15: a resample draws it at least once with probability 1 - (14/15)^15 = 0.645
+    shares = hold_shares(lucky, 400)
+    assert shares["p4"] == pytest.approx(1 - (14 / 15) ** 15, abs=0.08)  # (3.3 binomial sd)
+    assert shares["p_all"] == shares["p4"] and shares["p1"] == shares["p3"] == 1.0
+    assert hold_shares(lucky, 400) == shares and hold_shares(lucky, 400, seed=1) != shares
+    assert rank(lucky, [], draws=400)["p4"].iloc[0] == shares["p4"]
+
+
 # -- the file -------------------------------------------------------------------------------------
 def test_a_search_file_gives_each_round_its_box_seed_and_name(tmp_path):
     search = read_search(write(tmp_path))
-    assert (search.rounds, search.keep, search.pad) == (2, 2, 0.1)
+    assert (search.rounds, search.keep, search.pad, search.draws) == (2, 2, 0.1, 4)
     assert search.box == {"motion_noise": [0.2, 0.5], "k1": [1.0, 1.2]}
     second = search.round_experiment(2, {"motion_noise": [0.3, 0.4], "k1": [1.05, 1.1]})
     assert second.name == "tiny_search-round-2"
@@ -83,6 +124,8 @@ def test_a_search_file_gives_each_round_its_box_seed_and_name(tmp_path):
     (("rounds = 2", "rounds = 0"), "rounds = 0: must be a whole number of at least 1"),
     (("keep = 2", "keep = 4"), "keep = 4 is more than the 3 points"),
     (("pad = 0.1", "pad = 0"), "pad = 0: must be a number in (0, 1]"),
+    (("draws = 4", "draws = -1"), "draws = -1: must be a whole number of at least 0"),
+    (("draws = 4", "draws = 2.5"), "draws = 2.5: must be a whole number of at least 0"),
     (("pad = 0.1", "pad = 0.1\nsteps = 3"), "unknown key 'steps'"),
     (("k1 = [1.0, 1.2]", "k1 = [1.0, 1.2]\nbelts = [1, 3]"), "belts is a whole number"),
     (("k1 = [1.0, 1.2]", "k1 = [1.3, 1.2]"), "expected finite low < high"),
@@ -132,7 +175,10 @@ def test_fleet_calibrate_runs_its_rounds_each_in_the_box_the_last_one_chose(tmp_
     assert "## Nearest candidate" in text
     first = every.iloc[0]
     held = ", ".join(str(k) for k in (1, 2, 3, 4) if first[f"f{k}"] is True or first[f"f{k}"] == 1)
-    assert f"findings held: {held or 'none'}; shortfall {first['shortfall']:.3f}" in text
+    assert f"findings held: {held or 'none'}; shortfall {first['shortfall']:.3f}; all four in " \
+        f"{first['p_all']:.0%} of resamples." in text
+    assert "p1..p4: the share of 4 bootstrap resamples" in text
+    assert every[["p1", "p2", "p3", "p4", "p_all"]].isin([0.0, 1.0]).all().all()  # (1 replicate)
     assert "round 1: 30 runs" in stdout and "round 2: 30 runs" in stdout
     # the same command again finds every run done and writes the same candidates
     parts = sorted((out / "round-2" / "parts").glob("run-*.json"))
