@@ -45,13 +45,19 @@ def hold_shares(group: pd.DataFrame, draws: int = DRAWS, seed: int = 0) -> dict[
     half the resamples, one that no single run decides in (nearly) all. The verdicts themselves
     stay ``check_findings``' on the runs as they are; the shares only steer the search."""
     rng = np.random.default_rng(seed)
-    cells = [np.asarray(rows) for rows in group.groupby(["n_robots", "corridor_rule"],
-                                                        sort=True).indices.values()]
+    columns = [c for c in ("n_robots", "corridor_rule", "lost_ratio", "corridor_incursions")
+               if c in group]
+    runs = group[columns].reset_index(drop=True)
+    cells = runs.groupby(["n_robots", "corridor_rule"], sort=True).indices
+    sizes, rules = zip(*cells) if cells else ((), ())
+    lost = runs["lost_ratio"].to_numpy()
     held = np.zeros((draws, 4), dtype=bool)
     for d in range(draws):
-        sample = group.iloc[np.concatenate([rng.choice(rows, size=len(rows)) for rows in cells])]
-        findings = check_findings(global_evaluation(sample, by=["n_robots", "corridor_rule"]),
-                                  sample)
+        picks = [rng.choice(rows, size=len(rows)) for rows in cells.values()]
+        # (g_e of each fleet size and rule, Eq. 9: all that check_findings reads of the table)
+        table = pd.DataFrame({"n_robots": sizes, "corridor_rule": rules,
+                              "g_e": [lost[rows].mean() for rows in picks]})
+        findings = check_findings(table, runs.iloc[np.concatenate(picks)])
         held[d] = [bool(f.holds) for f in findings]
     shares = {f"p{k + 1}": float(held[:, k].mean()) for k in range(4)}
     shares["p_all"] = float(held.all(axis=1).mean())

@@ -7,6 +7,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from analysis.congestion import pick_run, render_congestion
@@ -61,8 +62,11 @@ def load_runs(folder: str | Path) -> pd.DataFrame:
 
 
 def _ge(table: pd.DataFrame, n: int, rule: bool) -> float | None:
-    row = table[(table["n_robots"] == n) & (table["corridor_rule"] == rule)]
-    return float(row["g_e"].iloc[0]) if len(row) else None
+    """g_e of ``n`` robots with the rule on or off, None if the table has no such row (on the
+    columns' arrays: the calibration's resamples ask thousands of times)."""
+    hit = np.flatnonzero((table["n_robots"].to_numpy() == n)
+                         & (table["corridor_rule"].to_numpy() == rule))
+    return float(table["g_e"].to_numpy()[hit[0]]) if len(hit) else None
 
 
 #: how far two ratios may differ by rounding alone and still count as equal: 0.30 - 0.25 is

@@ -100,11 +100,12 @@ def test_hold_shares_say_how_often_a_finding_holds_when_the_replicates_are_redra
     assert rank(lucky, [])[["f1", "f2", "f3", "f4"]].iloc[0].tolist() == [True] * 4
     assert hold_shares(robust, 50) == {"p1": 1.0, "p2": 1.0, "p3": 1.0, "p4": 1.0, "p_all": 1.0}
     # one collapse in 15: a resample draws it at least once with probability 1 - (14/15)^15 = 0.645
-    shares = hold_shares(lucky, 400)
-    assert shares["p4"] == pytest.approx(1 - (14 / 15) ** 15, abs=0.08)  # (3.3 binomial sd)
+    shares = hold_shares(lucky, 200)
+    assert shares["p4"] == pytest.approx(1 - (14 / 15) ** 15, abs=0.11)  # (3.3 binomial sd)
     assert shares["p_all"] == shares["p4"] and shares["p1"] == shares["p3"] == 1.0
-    assert hold_shares(lucky, 400) == shares and hold_shares(lucky, 400, seed=1) != shares
-    assert rank(lucky, [], draws=400)["p4"].iloc[0] == shares["p4"]
+    # seeded: the same runs give the same shares (here through rank), another seed others
+    assert rank(lucky, [], draws=200)[list(shares)].iloc[0].to_dict() == shares
+    assert hold_shares(lucky, 200, seed=1) != shares
 
 
 # -- the file -------------------------------------------------------------------------------------
