@@ -9,6 +9,7 @@ the robots after each step, so a run with the checker on is the same run as with
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 
 import numpy as np
@@ -16,6 +17,7 @@ import numpy as np
 from agents.item import ItemStatus
 from agents.state import ALLOWED_TRANSITIONS, ROBOT_AREAS, State
 from model import mesa_adapter
+from model.compiling import compiled
 
 #: closed loop: a robot tracked again (failed -> s1 or s4) may make its next transition in the
 #: same step (the controller's tick)
@@ -183,53 +185,45 @@ class InvariantChecker:
     TOLERANCE = 1e-9
     #: points on a footprint's rim checked against the areas its state allows
     RIM = np.exp(2j * np.pi * np.arange(32) / 32)
+    _RIM_COS, _RIM_SIN = RIM.real.copy(), RIM.imag.copy()
 
     def contact_problems(self, model, states: list[int]) -> list[str]:
         """Under rigid contact: no two footprints overlap, and every footprint lies in the areas
         its robot's state allows (checked at 32 points of its rim), computed here from the
         positions and the robots' ``states`` (their values, read from the robots), independently
-        of the kernels."""
+        of the kernels (``footprint_faults``)."""
         out = []
         n = model.p.n_robots
-        P = model.space.agent_positions[:n]
+        P = np.ascontiguousarray(model.space.agent_positions[:n])
         diameter = model.footprint
-        dx, dy = P[:, None, 0] - P[None, :, 0], P[:, None, 1] - P[None, :, 1]
-        d2 = dx * dx + dy * dy  # (squared centre distances)
         states = np.array(states)
         # a robot taken off the ceiling (failure_mode "remove") is in nobody's way
         on = ~((states == State.FAILED) & (model.p.failure_mode == "remove"))
-        reach = max(diameter - self.TOLERANCE, 0.0)
-        close = np.argwhere(np.triu(d2 < reach * reach, 1) & on[:, None] & on[None, :])
-        for i, j in close[:3].tolist():
-            out.append(f"robots {model.fleet[i].unique_id} and {model.fleet[j].unique_id} overlap "
-                       f"(centres {np.sqrt(d2[i, j]):.12f} apart, footprint {diameter})")
         # (in the closed loop a state may change where it does not allow the footprint, by a
         # camera's error, see ``problems``: there the walls are those of the navigation area)
         if model.p.closed_loop:
             states[:] = State.RETURN
         if self._cells is None:  # (a robot's belt never changes)
             self._cells = np.array([r.cell.index for r in model.fleet])
+            self._pairs = np.empty((n * (n - 1) // 2, 2), dtype=np.int64)
+            self._outside = np.empty(n, dtype=np.int64)
         B = self._allowed_rects(model)[self._cells, states]  # (n, K, 4), padded with empty ones
         radius = diameter / 2 - self.TOLERANCE
-        # a footprint within one allowed rectangle with its whole disc has its whole rim there:
-        # only the others are checked point by point
-        x, y = P[:, :1], P[:, 1:]
-        whole = ((B[..., 0] <= x - radius) & (x + radius <= B[..., 1]) & (B[..., 2] <= y - radius)
-                 & (y + radius <= B[..., 3])).any(-1)
-        near = np.flatnonzero(on & ~whole)
-        if not len(near):
-            return out
-        # their rims, (m, 32), against the rectangles of their allowed areas, (m, 1, K, 4)
-        X = P[near, :1] + radius * self.RIM.real
-        Y = P[near, 1:] + radius * self.RIM.imag
-        B = B[near][:, None]
-        x, y = X[:, :, None], Y[:, :, None]
-        inside = ((B[..., 0] <= x) & (x <= B[..., 1]) & (B[..., 2] <= y) & (y <= B[..., 3])).any(-1)
-        for m in np.flatnonzero(~inside.all(-1)).tolist():
-            robot, k = model.fleet[near[m]], int(np.argmin(inside[m]))
+        count = footprint_faults(P, on, B, max(diameter - self.TOLERANCE, 0.0), radius,
+                                 self._RIM_COS, self._RIM_SIN, self._pairs,
+                                 self._outside)
+        for i, j in self._pairs[:min(count, 3)].tolist():
+            dx, dy = P[i, 0] - P[j, 0], P[i, 1] - P[j, 1]
+            d = math.sqrt(dx * dx + dy * dy)
+            out.append(f"robots {model.fleet[i].unique_id} and {model.fleet[j].unique_id} overlap "
+                       f"(centres {d:.12f} apart, footprint {diameter})")
+        for i in np.flatnonzero(self._outside >= 0).tolist():
+            robot, k = model.fleet[i], int(self._outside[i])
+            X = P[i, 0] + radius * self.RIM.real[k]
+            Y = P[i, 1] + radius * self.RIM.imag[k]
             out.append(f"robot {robot.unique_id} in {robot.state.label} at "
                        f"({robot.x}, {robot.y}): its footprint leaves the areas its state "
-                       f"allows at ({X[m, k]:.6f}, {Y[m, k]:.6f})")
+                       f"allows at ({X:.6f}, {Y:.6f})")
         return out
 
     def _allowed_rects(self, model) -> np.ndarray:
@@ -245,3 +239,45 @@ class InvariantChecker:
                         rect = cell.rects[area]
                         self._rects[cell.index, state, k] = (rect.x0, rect.x1, rect.y0, rect.y1)
         return self._rects
+
+
+@compiled
+def footprint_faults(P, on, B, reach, radius, rim_cos, rim_sin, pairs, outside) -> int:
+    """The geometry of ``InvariantChecker.contact_problems``, compiled (the checker runs after
+    every step of the fuzz runs): the pairs (i < j, in that order) of robots ``on`` the ceiling
+    whose centres are closer than ``reach`` go into ``pairs``, their number is returned; and
+    ``outside[i]`` is the first of the rim points (x + radius cos, y + radius sin) of robot i
+    that lies in none of its allowed rectangles ``B[i]`` (x0, x1, y0, y1), or -1 (a robot whose
+    whole disc lies in one rectangle has its whole rim there)."""
+    n = P.shape[0]
+    count = 0
+    for i in range(n):
+        for j in range(i + 1, n):
+            dx, dy = P[i, 0] - P[j, 0], P[i, 1] - P[j, 1]
+            if on[i] and on[j] and dx * dx + dy * dy < reach * reach:
+                pairs[count, 0], pairs[count, 1] = i, j
+                count += 1
+    for i in range(n):
+        outside[i] = -1
+        if not on[i]:
+            continue
+        x, y = P[i, 0], P[i, 1]
+        whole = False
+        for k in range(B.shape[1]):
+            if (B[i, k, 0] <= x - radius and x + radius <= B[i, k, 1] and B[i, k, 2] <= y - radius
+                    and y + radius <= B[i, k, 3]):
+                whole = True
+                break
+        if whole:
+            continue
+        for q in range(rim_cos.shape[0]):
+            px, py = x + radius * rim_cos[q], y + radius * rim_sin[q]
+            inside = False
+            for k in range(B.shape[1]):
+                if B[i, k, 0] <= px <= B[i, k, 1] and B[i, k, 2] <= py <= B[i, k, 3]:
+                    inside = True
+                    break
+            if not inside:
+                outside[i] = q
+                break
+    return count
