@@ -23,13 +23,17 @@ WHOLE_SYSTEM = {"test_app.py", "test_app_load.py", "test_app_session.py", "test_
 
 
 #: compiles every kernel into numba's cache: models that call each of them (the defaults, soft
-#: footprints, both central policies, the closed loop)
+#: footprints, both central policies, the closed loop, the invariant checker's contact geometry)
 WARM_UP = """
 from control.loop import ClosedLoopModel
 from model.fleet import FleetModel
+from model.invariants import InvariantChecker
 for options in ({}, {"contact": "none"}, {"policy": "greedy"}, {"policy": "assignment"}):
     FleetModel(n_robots=8, duration=30, rng=1, **options).run()
 ClosedLoopModel(n_robots=8, duration=1, rng=1).run()
+checked = FleetModel(n_robots=8, duration=1, rng=1)
+checked.checker = InvariantChecker()
+checked.run()
 """
 
 
