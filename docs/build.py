@@ -274,46 +274,62 @@ def noise_on_paper(b: Build) -> str:
     return "\n".join(lines)
 
 
-#: the calibration search of ``fleet calibrate`` (successive Latin hypercubes)
+#: the calibration searches of ``fleet calibrate`` (successive Latin hypercubes): the default layout,
+#: and the literal layout of Fig. 2a
 SEARCH_FILE = CALIBRATION / "search_crowding.toml"
+SEARCH_LOWER_FILE = CALIBRATION / "search_lower.toml"
 
 
 def search(b: Build) -> dict:
     """``fleet calibrate`` on experiments/calibration/search_crowding.toml: each round's box and
     nearest candidates; then the nearest of all on the paper's own sweep, with its 7 replicates
     and with 21 others."""
+    return {"calibration-search": calibrate(b, SEARCH_FILE, "search")}
+
+
+def search_lower(b: Build) -> dict:
+    """The same for experiments/calibration/search_lower.toml (layout lower_unload)."""
+    return {"calibration-search-lower": calibrate(b, SEARCH_LOWER_FILE, "search_lower")}
+
+
+def calibrate(b: Build, search_file: Path, name: str) -> str:
+    """``fleet calibrate`` on ``search_file`` into results/.../calibration/NAME, and its nearest
+    candidate on the paper's sweep (the candidate's parameters and the file's [fixed] ones)."""
     from analysis.calibration import DRAWS, hold_shares
     from analysis.metrics import global_evaluation
     from analysis.report import check_findings, load_runs
     from batch.search import read_search
 
-    config = SEARCH_FILE
+    config = search_file
     if b.quick:  # (a small search of the same file: 2 rounds of 3 points, 1 replicate, 60 s)
-        text = SEARCH_FILE.read_text(encoding="utf-8")
+        text = search_file.read_text(encoding="utf-8")
         text = re.sub(r"(?m)^replicates = .*$", "replicates = 1", text)
         text = re.sub(r"(?m)^duration = .*$", "duration = 60", text)
         text = re.sub(r"(?m)^points = .*$", "points = 3", text)
         text = re.sub(r"(?m)^rounds = .*$", "rounds = 2", text)
         text = re.sub(r"(?m)^keep = .*$", "keep = 2", text)
-        config = b.results / "search_quick.toml"
+        config = b.results / f"{name}_quick.toml"
         config.parent.mkdir(parents=True, exist_ok=True)
         config.write_text(text, encoding="utf-8")
-    folder = b.fresh("calibration/search")
+    folder = b.fresh(f"calibration/{name}")
     seconds = fleet("calibrate", "--config", config, "--out", folder)
     report = (folder / "search.md").read_text(encoding="utf-8").split("\n", 2)[2].strip()
     report = report.replace("## ", "#### ")
     every = pd.read_csv(folder / "candidates.csv")
-    names = list(read_search(SEARCH_FILE).box)
+    searched = read_search(search_file)
+    names = list(searched.box)
     best = every.iloc[0]
-    lines = [f"`fleet calibrate --config experiments/calibration/{SEARCH_FILE.name}`: "
+    lines = [f"`fleet calibrate --config experiments/calibration/{search_file.name}`: "
              f"{sum(1 for _ in folder.glob('round-*'))} rounds in {minutes(seconds)}.", "", report,
              "", "The nearest candidate on the paper's sweep (`experiments/paper_fig4.toml`):", "",
              f"| replicates (seeds) | findings held | all four in resamples (of {DRAWS}) | "
              "finding 3 (with the rule) | finding 4 |",
              "|---|---|---:|---|---|"]
-    sets = [x for n in names for x in ("--set", f"{n}={float(best[n]):.4g}")]
+    fixed = {k: v for k, v in searched.experiment.fixed.items()}
+    sets = [x for n in names for x in ("--set", f"{n}={float(best[n]):.4g}")] + [
+        x for k, v in fixed.items() for x in ("--set", f"{k}={v}")]
     for replicates, seed in ((7, 1), (21, 101)):
-        out = b.fresh(f"calibration/search_paper_{replicates}")
+        out = b.fresh(f"calibration/{name}_paper_{replicates}")
         quick = ["--replicates", "1", "--duration", "60", "--robots", "4,16,24,30,32,34"] \
             if b.quick else ["--replicates", replicates]
         fleet("sweep", "--config", ROOT / "experiments" / "paper_fig4.toml", *sets, "--seed", seed,
@@ -325,7 +341,7 @@ def search(b: Build) -> dict:
         lines.append(f"| {replicates} ({seed}..{seed + replicates - 1}) | {held} | {p_all:.0%} | "
                      f"{found[2].mark}: "
                      f"{found[2].evidence} | {found[3].mark}: {found[3].evidence} |")
-    return {"calibration-search": "\n".join(lines)}
+    return "\n".join(lines)
 
 
 CANDIDATE_HEADER = ("| candidate | change | rule | 4 | 16 | 24 | 30 | 32 | 34 | range 30–32 | "
@@ -538,7 +554,8 @@ PARTS = {"params": (params, "instant"), "reproduce": (reproduce, "1-2 min; --qui
          "sensitivity": (sensitivity, "25 min; --quick 5 min"),
          "calibration": (calibration, "22 min; --quick 3 min"),
          "noise": (noise, "27 min; --quick 1 min"),
-         "search": (search, "40 min; --quick 2 min"),
+         "search": (search, "45 min; --quick 2 min"),
+         "search_lower": (search_lower, "45 min; --quick 2 min"),
          "performance": (performance, "20 min; --quick 1 min"),
          "instructions": (instructions, "15 min, needs valgrind; --quick 5 min"),
          "controller": (controller, "2 min; --quick 30 s"),
