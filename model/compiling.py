@@ -31,8 +31,9 @@ except ImportError:  # pragma: no cover
 
 #: the files of ``model/`` compiled into the kernels: this one, the kernels, the emulation of Mesa's
 #: order (``mesa_adapter``) and the wall tables' index (``world.combo_index``); every file of
-#: ``agents/`` (the rules) is compiled in as well
-COMPILED_IN = ("compiling.py", "kernels.py", "mesa_adapter.py", "world.py")
+#: ``agents/`` (the rules) is compiled in as well; and the invariant checker's contact geometry
+#: (``invariants.footprint_faults``), cached with them
+COMPILED_IN = ("compiling.py", "kernels.py", "mesa_adapter.py", "world.py", "invariants.py")
 
 
 def sources_hash() -> str:
