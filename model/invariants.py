@@ -79,18 +79,25 @@ class InvariantChecker:
         if not np.isfinite(model.space.agent_positions).all():
             out.append("a position is NaN or infinite")
         items = list(model.belt)
-        out += [f"item {item.unique_id} on the belt list has status {item.status}" for item in items
-                if item.status is not ItemStatus.ON_BELT]
-        # (the items done with are among those picked: ``_item_problems``)
-        for uid in sorted({item.unique_id for item in items} & self._picked):
-            out.append(f"item {uid} is back on the belt after being picked or lost")
-        if items:  # (all items at once: each on its own belt's rectangle)
-            xy = model.space.agent_positions[mesa_adapter.rows(model.space, items)]
-            if self._belts is None:  # (x0, x1, y0, y1) of each belt, once
-                self._belts = np.array([(c.belt.x0, c.belt.x1, c.belt.y0, c.belt.y1)
-                                        for c in model.floor.cells])
-            b = self._belts[[item.belt for item in items]]
-            on = (b[:, 0] <= xy[:, 0]) & (xy[:, 0] <= b[:, 1]) & (b[:, 2] <= xy[:, 1]) & (xy[:, 1] <= b[:, 3])
+        if not items:
+            return out
+        # (one pass over the items; the sentences in the same order as one check at a time)
+        picked, statuses, back = self._picked, [], []
+        for item in items:
+            if item.status is not ItemStatus.ON_BELT:
+                statuses.append(f"item {item.unique_id} on the belt list has status {item.status}")
+            if item.unique_id in picked:  # (the items done with are among those picked)
+                back.append(item.unique_id)
+        out += statuses
+        out += [f"item {uid} is back on the belt after being picked or lost" for uid in sorted(back)]
+        # (all items at once: each on its own belt's rectangle)
+        xy = model.space.agent_positions[mesa_adapter.rows(model.space, items)]
+        if self._belts is None:  # (x0, x1, y0, y1) of each belt, once
+            self._belts = np.array([(c.belt.x0, c.belt.x1, c.belt.y0, c.belt.y1)
+                                    for c in model.floor.cells])
+        b = self._belts[[item.belt for item in items]] if len(self._belts) > 1 else self._belts
+        on = (b[:, 0] <= xy[:, 0]) & (xy[:, 0] <= b[:, 1]) & (b[:, 2] <= xy[:, 1]) & (xy[:, 1] <= b[:, 3])
+        if not on.all():
             for i in np.flatnonzero(~on).tolist():
                 out.append(f"item {items[i].unique_id} at {items[i].position} is off the belt")
         return out

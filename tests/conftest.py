@@ -51,10 +51,23 @@ def pytest_configure(config):
                    env={**os.environ, "PYTHONPATH": str(root)})  # (a failure shows in the tests)
 
 
+#: the longest files first (seconds of their tests on a clean clone here, `--durations=0`): the
+#: workers take whole files in this order (`--dist loadfile`), so the last file to start is a short
+#: one and neither worker waits long for the other at the end; a hint only, every other file
+#: follows in name order
+LONGEST_FIRST = {"test_app_load.py": 110, "test_reference.py": 109, "test_app.py": 94,
+                 "test_fuzz.py": 83, "test_distributed.py": 82, "test_sensitivity_runs.py": 60,
+                 "test_cli.py": 55, "test_studies.py": 52, "test_reliability.py": 48,
+                 "test_sweep.py": 41, "test_sensitivity.py": 40, "test_report.py": 40,
+                 "test_architecture.py": 34, "test_noise.py": 28}
+
+
 def pytest_collection_modifyitems(config, items):
     for item in items:
         if item.path.name not in WHOLE_SYSTEM and item.get_closest_marker("slow") is None:
             item.add_marker(pytest.mark.quick)
+    items.sort(key=lambda item: -LONGEST_FIRST.get(item.path.name, 0))  # (stable: within a file
+    # and among the others, the order stays)
 
 
 @pytest.fixture
