@@ -344,9 +344,12 @@ def reproduce(root: Path = ROOT):
 
 
 #: a slice of the shipped Morris design (``experiments/sensitivity_morris.toml``): one trajectory
-#: and two seeds instead of 10 and 3 (23 points x 2 sizes x 2 rules x 2 seeds: 184 of its 2,760
+#: and two seeds instead of 10 and 3 (23 points x 2 sizes x 2 rules x 2 seeds: 184 of its 2,880
 #: runs, the same kinds of run, 300-900 s), run by ``fleet sensitivity`` on both cores
 MORRIS_SLICE = {"samples": "1", "seeds": "[1, 2]"}
+#: parameters of the shipped design left out of the slice on both sides, because the code that
+#: ``--against`` compares with predates them (``SPEED_BASELINE`` in docs/build.py)
+MORRIS_LEFT_OUT = {"motion_noise"}
 
 
 def morris(root: Path = ROOT) -> float:
@@ -358,6 +361,8 @@ def morris(root: Path = ROOT) -> float:
             lines.append(line)
             continue
         key = line.split("=")[0].strip()
+        if key in MORRIS_LEFT_OUT:
+            continue
         in_header = not any(x.startswith("[") for x in lines)
         lines.append(f"{key} = {MORRIS_SLICE[key]}" if in_header and key in MORRIS_SLICE else line)
     with tempfile.TemporaryDirectory() as tmp:
@@ -648,7 +653,8 @@ def against_section(args, a: dict, total, split) -> str:
     if a.get("morris"):
         mine, theirs = a["morris"]
         L += ["", f"The Morris design (`fleet sensitivity`, both cores) on a slice of the shipped "
-              f"one, one trajectory and two seeds (184 of its 2,760 runs, 300-900 s each): "
+              f"one, one trajectory and two seeds, without its actuation noise (184 of its 2,880 runs, "
+              f"300-900 s each): "
               f"{mine:.0f} s against {theirs:.0f} s ({mine / theirs:.2f}×)."]
     theirs_total, theirs_split = a["phases"]
     before = dict(theirs_split)

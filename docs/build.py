@@ -135,6 +135,29 @@ def reproduce(b: Build) -> dict:
             "fig4c-caption": f"*{caption.lstrip('- ').rstrip('.')}.*"}
 
 
+def defaults_21(b: Build) -> dict:
+    """The paper's sweep at the defaults with 21 other replicates (seeds 101..121): do
+    ``fleet reproduce``'s verdicts, which rest on 7, hold on three times as many runs?"""
+    from analysis.calibration import hold_shares
+    from analysis.metrics import global_evaluation
+    from analysis.report import check_findings, load_runs
+
+    folder = b.fresh("paper_fig4_21")
+    quick = ["--replicates", "1", "--duration", "60", "--robots", "4,16,24,30,32,34"] \
+        if b.quick else ["--replicates", 21]
+    seconds = fleet("sweep", "--config", ROOT / "experiments" / "paper_fig4.toml", "--seed", 101,
+                    *quick, "--out", folder, "--name", "paper_fig4_21")
+    runs = load_runs(folder)
+    found = check_findings(global_evaluation(runs, by=["n_robots", "corridor_rule"]), runs)
+    shares = hold_shares(runs)
+    lines = [f"`fleet sweep --config experiments/paper_fig4.toml --seed 101 --replicates 21`: "
+             f"{len(runs):,} runs in {minutes(seconds)}; each finding's share of bootstrap "
+             f"resamples of the replicates in which it holds in brackets.", ""]
+    lines += [f"{f.number}. **{f.mark}** ({shares[f'p{f.number}']:.0%}): {f.claim}. {f.evidence}."
+              for f in found]
+    return {"fig4-findings-21": "\n".join(lines)}
+
+
 def world_picture(path: Path) -> None:
     """16 robots after 150 s of ``fleet run --robots 16 --seed 1``, perception circles on."""
     import matplotlib
@@ -550,6 +573,7 @@ def mutation(b: Build) -> dict:
 
 
 PARTS = {"params": (params, "instant"), "reproduce": (reproduce, "1-2 min; --quick 40 s"),
+         "defaults_21": (defaults_21, "3 min; --quick 40 s"),
          "studies": (studies, "15 min; --quick 3 min"),
          "sensitivity": (sensitivity, "25 min; --quick 5 min"),
          "calibration": (calibration, "22 min; --quick 3 min"),
