@@ -62,6 +62,13 @@ CROSSOVER = [50, 100, 200, 300, 500, 1000]
 CONTACT = [(16, 1, 4000), (34, 1, 4000), (1000, 62, 300), (3000, 187, 100), (10000, 625, 40)]
 CONTACT_QUICK = [(34, 1, 200), (1000, 62, 20)]
 
+#: the options beyond the paper that change how a jam can dissolve, each against the defaults
+#: (robots, timed steps): actuation noise, compliant contact, stepping aside
+OPTIONS = {"actuation noise (motion_noise 0.3 rad)": {"motion_noise": 0.3},
+           "compliant contact (contact_compliance 0.25)": {"contact_compliance": 0.25},
+           "stepping aside (stall_escape 2 s)": {"stall_escape": 2.0}}
+OPTIONS_SIZES, OPTIONS_QUICK = (34, 5900), (34, 200)
+
 # allocation policies (robots, timed steps)
 POLICIES = [(16, 4000), (34, 4000)]
 POLICIES_QUICK = [(34, 200)]
@@ -112,6 +119,21 @@ def contact_table(sizes, repeats):
     """Soft footprints against rigid contact on the fast path; ``sizes``: (robots, belts, steps)."""
     return paired([(n, b, s, s) for n, b, s in sizes], repeats, {"contact": "none"},
                   {"contact": "rigid"}, ("none", "rigid"))
+
+
+def options_table(size, repeats):
+    """{option: (median µs/step at the defaults, with the option)} at ``size`` = (robots, timed
+    steps): each option and the defaults alternate within each seed (the same seeds for all)."""
+    n, steps = size
+    rows = {}
+    for label, option in OPTIONS.items():
+        base, mine = [], []
+        for seed in range(repeats):
+            base.append(1e6 / rate(n, 1, steps, seed))
+            mine.append(1e6 / rate(n, 1, steps, seed, **option))
+        rows[label] = (statistics.median(base), statistics.median(mine))
+        print(f"  {label}: {rows[label][0]:.1f} against {rows[label][1]:.1f} µs/step", flush=True)
+    return rows
 
 
 def policy_table(sizes, repeats):
@@ -446,6 +468,8 @@ def measure(args) -> dict:
     out["table"] = step_table(QUICK if quick else FULL, repeats)
     print("contact ...", flush=True)
     out["contact"] = contact_table(CONTACT_QUICK if quick else CONTACT, repeats)
+    print("options beyond the paper ...", flush=True)
+    out["options"] = options_table(OPTIONS_QUICK if quick else OPTIONS_SIZES, repeats)
     print("policies ...", flush=True)
     out["policies"] = policy_table(POLICIES_QUICK if quick else POLICIES, repeats)
     print("phases ...", flush=True)
@@ -533,6 +557,7 @@ def main() -> None:
 def render(args, r: dict, elapsed: float) -> str:
     """docs/performance.md: every section, each from this run's figures."""
     sections = [header(args, elapsed), steps_section(r["table"]), contact_section(r["contact"]),
+                options_section(r["options"], OPTIONS_QUICK if args.quick else OPTIONS_SIZES),
                 policies_section(r["policies"]), phases_section(r["total"], r["split"]),
                 crossover_section(r["cross"], 1 if args.quick else 3),
                 startup_section(r["startup"], 2 if args.quick else 5),
@@ -603,6 +628,19 @@ def contact_section(contact) -> str:
          "|---:|---:|---:|---:|---:|---:|"]
     L += [f"| {n} | {b} | {_fmt(a, 1)} | {_fmt(r, 1)} | {r / a:.2f} | {r / 20:.1f}× |"
           for n, b, a, r in contact]
+    return "\n".join(L)
+
+
+def options_section(options, size) -> str:
+    n, steps = size
+    L = ["## Options beyond the paper", "",
+         f"What each way a jam can dissolve costs a step at {n} robots (`docs/model.md`): whole "
+         f"runs of {(WARMUP + steps) / 20:.0f} simulated s, timed after the warm-up, the option and "
+         "the defaults alternating within each seed. The option changes what the fleet does too "
+         "(fewer robots stalled, jams that part), so this is the cost of the model as it runs.", "",
+         "| option | defaults µs/step | with it µs/step | with it / defaults |",
+         "|---|---:|---:|---:|"]
+    L += [f"| {label} | {a:.1f} | {b:.1f} | {b / a:.2f}× |" for label, (a, b) in options.items()]
     return "\n".join(L)
 
 
