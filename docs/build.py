@@ -136,25 +136,29 @@ def reproduce(b: Build) -> dict:
 
 
 def defaults_21(b: Build) -> dict:
-    """The paper's sweep at the defaults with 21 other replicates (seeds 101..121): do
-    ``fleet reproduce``'s verdicts, which rest on 7, hold on three times as many runs?"""
+    """The paper's sweep at the defaults with its 7 replicates (seeds 1..7, ``fleet reproduce``'s
+    runs) and with 21 others (seeds 101..121), each finding's verdict and its share of bootstrap
+    resamples of the replicates: do the verdicts rest on a few runs?"""
     from analysis.calibration import hold_shares
     from analysis.metrics import global_evaluation
     from analysis.report import check_findings, load_runs
 
-    folder = b.fresh("paper_fig4_21")
-    quick = ["--replicates", "1", "--duration", "60", "--robots", "4,16,24,30,32,34"] \
-        if b.quick else ["--replicates", 21]
-    seconds = fleet("sweep", "--config", ROOT / "experiments" / "paper_fig4.toml", "--seed", 101,
-                    *quick, "--out", folder, "--name", "paper_fig4_21")
-    runs = load_runs(folder)
-    found = check_findings(global_evaluation(runs, by=["n_robots", "corridor_rule"]), runs)
-    shares = hold_shares(runs)
-    lines = [f"`fleet sweep --config experiments/paper_fig4.toml --seed 101 --replicates 21`: "
-             f"{len(runs):,} runs in {minutes(seconds)}; each finding's share of bootstrap "
-             f"resamples of the replicates in which it holds in brackets.", ""]
-    lines += [f"{f.number}. **{f.mark}** ({shares[f'p{f.number}']:.0%}): {f.claim}. {f.evidence}."
-              for f in found]
+    lines = ["| replicates (seeds) | findings held | held in resamples (findings 1 / 2 / 3 / 4) | "
+             "finding 3 (with the rule) | finding 4 |", "|---|---|---|---|---|"]
+    for replicates, seed in ((7, 1), (21, 101)):
+        folder = b.fresh(f"paper_fig4_{replicates}")
+        quick = ["--replicates", "1", "--duration", "60", "--robots", "4,16,24,30,32,34"] \
+            if b.quick else ["--replicates", replicates]
+        fleet("sweep", "--config", ROOT / "experiments" / "paper_fig4.toml", "--seed", seed,
+              *quick, "--out", folder, "--name", f"paper_fig4_{replicates}")
+        runs = load_runs(folder)
+        found = check_findings(global_evaluation(runs, by=["n_robots", "corridor_rule"]), runs)
+        held = ", ".join(str(f.number) for f in found if f.holds) or "none"
+        shares = hold_shares(runs)
+        lines.append(f"| {replicates} ({seed}..{seed + replicates - 1}) | {held} | "
+                     + " / ".join(f"{shares[f'p{k}']:.0%}" for k in range(1, 5))
+                     + f" | {found[2].mark}: {found[2].evidence} | {found[3].mark}: "
+                     f"{found[3].evidence} |")
     return {"fig4-findings-21": "\n".join(lines)}
 
 
@@ -233,7 +237,8 @@ def describe(path: Path, fixed: dict) -> str:
 
 def noise(b: Build) -> dict:
     """The actuation-noise searches of experiments/calibration/noise_*.toml (grids and a Latin
-    hypercube), each candidate ranked by the findings it holds; then ``noise_on_paper``."""
+    hypercube), each candidate ranked by the findings it holds (``noise_paper`` checks two of
+    them on the paper's sweep)."""
     from analysis.calibration import candidate_columns, rank
     from analysis.report import load_runs
 
@@ -262,22 +267,25 @@ def noise(b: Build) -> dict:
                 + f" | {100 * r.spread30_32_off:.1f} | {100 * r.spread30_32_on:.1f} | "
                 f"{100 * r.spread14_24_off:.1f} | {jam[0]:.1f} / {jam[1]:.1f} |")
         lines.append(f"| `{path.name}` | {len(runs):,} runs in {minutes(seconds)} |  |  |  |  |  |  |")
-    return {"calibration-noise": "\n".join(lines), "calibration-noise-paper": noise_on_paper(b)}
+    return {"calibration-noise": "\n".join(lines)}
 
 
 #: noise settings of the searches checked on the paper's own sweep (experiments/paper_fig4.toml)
 NOISE_ON_PAPER_SWEEP = ((0.35, 2.0), (0.4, 1.0))
 
 
-def noise_on_paper(b: Build) -> str:
+def noise_paper(b: Build) -> dict:
     """The four findings at each of ``NOISE_ON_PAPER_SWEEP`` on the paper's sweep, with its 7
-    replicates (seeds 1..7) and with 21 others (seeds 101..121)."""
+    replicates (seeds 1..7) and with 21 others (seeds 101..121), and how often each finding
+    holds in bootstrap resamples of the replicates."""
+    from analysis.calibration import hold_shares
     from analysis.metrics import global_evaluation
     from analysis.report import check_findings, load_runs
 
     lines = ["| motion_noise (rad) | motion_noise_time (s) | replicates (seeds) | findings held | "
+             "held in resamples (findings 1 / 2 / 3 / 4) | "
              "finding 3 (with the rule) | finding 4 | rule off at 30–32: s3 corridor entries, "
-             "encounters per run |", "|---:|---:|---|---|---|---|---|"]
+             "encounters per run |", "|---:|---:|---|---|---|---|---|---|"]
     for sigma, tau in NOISE_ON_PAPER_SWEEP:
         for replicates, seed in ((7, 1), (21, 101)):
             folder = b.fresh(f"calibration/noise_paper_{sigma:g}_{tau:g}_{replicates}")
@@ -289,12 +297,14 @@ def noise_on_paper(b: Build) -> str:
             runs = load_runs(folder)
             found = check_findings(global_evaluation(runs, by=["n_robots", "corridor_rule"]), runs)
             held = ", ".join(str(f.number) for f in found if f.holds) or "none"
+            shares = hold_shares(runs)
             big = runs[~runs["corridor_rule"] & runs["n_robots"].between(30, 32)]
             lines.append(
                 f"| {sigma:g} | {tau:g} | {replicates} ({seed}..{seed + replicates - 1}) | {held} | "
+                + " / ".join(f"{shares[f'p{k}']:.0%}" for k in range(1, 5)) + " | "
                 f"{found[2].mark}: {found[2].evidence} | {found[3].mark}: {found[3].evidence} | "
                 f"{big['corridor_incursions'].mean():.1f}, {big['corridor_encounters'].mean():.1f} |")
-    return "\n".join(lines)
+    return {"calibration-noise-paper": "\n".join(lines)}
 
 
 #: the calibration searches of ``fleet calibrate`` (successive Latin hypercubes): the default layout,
@@ -578,6 +588,7 @@ PARTS = {"params": (params, "instant"), "reproduce": (reproduce, "1-2 min; --qui
          "sensitivity": (sensitivity, "25 min; --quick 5 min"),
          "calibration": (calibration, "22 min; --quick 3 min"),
          "noise": (noise, "27 min; --quick 1 min"),
+         "noise_paper": (noise_paper, "4 min; --quick 30 s"),
          "search": (search, "45 min; --quick 2 min"),
          "search_lower": (search_lower, "45 min; --quick 2 min"),
          "performance": (performance, "20 min; --quick 1 min"),
