@@ -78,10 +78,11 @@ def quiet():
 
 #: The world the hand-computed numbers of the equation, world and state-machine tests are worked out
 #: in: the soft-footprint defaults before the calibration with contact (k1 = 2.5, the corridor 0.15
-#: wide, 0.7 long, its opening 0.35; Eq. 1 read literally; r_perc_ea as given). Those tests state
-#: rules of the paper, which hold in any world; pinning one keeps their numbers by hand.
+#: wide, 0.7 long, its opening 0.35; Eq. 1 read literally; r_perc_ea as given), with robots that
+#: drive exactly what they are commanded (no actuation noise). Those tests state rules of the
+#: paper, which hold in any world; pinning one keeps their numbers by hand.
 HAND_WORLD = dict(contact="none", k1=2.5, k4=0.15, corridor_length=0.7, corridor_opening=0.35,
-                  cover_factor=1.0, r_perc_ea_mode="fixed")
+                  cover_factor=1.0, r_perc_ea_mode="fixed", motion_noise=0.0)
 
 
 #: the Chromium the browser tests drive (Debian's; Playwright's own download is not reachable)
