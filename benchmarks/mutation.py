@@ -73,7 +73,10 @@ _MODEL_TESTS = ["tests/test_forces.py", "tests/test_wiring.py", "tests/test_cont
                 "tests/test_parameters.py", "tests/test_world.py", "tests/test_fsm.py",
                 "tests/test_compiled_equations.py", "tests/test_model.py", "tests/test_reference.py",
                 "tests/test_tables.py", "tests/test_noise.py", "tests/test_jams.py",
-                "tests/test_compliance.py"]
+                "tests/test_compliance.py",
+                # (the checker on a robot that fails; the adapter refusing another Mesa)
+                "tests/test_failures.py::test_a_stopped_robot_never_moves_never_engages_and_is_counted",
+                "tests/test_architecture.py::test_another_mesa_release_is_refused_in_one_line"]
 # (tests/test_report.py, 50 s, renders every figure: too slow to run per mutant)
 _ANALYSIS_TESTS = ["tests/test_tables.py", "tests/test_findings.py", "tests/test_report_order.py"]
 TESTS = {"agents": _MODEL_TESTS, "model": _MODEL_TESTS,
