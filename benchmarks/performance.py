@@ -65,6 +65,9 @@ CONTACT_QUICK = [(34, 1, 200), (1000, 62, 20)]
 #: the options beyond the paper that change how a jam can dissolve, each against the defaults
 #: (robots, timed steps): actuation noise, compliant contact, stepping aside
 OPTIONS = {"actuation noise (motion_noise 0.3 rad)": {"motion_noise": 0.3},
+           # (the noise's own cost: the same draws and turns, but too small to change what the
+           # fleet does)
+           "actuation noise, its draws alone (motion_noise 1e-9 rad)": {"motion_noise": 1e-9},
            "compliant contact (contact_compliance 0.25)": {"contact_compliance": 0.25},
            "stepping aside (stall_escape 2 s)": {"stall_escape": 2.0}}
 OPTIONS_SIZES, OPTIONS_QUICK = (34, 5900), (34, 200)
