@@ -5,13 +5,14 @@ the ``FleetController`` answers each robot's velocity and the events of its stat
 world follows: its robots make the same transitions (``agents/machine.py``'s operations, called by
 name) and move one step at the commanded velocity. Under rigid contact they achieve the closest
 velocity that keeps the footprints clear (``Kernel.contact_filter``); ``World.confine`` keeps each
-in the areas its state allows. With an ideal camera and no actuation noise this is the run of
-``fleet run`` bit for bit.
+in the areas its state allows. With an ideal camera this is the run of ``fleet run`` bit for bit,
+but for actuation noise under rigid contact.
 
 With actuation noise (``motion_noise``) each robot drives the velocity the controller commanded
-turned by its heading error, before contact. The controller's velocity is already clear of
-contact, so the closed loop then differs from ``fleet run``, which turns the command before its
-one contact step: the same noise, a different run.
+turned by its heading error, before contact. Under rigid contact the controller's velocity is
+already clear of contact, so the closed loop then differs from ``fleet run``, which turns the
+command before its one contact step: the same noise, a different run. On soft footprints the two
+are the same run.
 
 What the world does that the controller cannot know: a grip catches the item only if it really is
 in the grasping area (else the robot goes on in s3 empty: a missed grip), and a robot the

@@ -111,10 +111,12 @@ def test_footprints_never_overlap_under_compliance():
 
 
 def test_a_crowded_gridlock_of_rigid_contact_dissolves_under_compliance():
-    """32 robots with the rule, seed 1: under rigid contact the fleet gridlocks and loses most
-    items; with half the blocked push passed on, it does not."""
-    rigid = FleetModel(rng=1, n_robots=32, duration=600).run()
-    compliant = FleetModel(rng=1, n_robots=32, duration=600, contact_compliance=0.5).run()
+    """32 robots with the rule, seed 1, robots that drive exactly their commands: under rigid
+    contact the fleet gridlocks and loses most items; with half the blocked push passed on, it
+    does not."""
+    rigid = FleetModel(rng=1, n_robots=32, duration=600, motion_noise=0.0).run()
+    compliant = FleetModel(rng=1, n_robots=32, duration=600, motion_noise=0.0,
+                           contact_compliance=0.5).run()
     assert rigid["lost_ratio"] > 0.5
     assert compliant["lost_ratio"] < 0.05
 

@@ -40,7 +40,9 @@ IDENTITY = [(n, rule, contact) for n in (4, 16, 34) for rule in (True, False)
 
 @pytest.mark.parametrize("n, rule, contact", IDENTITY)
 def test_closed_loop_with_an_ideal_camera_is_fleet_run_bit_for_bit(n, rule, contact):
-    kw = dict(n_robots=n, corridor_rule=rule, contact=contact, duration=90)
+    # (robots that drive exactly what they are commanded: with actuation noise under rigid
+    # contact the two part, as control/loop.py says; the test below has noise without contact)
+    kw = dict(n_robots=n, corridor_rule=rule, contact=contact, duration=90, motion_noise=0.0)
     sim, s_sim = _run(False, **kw)
     loop, s_loop = _run(True, **kw)
     assert s_sim["items_collected"] > 0 and len(sim.transition_log) > 10  # a run with events
@@ -53,10 +55,23 @@ def test_closed_loop_with_an_ideal_camera_is_fleet_run_bit_for_bit(n, rule, cont
 
 @pytest.mark.parametrize("policy", ["greedy", "assignment"])
 def test_closed_loop_is_fleet_run_under_a_central_policy(policy):
-    kw = dict(n_robots=16, policy=policy, duration=60)
+    kw = dict(n_robots=16, policy=policy, duration=60, motion_noise=0.0)
     sim, s_sim = _run(False, **kw)
     loop, s_loop = _run(True, **kw)
     assert sim.transition_log == loop.transition_log and s_sim["items_collected"] > 0
+    assert np.array_equal(loop.space.agent_positions, sim.space.agent_positions)
+
+
+@pytest.mark.parametrize("n", [16, 34])
+def test_with_actuation_noise_and_soft_footprints_the_closed_loop_is_still_fleet_run(n):
+    """The noise turns a robot's command alike in both; what parts them under rigid contact is
+    the loop's contact step on a command the controller already kept clear (control/loop.py),
+    and soft footprints have none."""
+    kw = dict(n_robots=n, contact="none", motion_noise=0.4, motion_noise_time=1.0, duration=60)
+    sim, s_sim = _run(False, **kw)
+    loop, s_loop = _run(True, **kw)
+    assert s_sim["items_collected"] > 0 and len(sim.transition_log) > 10
+    assert loop.transition_log == sim.transition_log
     assert np.array_equal(loop.space.agent_positions, sim.space.agent_positions)
 
 

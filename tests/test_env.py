@@ -80,7 +80,8 @@ def test_rewards_add_up_to_collected_minus_lost_under_any_actions():
 
 
 def test_a_correction_moves_the_robot_in_the_step_it_is_given():
-    env = FleetEnv(n_robots=3, duration=5, contact="none")
+    # (robots that drive exactly their commands, so that a position can be worked out)
+    env = FleetEnv(n_robots=3, duration=5, contact="none", motion_noise=0.0)
     env.reset(seed=2)
     model = env.model
     before = model.space.agent_positions[:3].copy()

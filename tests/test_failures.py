@@ -130,7 +130,8 @@ PAIR = [(0.5, 0.55), (0.62, 0.55)]
 
 @pytest.mark.parametrize("mode", ["stop", "remove"])
 def test_the_others_still_feel_a_stopped_robot_but_not_a_removed_one(mode):
-    m = FleetModel(rng=0, n_robots=2, failure_rate=RARE, failure_mode=mode, **QUIET)
+    m = FleetModel(rng=0, n_robots=2, failure_rate=RARE, failure_mode=mode, motion_noise=0.0,
+                   **QUIET)  # (a robot that drives exactly its command: a position by hand)
     m.place_robots(PAIR)
     fail_at(m, 1, 0.0)
     m.step()

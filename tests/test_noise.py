@@ -65,11 +65,12 @@ def test_the_heading_error_has_sigma_and_tau_at_any_step_rate(sps):
 
 def test_without_noise_nothing_is_drawn(monkeypatch):
     monkeypatch.setattr(forces, "standard_normal", lambda *a: pytest.fail("a number was drawn"))
-    assert noise_constants(Parameters(), 0.05, seed=1) == (0.0, 0.0, 0.0)
+    assert noise_constants(Parameters(motion_noise=0.0), 0.05, seed=1) == (0.0, 0.0, 0.0)
     assert noise_constants(Parameters(motion_noise=0.1), 0.05, seed=None) == (0.0, 0.0, 0.0)
     k = Motion(0.0, 0.0, 0.0, 0.1, 0.05, 0.0)
     assert forces.heading_error(0.0, 5, 1, k) == 0.0
-    m = FleetModel(rng=1, n_robots=8, duration=20, perception="reference", **QUIET)
+    m = FleetModel(rng=1, n_robots=8, duration=20, perception="reference", motion_noise=0.0,
+                   **QUIET)
     m.run()  # (the reference path calls the Python functions: none draws)
     assert not m.heading.any()
 
