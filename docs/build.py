@@ -135,30 +135,45 @@ def reproduce(b: Build) -> dict:
             "fig4c-caption": f"*{caption.lstrip('- ').rstrip('.')}.*"}
 
 
-def defaults_21(b: Build) -> dict:
-    """The paper's sweep at the defaults with its 7 replicates (seeds 1..7, ``fleet reproduce``'s
-    runs) and with 21 others (seeds 101..121), each finding's verdict and its share of bootstrap
-    resamples of the replicates: do the verdicts rest on a few runs?"""
+#: the paper's sweep with its own 7 replicates (seeds 1..7) and with 21 others (seeds 101..121)
+PAPER_SEED_SETS = ((7, 1), (21, 101))
+
+
+def on_paper_sweep(b: Build, folder: str, name: str, sets=()):
+    """The paper's sweep (``experiments/paper_fig4.toml``, with ``--set`` arguments ``sets``) on
+    each of ``PAPER_SEED_SETS`` into ``folder``_R: yields (seeds as text, runs, the findings, the
+    findings held as text, their hold shares) per set."""
     from analysis.calibration import hold_shares
     from analysis.metrics import global_evaluation
     from analysis.report import check_findings, load_runs
 
-    lines = ["| replicates (seeds) | findings held | held in resamples (findings 1 / 2 / 3 / 4) | "
-             "finding 3 (with the rule) | finding 4 |", "|---|---|---|---|---|"]
-    for replicates, seed in ((7, 1), (21, 101)):
-        folder = b.fresh(f"paper_fig4_{replicates}")
+    for replicates, seed in PAPER_SEED_SETS:
+        out = b.fresh(f"{folder}_{replicates}")
         quick = ["--replicates", "1", "--duration", "60", "--robots", "4,16,24,30,32,34"] \
             if b.quick else ["--replicates", replicates]
-        fleet("sweep", "--config", ROOT / "experiments" / "paper_fig4.toml", "--seed", seed,
-              *quick, "--out", folder, "--name", f"paper_fig4_{replicates}")
-        runs = load_runs(folder)
+        fleet("sweep", "--config", ROOT / "experiments" / "paper_fig4.toml", *sets, "--seed", seed,
+              *quick, "--out", out, "--name", name)
+        runs = load_runs(out)
         found = check_findings(global_evaluation(runs, by=["n_robots", "corridor_rule"]), runs)
         held = ", ".join(str(f.number) for f in found if f.holds) or "none"
-        shares = hold_shares(runs)
-        lines.append(f"| {replicates} ({seed}..{seed + replicates - 1}) | {held} | "
-                     + " / ".join(f"{shares[f'p{k}']:.0%}" for k in range(1, 5))
-                     + f" | {found[2].mark}: {found[2].evidence} | {found[3].mark}: "
-                     f"{found[3].evidence} |")
+        yield (f"{replicates} ({seed}..{seed + replicates - 1})", runs, found, held,
+               hold_shares(runs))
+
+
+def share_text(shares: dict) -> str:
+    """p1 / p2 / p3 / p4 of ``hold_shares`` in per cent."""
+    return " / ".join(f"{shares[f'p{k}']:.0%}" for k in range(1, 5))
+
+
+def defaults_21(b: Build) -> dict:
+    """The paper's sweep at the defaults with its 7 replicates (seeds 1..7, ``fleet reproduce``'s
+    runs) and with 21 others (seeds 101..121), each finding's verdict and its share of bootstrap
+    resamples of the replicates: do the verdicts rest on a few runs?"""
+    lines = ["| replicates (seeds) | findings held | held in resamples (findings 1 / 2 / 3 / 4) | "
+             "finding 3 (with the rule) | finding 4 |", "|---|---|---|---|---|"]
+    for seeds, _runs, found, held, shares in on_paper_sweep(b, "paper_fig4", "paper_fig4"):
+        lines.append(f"| {seeds} | {held} | {share_text(shares)} | {found[2].mark}: "
+                     f"{found[2].evidence} | {found[3].mark}: {found[3].evidence} |")
     return {"fig4-findings-21": "\n".join(lines)}
 
 
@@ -278,30 +293,18 @@ def noise_paper(b: Build) -> dict:
     """The four findings at each of ``NOISE_ON_PAPER_SWEEP`` on the paper's sweep, with its 7
     replicates (seeds 1..7) and with 21 others (seeds 101..121), and how often each finding
     holds in bootstrap resamples of the replicates."""
-    from analysis.calibration import hold_shares
-    from analysis.metrics import global_evaluation
-    from analysis.report import check_findings, load_runs
-
     lines = ["| motion_noise (rad) | motion_noise_time (s) | replicates (seeds) | findings held | "
              "held in resamples (findings 1 / 2 / 3 / 4) | "
              "finding 3 (with the rule) | finding 4 | rule off at 30–32: s3 corridor entries, "
              "encounters per run |", "|---:|---:|---|---|---|---|---|---|"]
     for sigma, tau in NOISE_ON_PAPER_SWEEP:
-        for replicates, seed in ((7, 1), (21, 101)):
-            folder = b.fresh(f"calibration/noise_paper_{sigma:g}_{tau:g}_{replicates}")
-            quick = ["--replicates", "1", "--duration", "60", "--robots", "4,16,24,30,32,34"] \
-                if b.quick else ["--replicates", replicates]
-            fleet("sweep", "--config", ROOT / "experiments" / "paper_fig4.toml", "--set",
-                  f"motion_noise={sigma}", "--set", f"motion_noise_time={tau}", "--seed", seed,
-                  *quick, "--out", folder, "--name", f"noise_paper_{sigma:g}_{tau:g}")
-            runs = load_runs(folder)
-            found = check_findings(global_evaluation(runs, by=["n_robots", "corridor_rule"]), runs)
-            held = ", ".join(str(f.number) for f in found if f.holds) or "none"
-            shares = hold_shares(runs)
+        sets = ["--set", f"motion_noise={sigma}", "--set", f"motion_noise_time={tau}"]
+        for seeds, runs, found, held, shares in on_paper_sweep(
+                b, f"calibration/noise_paper_{sigma:g}_{tau:g}", f"noise_paper_{sigma:g}_{tau:g}",
+                sets):
             big = runs[~runs["corridor_rule"] & runs["n_robots"].between(30, 32)]
             lines.append(
-                f"| {sigma:g} | {tau:g} | {replicates} ({seed}..{seed + replicates - 1}) | {held} | "
-                + " / ".join(f"{shares[f'p{k}']:.0%}" for k in range(1, 5)) + " | "
+                f"| {sigma:g} | {tau:g} | {seeds} | {held} | {share_text(shares)} | "
                 f"{found[2].mark}: {found[2].evidence} | {found[3].mark}: {found[3].evidence} | "
                 f"{big['corridor_incursions'].mean():.1f}, {big['corridor_encounters'].mean():.1f} |")
     return {"calibration-noise-paper": "\n".join(lines)}
@@ -328,9 +331,7 @@ def search_lower(b: Build) -> dict:
 def calibrate(b: Build, search_file: Path, name: str) -> str:
     """``fleet calibrate`` on ``search_file`` into results/.../calibration/NAME, and its nearest
     candidate on the paper's sweep (the candidate's parameters and the file's [fixed] ones)."""
-    from analysis.calibration import DRAWS, hold_shares
-    from analysis.metrics import global_evaluation
-    from analysis.report import check_findings, load_runs
+    from analysis.calibration import DRAWS
     from batch.search import read_search
 
     config = search_file
@@ -361,18 +362,9 @@ def calibrate(b: Build, search_file: Path, name: str) -> str:
     fixed = {k: v for k, v in searched.experiment.fixed.items()}
     sets = [x for n in names for x in ("--set", f"{n}={float(best[n]):.4g}")] + [
         x for k, v in fixed.items() for x in ("--set", f"{k}={v}")]
-    for replicates, seed in ((7, 1), (21, 101)):
-        out = b.fresh(f"calibration/{name}_paper_{replicates}")
-        quick = ["--replicates", "1", "--duration", "60", "--robots", "4,16,24,30,32,34"] \
-            if b.quick else ["--replicates", replicates]
-        fleet("sweep", "--config", ROOT / "experiments" / "paper_fig4.toml", *sets, "--seed", seed,
-              *quick, "--out", out, "--name", "search_paper")
-        runs = load_runs(out)
-        found = check_findings(global_evaluation(runs, by=["n_robots", "corridor_rule"]), runs)
-        held = ", ".join(str(f.number) for f in found if f.holds) or "none"
-        p_all = hold_shares(runs)["p_all"]
-        lines.append(f"| {replicates} ({seed}..{seed + replicates - 1}) | {held} | {p_all:.0%} | "
-                     f"{found[2].mark}: "
+    for seeds, _runs, found, held, shares in on_paper_sweep(
+            b, f"calibration/{name}_paper", "search_paper", sets):
+        lines.append(f"| {seeds} | {held} | {shares['p_all']:.0%} | {found[2].mark}: "
                      f"{found[2].evidence} | {found[3].mark}: {found[3].evidence} |")
     return "\n".join(lines)
 
