@@ -139,13 +139,13 @@ class Parameters:
                             "never repaired)", "beyond the paper", lo=0)
 
     # --- Beyond the paper: actuation noise (docs/model.md) -------------------------------------------
-    motion_noise: float = _p(0.0, "rad", "actuation noise: each moving robot drives its commanded "
+    motion_noise: float = _p(0.4, "rad", "actuation noise: each moving robot drives its commanded "
                              "heading (Eq. 4) turned by an error of this standard deviation, which "
                              "wanders with correlation time motion_noise_time (wheel slip, unequal "
                              "motors; before rigid contact, so a robot blocked head-on may slide "
                              "off); 0: robots drive exactly what they are commanded, nothing is "
                              "drawn", "beyond the paper", lo=0, hi=math.pi)
-    motion_noise_time: float = _p(0.5, "s", "correlation time of the heading error of "
+    motion_noise_time: float = _p(1.0, "s", "correlation time of the heading error of "
                                   "motion_noise (an Ornstein-Uhlenbeck process, the same at any "
                                   "steps_per_second; 0: a fresh error each step, whose effect then "
                                   "depends on steps_per_second)", "beyond the paper", lo=0, hi=3600)
