@@ -201,7 +201,7 @@ def candidates() -> list[tuple[str, Path, list[str], str | None]]:
     """(name, experiment file, extra ``fleet sweep`` options, change) of every 7-replicate
     candidate; the soft world's own defaults are grasp05's file with the default grasp radius."""
     files = [p for p in sorted(CALIBRATION.glob("*.toml"))
-             if not p.stem.startswith(("lhs_", "noise_"))]
+             if not p.stem.startswith(("lhs_", "noise_", "search_"))]
     soft = ("soft_default", CALIBRATION / "grasp05.toml",
             ["--set", "grasp_radius=0.1", "--name", "cal_soft_default"], "(none)")
     return [soft] + [(p.stem, p, [], None) for p in files]
