@@ -185,8 +185,17 @@ def cmd_reproduce(args) -> int:
     name = "paper_fig4_quick" if args.quick else "paper_fig4"
     out = Path(args.out or f"results/{name}")
     exp = Experiment.from_toml(files("batch") / "experiments" / f"{name}.toml")
+    assigned = parse_assignments(args.set)
+    for swept in ("n_robots", "corridor_rule"):
+        if swept in assigned:
+            raise UsageError(f"--set {swept}={assigned[swept]}: fleet reproduce sweeps {swept} as "
+                             "the paper does; use fleet sweep --config "
+                             "experiments/paper_fig4.toml to change it")
+    exp.fixed.update(assigned)
+    exp.check("fleet reproduce")
     runs, table, wall = _run_sweep(exp, str(out), processes, not args.no_progress, args.scheduler)
-    command = "fleet reproduce" + (" --quick" if args.quick else "")
+    command = "fleet reproduce" + (" --quick" if args.quick else "") + "".join(
+        f" --set {item.strip()}" for item in args.set)
     result = write_report(out, command=command)
     _print_report(result, out)
     print(f"sweep: {len(runs)} runs, {wall:.1f} s wall this time")

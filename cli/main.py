@@ -93,6 +93,10 @@ def _reproduce(sub) -> None:
                            "results/paper_fig4, or results/paper_fig4_quick with --quick)")
     reproduce.add_argument("--quick", action="store_true", help="a reduced sweep (4 sizes, 2 "
                            "replicates, 180 s) for a first look and the tests")
+    reproduce.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                           help="hold a parameter at another value in every run of the sweep "
+                           "(repeatable; not n_robots or corridor_rule, which it sweeps), e.g. "
+                           "--set motion_noise=0 for the paper's exact actuation")
     _add_runner_options(reproduce)
 
 

@@ -43,6 +43,32 @@ def test_reproduce_writes_results_figures_and_tables(quick):
     assert "finding 1:" in stdout and "figures:" in stdout
 
 
+def test_reproduce_holds_a_set_parameter_in_every_run(quick, tmp_path):
+    """``--set motion_noise=0``: the paper's sweep with the paper's exact actuation; the command
+    is recorded, and the runs are those of ``fleet sweep`` with the same setting."""
+    out, _ = quick
+    exact = tmp_path / "exact"
+    res = subprocess.run([FLEET, "reproduce", "--quick", "--set", "motion_noise=0", "--out",
+                          str(exact), "--no-progress"], capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
+    assert "`fleet reproduce --quick --set motion_noise=0`" in (exact / "summary.md").read_text()
+    runs, noisy = pd.read_parquet(exact / "runs.parquet"), pd.read_parquet(out / "runs.parquet")
+    sweep = tmp_path / "sweep"
+    res = subprocess.run([FLEET, "sweep", "--config", str(ROOT / "experiments" /
+                                                          "paper_fig4_quick.toml"),
+                          "--set", "motion_noise=0", "--out", str(sweep), "--no-progress"],
+                         capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
+    same = pd.read_parquet(sweep / "runs.parquet")
+    keys = ["n_robots", "corridor_rule", "seed"]
+    pd.testing.assert_series_equal(runs.sort_values(keys)["lost_ratio"].reset_index(drop=True),
+                                   same.sort_values(keys)["lost_ratio"].reset_index(drop=True))
+    assert not runs.sort_values(keys)["lost_ratio"].reset_index(drop=True).equals(
+        noisy.sort_values(keys)["lost_ratio"].reset_index(drop=True)) or \
+        not runs.sort_values(keys)["speed_ratio_mean"].reset_index(drop=True).equals(
+            noisy.sort_values(keys)["speed_ratio_mean"].reset_index(drop=True))
+
+
 def test_figures_are_real_images(quick):
     out, _ = quick
     assert (out / "fig4a.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
