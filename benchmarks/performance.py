@@ -62,14 +62,20 @@ CROSSOVER = [50, 100, 200, 300, 500, 1000]
 CONTACT = [(16, 1, 4000), (34, 1, 4000), (1000, 62, 300), (3000, 187, 100), (10000, 625, 40)]
 CONTACT_QUICK = [(34, 1, 200), (1000, 62, 20)]
 
-#: the options beyond the paper that change how a jam can dissolve, each against the defaults
-#: (robots, timed steps): actuation noise, compliant contact, stepping aside
-OPTIONS = {"actuation noise (motion_noise 0.3 rad)": {"motion_noise": 0.3},
-           # (the noise's own cost: the same draws and turns, but too small to change what the
-           # fleet does)
-           "actuation noise, its draws alone (motion_noise 1e-9 rad)": {"motion_noise": 1e-9},
-           "compliant contact (contact_compliance 0.25)": {"contact_compliance": 0.25},
-           "stepping aside (stall_escape 2 s)": {"stall_escape": 2.0}}
+#: the paper's exact actuation: what the defaults' actuation noise is measured against, and what
+#: both codes run in the comparison with another commit (``--against``), whose code may predate
+#: the noise (then the same runs on both sides)
+EXACT = {"motion_noise": 0.0}
+
+#: the options beyond the paper that change how a jam can dissolve, (baseline, with it), at
+#: (robots, timed steps): the defaults' actuation noise against none, the noise's own cost (the
+#: same draws and turns, but too small to change what the fleet does), and compliant contact and
+#: stepping aside, each on top of the defaults
+OPTIONS = {"actuation noise, the defaults' (0.4 rad, 1 s) against none": (EXACT, {}),
+           "actuation noise, its draws alone (1e-9 rad against none)":
+               (EXACT, {"motion_noise": 1e-9}),
+           "compliant contact (contact_compliance 0.25)": ({}, {"contact_compliance": 0.25}),
+           "stepping aside (stall_escape 2 s)": ({}, {"stall_escape": 2.0})}
 OPTIONS_SIZES, OPTIONS_QUICK = (34, 5900), (34, 200)
 
 # allocation policies (robots, timed steps)
@@ -125,14 +131,14 @@ def contact_table(sizes, repeats):
 
 
 def options_table(size, repeats):
-    """{option: (median µs/step at the defaults, with the option)} at ``size`` = (robots, timed
-    steps): each option and the defaults alternate within each seed (the same seeds for all)."""
+    """{option: (median µs/step of its baseline, with the option)} at ``size`` = (robots, timed
+    steps): each option and its baseline alternate within each seed (the same seeds for all)."""
     n, steps = size
     rows = {}
-    for label, option in OPTIONS.items():
+    for label, (baseline, option) in OPTIONS.items():
         base, mine = [], []
         for seed in range(repeats):
-            base.append(1e6 / rate(n, 1, steps, seed))
+            base.append(1e6 / rate(n, 1, steps, seed, **baseline))
             mine.append(1e6 / rate(n, 1, steps, seed, **option))
         rows[label] = (statistics.median(base), statistics.median(mine))
         print(f"  {label}: {rows[label][0]:.1f} against {rows[label][1]:.1f} µs/step", flush=True)
@@ -197,11 +203,12 @@ PHASES = [
 ]
 
 
-def phases(n=34, steps=6000, seed=1):
-    """Time per step in each phase (perf_counter around each call; adds ~1 µs per phase)."""
+def phases(n=34, steps=6000, seed=1, **kw):
+    """Time per step in each phase (perf_counter around each call; adds ~1 µs per phase), at the
+    defaults but for ``kw``."""
     from agents.robot import Robot
 
-    m = FleetModel(rng=seed, n_robots=n, duration=steps / 20)
+    m = FleetModel(rng=seed, n_robots=n, duration=steps / 20, **kw)
     spent = collections.Counter()
     clock = time.perf_counter
 
@@ -239,7 +246,8 @@ sys.path.insert(0, {root!r})
 from model.fleet import FleetModel
 out = []
 for seed in {seeds!r}:
-    m = FleetModel(rng=seed, n_robots={n}, belts={belts}, duration=({warmup} + {steps}) / 20)
+    m = FleetModel(rng=seed, n_robots={n}, belts={belts}, duration=({warmup} + {steps}) / 20,
+                   **{kw!r})
     for _ in range({warmup}):
         m.step()
     t = time.perf_counter()
@@ -257,12 +265,19 @@ print(*out)
 MODES = {"run": True, "step": False}
 
 
+def exact(root: Path) -> dict:
+    """The parameters of ``EXACT`` that ``root``'s code has (none, in code older than the
+    actuation noise, which then has the paper's exact actuation anyway)."""
+    text = (root / "model" / "parameters.py").read_text(encoding="utf-8")
+    return {k: v for k, v in EXACT.items() if f"    {k}: " in text}
+
+
 def step_us(root: Path, n: int, seeds: list[int], steps: int, mode: str = "run", belts: int = 1,
             warmup: int = WARMUP) -> list[float]:
-    """µs per step of ``root``'s code at ``n`` robots on ``belts`` belts (defaults, one
-    process), one per seed."""
+    """µs per step of ``root``'s code at ``n`` robots on ``belts`` belts (defaults but for
+    ``exact``, one process), one per seed."""
     code = STEP_CODE.format(root=str(root), seeds=seeds, n=n, belts=belts, warmup=warmup,
-                            steps=steps, whole_run=MODES[mode])
+                            steps=steps, whole_run=MODES[mode], kw=exact(root))
     out = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True,
                          check=True)
     return [float(v) for v in out.stdout.split()]
@@ -292,7 +307,8 @@ def against_table(other: Path, sizes, seeds: int, rounds: int, steps: int, modes
 
 
 def phases_of(other: Path, steps: int):
-    """``phases`` measured on the other checkout's code (this script, run there)."""
+    """``phases`` measured on the other checkout's code (this script, run there), with
+    ``exact``."""
     env = {**os.environ, "PERFORMANCE_ROOT": str(other)}
     out = subprocess.run([sys.executable, __file__, "--phases-json", str(steps)], env=env,
                          capture_output=True, text=True, check=True)
@@ -350,14 +366,16 @@ def _tree_rss_mb(pid: int) -> float:
     return total
 
 
-def reproduce(root: Path = ROOT):
+def reproduce(root: Path = ROOT, same_runs: bool = False):
     """Wall time of ``fleet reproduce`` (of the code in ``root``) in a fresh process, and the peak
-    resident memory of its whole process tree (sampled every 0.2 s)."""
+    resident memory of its whole process tree (sampled every 0.2 s); ``same_runs``: with
+    ``exact`` (``--set``), for the comparison with another commit."""
     cmd = [sys.executable, "-m", "cli"]
+    sets = [a for k, v in exact(root).items() for a in ("--set", f"{k}={v}")] if same_runs else []
     peak = 0.0
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
-        proc = subprocess.Popen(cmd + ["reproduce", "--out", str(Path(tmp) / "fig4")],
+        proc = subprocess.Popen(cmd + ["reproduce", "--out", str(Path(tmp) / "fig4"), *sets],
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=root)
         while proc.poll() is None:
             peak = max(peak, _tree_rss_mb(proc.pid))
@@ -377,9 +395,9 @@ MORRIS_SLICE = {"samples": "1", "seeds": "[1, 2]"}
 MORRIS_LEFT_OUT = {"motion_noise"}
 
 
-def morris(root: Path = ROOT) -> float:
-    """Wall time of ``fleet sensitivity`` (the code in ``root``) on ``MORRIS_SLICE`` of the
-    shipped Morris design, in a fresh process."""
+def morris_slice(root: Path = ROOT) -> str:
+    """``MORRIS_SLICE`` of the shipped Morris design, as a design file's text for the code in
+    ``root``: ``MORRIS_LEFT_OUT`` left out, ``exact`` held."""
     lines = []
     for line in (ROOT / "experiments" / "sensitivity_morris.toml").read_text().splitlines():
         if line.startswith("["):  # (the sections after the header: the ranges, the quick one)
@@ -390,9 +408,22 @@ def morris(root: Path = ROOT) -> float:
             continue
         in_header = not any(x.startswith("[") for x in lines)
         lines.append(f"{key} = {MORRIS_SLICE[key]}" if in_header and key in MORRIS_SLICE else line)
+    held = [f"{k} = {v!r}" for k, v in exact(root).items()]  # (the same runs on both sides)
+    if held:
+        if "[fixed]" in lines:
+            at = lines.index("[fixed]") + 1
+            lines[at:at] = held
+        else:
+            lines += ["[fixed]", *held]
+    return "\n".join(lines) + "\n"
+
+
+def morris(root: Path = ROOT) -> float:
+    """Wall time of ``fleet sensitivity`` (the code in ``root``) on ``morris_slice``, in a fresh
+    process."""
     with tempfile.TemporaryDirectory() as tmp:
         design = Path(tmp) / "morris_slice.toml"
-        design.write_text("\n".join(lines) + "\n")
+        design.write_text(morris_slice(root))
         start = time.perf_counter()
         subprocess.run([sys.executable, "-m", "cli", "sensitivity", "--config", str(design),
                         "--out", str(Path(tmp) / "out"), "--processes", "2", "--no-progress"],
@@ -515,14 +546,15 @@ def against(args, other: Path) -> dict:
     steps = 300 if quick else 3000
     r = {"commit": commit,
          "steps": against_table(other, AGAINST_SIZES, 2 if quick else 7, 1 if quick else 3, steps),
-         "phases": phases_of(other, 400 if quick else 6000), "repro": None}
+         "phases": phases_of(other, 400 if quick else 6000),
+         "phases_now": phases(steps=400 if quick else 6000, **exact(ROOT)), "repro": None}
     print("  10,000 robots ...", flush=True)
     big = r["big"] = BIG_QUICK if quick else BIG
     r["steps"] += against_table(other, [big["robots"]], big["seeds"], big["rounds"], big["steps"],
                                 modes=["run"], belts=big["belts"], warmup=big["warmup"])
     r["morris"] = None
     if not (quick or args.no_reproduce):
-        mine, theirs = reproduce(ROOT)[0], reproduce(other)[0]
+        mine, theirs = reproduce(ROOT, same_runs=True)[0], reproduce(other, same_runs=True)[0]
         r["repro"] = (mine, theirs)
         print("  the Morris slice ...", flush=True)
         r["morris"] = (morris(ROOT), morris(other))
@@ -547,7 +579,7 @@ def main() -> None:
     ap.add_argument("--phases-json", type=int, metavar="STEPS", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.phases_json:  # (``--against``: this script run on the other checkout's code)
-        print(json.dumps(phases(steps=args.phases_json)))
+        print(json.dumps(phases(steps=args.phases_json, **exact(ROOT))))
         return
     started = time.perf_counter()
     results = measure(args)
@@ -566,7 +598,7 @@ def render(args, r: dict, elapsed: float) -> str:
                 startup_section(r["startup"], 2 if args.quick else 5),
                 memory_section(r["mem"], r["secs_1000"], r["repro"]), CONTROLLER]
     if r["against"]:
-        sections.insert(1, against_section(args, r["against"], r["total"], r["split"]))
+        sections.insert(1, against_section(args, r["against"], *r["against"]["phases_now"]))
     return "\n\n".join(s.strip("\n") for s in sections) + "\n"
 
 
@@ -671,7 +703,9 @@ def against_section(args, a: dict, total, split) -> str:
     L = [f"## Against commit {a['commit']}", "",
          f"`--against {args.against}`: the same measures on that commit's code (a worktree of it), "
          "the two alternating in one run; each row the median over the seeds of each seed's "
-         "median over the rounds. Defaults, one process, the fast path.", "",
+         "median over the rounds. Defaults but for the paper's exact actuation "
+         "(`motion_noise = 0`, where the code has the parameter), so that both codes run the same "
+         "runs; one process, the fast path.", "",
          "Two ways to step: a whole run (`FleetModel.run`, what `fleet run`, the sweeps and the "
          "studies do; quiet steps run ahead between the records) and one `step()` at a time "
          "(the app, a notebook's loop).", "",
