@@ -108,7 +108,7 @@ def camera_answer(table: pd.DataFrame) -> str:
         base = ideal.iloc[0]
         words = [_factor_text(table, n, factor, base) for factor, _, _ in CAMERA_FACTORS]
         head = (f"At {n} robots the ideal camera loses {percent(base['g_e'])} (min–max "
-                f"{range_text(base['min'], base['max'])}; the run of `fleet run`).")
+                f"{range_text(base['min'], base['max'])}; the closed loop with a perfect camera).")
         if base["g_e"] > 0.01 + EDGE:
             head += (" That is over 1 % already, so no level of an imperfection can be said to "
                      "keep it there.")
