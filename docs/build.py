@@ -286,7 +286,9 @@ def noise(b: Build) -> dict:
 
 
 #: noise settings of the searches checked on the paper's own sweep (experiments/paper_fig4.toml)
-NOISE_ON_PAPER_SWEEP = ((0.35, 2.0), (0.4, 1.0))
+#: (sigma, tau) of the noise_paper part: the paper's exact actuation, a neighbour of the
+#: defaults, and the defaults
+NOISE_ON_PAPER_SWEEP = ((0.0, 1.0), (0.35, 2.0), (0.4, 1.0))
 
 
 def noise_paper(b: Build) -> dict:
@@ -304,7 +306,7 @@ def noise_paper(b: Build) -> dict:
                 sets):
             big = runs[~runs["corridor_rule"] & runs["n_robots"].between(30, 32)]
             lines.append(
-                f"| {sigma:g} | {tau:g} | {seeds} | {held} | {share_text(shares)} | "
+                f"| {sigma:g} | {f'{tau:g}' if sigma else '–'} | {seeds} | {held} | {share_text(shares)} | "
                 f"{found[2].mark}: {found[2].evidence} | {found[3].mark}: {found[3].evidence} | "
                 f"{big['corridor_incursions'].mean():.1f}, {big['corridor_encounters'].mean():.1f} |")
     return {"calibration-noise-paper": "\n".join(lines)}
