@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from agents.forces import distance, heading_error, stays, turned
+from agents.forces import distance
 from agents.state import State
 from control.camera import Camera
 from control.controller import FleetController
@@ -87,15 +87,9 @@ class ClosedLoopModel(FleetModel):
     def _actuate(self, V) -> None:
         """Actuation noise (``motion_noise``): each robot that moves drives the velocity it was
         commanded turned by its heading error of this step, before contact, as in ``fleet run``
-        (``forces.heading_error``; here the controller's velocity is already its contact-safe
-        one)."""
-        k = self.motion
-        for robot in self.fleet:
-            if stays(robot.state):
-                continue
-            row = robot.row
-            self.heading[row] = e = heading_error(float(self.heading[row]), self.steps, row, k)
-            V[row] = turned(float(V[row, 0]), float(V[row, 1]), e)
+        (``kernels.actuate``: ``forces.heading_error``, ``forces.turned``; here the controller's
+        velocity is already its contact-safe one)."""
+        self.kernel.actuate(V, self.state_codes, self.heading, self.steps)
 
     def _use_actions(self, actions: dict, V, commanded) -> None:
         """The given velocities replace the controller's, each kept to at most v_c."""

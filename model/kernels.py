@@ -56,6 +56,7 @@ from agents.forces import (
     robot_limits,
     stays,
     steps_aside,
+    turned,
     unseen,
     wall_row,
     within_limits,
@@ -454,6 +455,21 @@ def quiet_steps(first, limit, per_second, next_due, ratio_total, pos, n, shift, 
 
 
 @compiled
+def actuate(V, states, heading, step, motion_k):
+    """Actuation noise on velocities commanded from outside (the closed loop), in place: each
+    robot that moves drives its ``V`` turned by its heading error of step ``step``
+    (``forces.heading_error``, updated in ``heading``; ``forces.turned``), as ``move`` turns its
+    own command. Row i's error depends on the run's noise key, the step and i alone."""
+    k = Motion(*motion_k)
+    for i in range(V.shape[0]):
+        if stays(states[i]):
+            continue
+        e = heading_error(heading[i], step, i, k)
+        heading[i] = e
+        V[i, 0], V[i, 1] = turned(V[i, 0], V[i, 1], e)
+
+
+@compiled
 def contact_filter(P, V, region_state, belts, obstacles, obstacle_start, motion_k, grid, out):
     """Under rigid contact, the velocities robots at ``P`` achieve when commanded ``V`` from
     outside (the closed loop: a controller's commands, computed from a camera's frame) into
@@ -730,6 +746,11 @@ class Kernel:
     def velocities(self) -> np.ndarray:
         """The (n, 2) velocities of the last ``move``, in model units per second."""
         return self._vel
+
+    def actuate(self, V, states, heading, step) -> None:
+        """``actuate``: ``V`` (commanded from outside) turned by each moving robot's heading
+        error of step ``step``, in place (``heading`` updated)."""
+        actuate(V, states, heading, step, self._motion)
 
     def contact_filter(self, P, V, states, areas, belts) -> np.ndarray:
         """``contact_filter``: the velocities achieved under rigid contact when the robots are
