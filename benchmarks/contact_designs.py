@@ -68,6 +68,7 @@ import numpy as np  # noqa: E402
 import pymunk  # noqa: E402
 import pymunk.batch as pb  # noqa: E402
 
+import model.compiling  # noqa: E402,F401  (hands the rules of agents/ to numba, as the kernels do)
 from agents.forces import CONTACT_SLACK, add_wall_limit, closest_feasible, robot_limits  # noqa: E402
 from agents.state import State  # noqa: E402
 
