@@ -190,6 +190,9 @@ model_params = {
     "belt_speed": Slider("Belt speed (L/s)", DEFAULTS.belt_speed, 0.01, 0.2, 0.01),
     "v_max": Slider("Robot speed v_c (L/s)", DEFAULTS.v_max, 0.02, 0.3, 0.01),
     "r_ea": Slider("Engaging radius r_ea (L)", DEFAULTS.r_ea, 0.1, 0.6, 0.05),
+    # actuation noise (beyond the paper): 0 is the paper's exact actuation, where jams never part
+    "motion_noise": Slider("Heading noise of the wheels (rad; 0: exact, as in the paper)",
+                           DEFAULTS.motion_noise, 0.0, 1.0, 0.05),
     # failures (beyond the paper): up to 60 per robot-hour, so that 16 robots fail within seconds
     "failure_rate": Slider("Failures per robot-hour (0: none)", DEFAULTS.failure_rate, 0.0, 60.0,
                            1.0),

@@ -304,6 +304,22 @@ def test_a_high_failure_rate_fails_robots_the_page_shows(app):
     assert server_tracebacks() == [] and app.errors == [], app.errors
 
 
+def test_the_heading_noise_slider_sets_the_model_s_actuation_noise(app):
+    """The defaults' noise is on the page; the slider at 0 and Reset give the paper's exact
+    actuation (the read-out says no noise)."""
+    assert wait_for(lambda: "heading noise 0.4 rad" in readout(app, "Jams"))
+    noise = app.get_by_role("slider", name=re.compile("^Heading noise of the wheels"))
+    noise.focus()
+    app.keyboard.press("Home")  # the slider's minimum
+    assert wait_for(lambda: noise.get_attribute("aria-valuenow") == "0")
+    app.wait_for_timeout(800)
+    app.get_by_role("button", name="Reset").click()
+    assert wait_for(lambda: "heading noise" not in readout(app, "Jams"))
+    app.get_by_role("button", name="Step").click()
+    assert wait_for(lambda: sim_time(app) > 0)
+    assert server_tracebacks() == [] and app.errors == [], app.errors
+
+
 @pytest.mark.parametrize("mode", ["stop", "remove"])
 def test_draw_world_shows_a_failed_robot_in_the_failed_style(mode):
     """In process (no browser): a failed robot is a grey disc with a dark cross ("stop": still
