@@ -671,9 +671,13 @@ def options_section(options, size) -> str:
     L = ["## Options beyond the paper", "",
          f"What each way a jam can dissolve costs a step at {n} robots (`docs/model.md`): whole "
          f"runs of {(WARMUP + steps) / 20:.0f} simulated s, timed after the warm-up, the option and "
-         "the defaults alternating within each seed. The option changes what the fleet does too "
-         "(fewer robots stalled, jams that part), so this is the cost of the model as it runs.", "",
-         "| option | defaults µs/step | with it µs/step | with it / defaults |",
+         "its baseline alternating within each seed. The defaults' actuation noise is measured "
+         "against none (`motion_noise = 0`, the paper's exact actuation), once as it is and once "
+         "at 1e-9 rad, which draws and turns the same but changes nothing the fleet does: the "
+         "cost of the noise itself. Compliant contact and stepping aside are measured on top of "
+         "the defaults. An option changes what the fleet does too (fewer robots stalled, jams "
+         "that part), so this is the cost of the model as it runs.", "",
+         "| option | baseline µs/step | with it µs/step | with it / baseline |",
          "|---|---:|---:|---:|"]
     L += [f"| {label} | {a:.1f} | {b:.1f} | {b / a:.2f}× |" for label, (a, b) in options.items()]
     return "\n".join(L)

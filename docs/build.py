@@ -247,7 +247,9 @@ def describe(path: Path, fixed: dict) -> str:
     header = path.read_text(encoding="utf-8").splitlines()[0]
     if "): " in header:
         return header.split("): ", 1)[1]
-    return ", ".join(f"{k} = {v}" for k, v in fixed.items() if SOFT_WORLD.get(k, ...) != v)
+    # (every candidate file holds motion_noise = 0, which the page says once)
+    return ", ".join(f"{k} = {v}" for k, v in fixed.items()
+                     if SOFT_WORLD.get(k, ...) != v and k != "motion_noise")
 
 
 def noise(b: Build) -> dict:
