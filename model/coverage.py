@@ -28,8 +28,9 @@ class Coverage:
         L = model.p.L
         self.cell = CELL * L
         cells = model.floor.cells
-        self.width = L
-        self.length = model.p.k1 * L
+        first = cells[0].cell.working  # (every cell's working area is of this size)
+        self.width = first.x1 - first.x0
+        self.length = first.y1 - first.y0
         self.nx = max(1, round(self.width / self.cell))
         self.ny = max(1, round(self.length / self.cell))
         self.r = model.r_perc

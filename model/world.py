@@ -42,41 +42,11 @@ import numpy as np
 
 from agents.compilable import compilable
 from agents.state import FSM_STATES, ROBOT_AREAS, Area, State
+from model.layout import Cell, bounds_of, paper_bounds, paper_cell, paper_cells
 from model.parameters import Parameters
 
 SIDES = ("left", "right", "bottom", "top")
 _N_STATES, _N_AREAS = len(FSM_STATES), len(ROBOT_AREAS)
-
-
-@dataclass(frozen=True)
-class Rect:
-    x0: float
-    x1: float
-    y0: float
-    y1: float
-
-    @property
-    def size(self) -> float:
-        return (self.x1 - self.x0) * (self.y1 - self.y0)
-
-    @property
-    def centre(self) -> tuple[float, float]:
-        return ((self.x0 + self.x1) / 2, (self.y0 + self.y1) / 2)
-
-    def contains(self, x: float, y: float) -> bool:
-        return self.x0 <= x <= self.x1 and self.y0 <= y <= self.y1
-
-    def clip(self, x: float, y: float) -> tuple[float, float]:
-        return min(max(x, self.x0), self.x1), min(max(y, self.y0), self.y1)
-
-    def side(self, name: str) -> tuple[str, float, float, float]:
-        """(axis held fixed, its value, lo, hi of the other coordinate) for one side."""
-        return {
-            "left": ("x", self.x0, self.y0, self.y1),
-            "right": ("x", self.x1, self.y0, self.y1),
-            "bottom": ("y", self.y0, self.x0, self.x1),
-            "top": ("y", self.y1, self.x0, self.x1),
-        }[name]
 
 
 _INWARD = {"left": (1.0, 0.0), "right": (-1.0, 0.0), "bottom": (0.0, 1.0), "top": (0.0, -1.0)}
@@ -95,49 +65,40 @@ class Portal:
 
 
 class World:
-    """Geometry of Fig. 2a for one parameter set (scaled by L) and corridor rule: one belt with
-    its working area, unload area and corridor. ``x0`` shifts it along x (``Floor`` puts several
-    side by side); ``index`` is its belt number."""
+    """The areas, portals and walls of one cell (``model/layout.py``: the paper's cell for
+    ``params`` unless ``cell`` is given) under one parameter set's corridor rule and edge walls.
+    ``x0`` shifts the paper's cell along x (``Floor`` puts several side by side); ``index`` is its
+    belt number."""
 
-    def __init__(self, params: Parameters, x0: float = 0.0, index: int = 0):
-        L = params.L
-        k1, k2, k3, k4 = (params.k1 * L, params.k2 * L, params.k3 * L, params.k4 * L)
-        opening = params.corridor_opening * L
+    def __init__(self, params: Parameters, x0: float = 0.0, index: int = 0,
+                 cell: Cell | None = None):
+        cell = cell if cell is not None else paper_cell(params, x0)
+        self.cell = cell
         self.index = index
-        self.x0 = x0
+        self.x0 = cell.working.x0
         self.corridor_rule = params.corridor_rule
         self.layout = params.layout
         self.edge_walls = params.edge_walls
-        X1 = x0 + L  # the working area's right side
-        self.belt = Rect(x0, X1, -k2, k1)
-        if self.layout == "upper_unload":
-            # UA beside the top of WA; the corridor hangs below it, its opening at its lower end
-            ua = (k1 - k3, k1)
-            ic = (k1 - k3 - params.corridor_length * L, k1 - k3)
-            mouth = (ic[0], ic[0] + opening)
-            ic_to_ua = "top"
-        else:
-            # UA beside the bottom of WA; the corridor climbs the whole side above it to an
-            # opening at the top of the working area
-            ua = (0.0, k3)
-            ic = (k3, k1)
-            mouth = (k1 - opening, k1)
-            ic_to_ua = "bottom"
+        X1 = cell.working.x1  # the working area's right side
+        self.belt = cell.belt
         self.rects = {
-            Area.WA: Rect(x0, X1, 0.0, k1),
-            Area.UA: Rect(X1, X1 + k3, *ua),
-            Area.IC: Rect(X1, X1 + k4, *ic),
-            Area.ARRIVAL: Rect(x0, X1, -k2, 0.0),
+            Area.WA: cell.working,
+            Area.UA: cell.unload,
+            Area.IC: cell.corridor,
+            Area.ARRIVAL: cell.arrival,
         }
+        mouth = cell.mouth
+        ua = (cell.unload.y0, cell.unload.y1)
+        ic_to_ua = cell.joins
         #: barycentre of the unload area (goal of Eq. 7)
         self.U = np.array(self.rects[Area.UA].centre)
         #: waypoint just inside the working area at the corridor's opening (goal of Eq. 8): in
         #: lower_unload at the top of the corridor, as Eq. 8 says
-        self.I = np.array([X1 - k4 / 2, (mouth[0] + mouth[1]) / 2])
+        self.I = np.array(cell.inlet)
         #: (U_x, U_y, I_x, I_y): the goals of Eq. 7 and Eq. 8 as ``forces.own_force`` takes them
         self.goals = (*self.U.tolist(), *self.I.tolist())
         #: the space's bounds: belt plus the unload area and corridor beside it
-        self.dimensions = [[x0, X1 + k3], [-k2, k1]]
+        self.dimensions = cell.dimensions
 
         corridor_users = frozenset({State.RETURN} | (set() if self.corridor_rule else {State.UNLOAD}))
         unload_users = frozenset({State.UNLOAD})
@@ -147,8 +108,8 @@ class World:
             Portal(Area.UA, "left", *ua, Area.WA, unload_users),
             Portal(Area.WA, "right", *mouth, Area.IC, corridor_users),
             Portal(Area.IC, "left", *mouth, Area.WA, corridor_users),
-            Portal(Area.IC, ic_to_ua, X1, X1 + k4, Area.UA, corridor_users),
-            Portal(Area.UA, ua_to_ic, X1, X1 + k4, Area.IC, corridor_users),
+            Portal(Area.IC, ic_to_ua, X1, cell.corridor.x1, Area.UA, corridor_users),
+            Portal(Area.UA, ua_to_ic, X1, cell.corridor.x1, Area.IC, corridor_users),
         )
         self._allowed = {state: self._allowed_areas(state) for state in State}
         self._build_walls()
@@ -278,11 +239,11 @@ class Floor:
     belt's areas.
     """
 
-    def __init__(self, params: Parameters):
-        pitch = (1.0 + params.k3) * params.L
-        self.cells = [World(params, x0=b * pitch, index=b) for b in range(params.belts)]
-        first = self.cells[0]
-        self.dimensions = [[0.0, params.belts * pitch], list(first.dimensions[1])]
+    def __init__(self, params: Parameters, cells: list[Cell] | None = None):
+        given = cells is not None
+        cells = cells if given else paper_cells(params)
+        self.cells = [World(params, index=b, cell=c) for b, c in enumerate(cells)]
+        self.dimensions = bounds_of(cells) if given else paper_bounds(params)
         self.goals = np.array([c.goals for c in self.cells])  # (belts, 4): U then I
         blocks = [c.walls_for(s, a) for c in self.cells for s in FSM_STATES for a in ROBOT_AREAS]
         self.walls = np.array([w for block in blocks for w in block], dtype=float).reshape(-1, 6)

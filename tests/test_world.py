@@ -173,3 +173,32 @@ def test_floor_puts_belts_side_by_side_each_a_shifted_copy_of_fig_2a():
                 k = combo_index(b, state, area)
                 block = three.walls[three.wall_start[k]:three.wall_start[k + 1]]
                 assert block.tolist() == cell.walls_for(state, area)
+
+
+def test_a_floor_of_given_cells_is_built_from_their_geometry_alone():
+    """``Floor(p, cells)`` (model/layout.py): the paper's cells given explicitly build the floor
+    of the parameters exactly; two cells of different sizes each keep their own areas, goals and
+    walls, and the floor's bounds hold both."""
+    from model.layout import paper_cell, paper_cells
+
+    p = Parameters(**HAND_WORLD, belts=2)
+    own, given = Floor(p), Floor(p, paper_cells(p))
+    for a, b in zip(own.cells, given.cells, strict=True):
+        assert a.goals == b.goals and a.wall_table.tolist() == b.wall_table.tolist()
+        assert a.rects == b.rects and a.portals == b.portals
+    assert own.walls.tolist() == given.walls.tolist()
+    assert own.obstacles.tolist() == given.obstacles.tolist()
+    small = paper_cell(Parameters(**HAND_WORLD))
+    big = paper_cell(Parameters(k1=3.0, k3=0.6, k4=0.2, corridor_length=1.0, corridor_opening=0.4),
+                     x0=2.0)
+    floor = Floor(p, [small, big])
+    assert floor.dimensions == [[0.0, 3.6], [-0.5, 3.0]]
+    assert floor.cells[1].rects[Area.WA] == big.working and floor.cells[1].x0 == 2.0
+    assert floor.cells[1].U.tolist() == [3.3, 2.7]  # the centre of [3, 3.6] x [2.4, 3]
+    assert floor.cells[1].I.tolist() == pytest.approx([2.9, 1.6])  # in the mouth [1.4, 1.8], 0.1 inside WA
+    assert floor.working_area == pytest.approx(2.5 + 3.0)
+    # the walls of the second cell's corridor for s4: its right side, its bottom, and its left
+    # side but the mouth (its top opens into the unload area)
+    ic = [[round(v, 9) for v in w] for w in floor.cells[1].walls_for(State.RETURN, Area.IC)]
+    assert ic == [[3.2, 3.2, 1.4, 2.4, -1.0, 0.0], [3.0, 3.2, 1.4, 1.4, 0.0, 1.0],
+                  [3.0, 3.0, 1.8, 2.4, 1.0, 0.0]]
