@@ -23,6 +23,7 @@ from cli.options import (
     given_once,
     parse_assignments,
     resolve_parameters,
+    with_layout,
     writable_file,
 )
 from model.parameters import Parameters
@@ -36,7 +37,7 @@ def cmd_run(args) -> int:
     if args.seed is not None and args.seed < 0:
         raise UsageError(f"--seed {args.seed}: must be an integer >= 0")
     trace = _check_output(args.trace) if args.trace else None
-    p = resolve_parameters(args.config, args.set, n_robots=args.robots, duration=args.duration,
+    p = resolve_parameters(args.config, with_layout(args), n_robots=args.robots, duration=args.duration,
                            corridor_rule=args.corridor_rule)
     frames = None
     if args.frames:
@@ -78,7 +79,7 @@ def build_experiment(args):
     from batch.experiment import Experiment, parse_robots
 
     exp = Experiment.from_toml(args.config) if args.config else Experiment()
-    assigned = parse_assignments(args.set)
+    assigned = parse_assignments(with_layout(args))
     given_once(assigned, {**OWN_OPTIONS, "corridor_rule": "--rule"}, n_robots=args.robots,
                duration=args.duration, corridor_rule=args.rule)
     if args.name:
@@ -185,7 +186,7 @@ def cmd_reproduce(args) -> int:
     name = "paper_fig4_quick" if args.quick else "paper_fig4"
     out = Path(args.out or f"results/{name}")
     exp = Experiment.from_toml(files("batch") / "experiments" / f"{name}.toml")
-    assigned = parse_assignments(args.set)
+    assigned = parse_assignments(with_layout(args))
     for swept in ("n_robots", "corridor_rule"):
         if swept in assigned:
             raise UsageError(f"--set {swept}={assigned[swept]}: fleet reproduce sweeps {swept} as "
@@ -195,7 +196,8 @@ def cmd_reproduce(args) -> int:
     exp.check("fleet reproduce")
     runs, table, wall = _run_sweep(exp, str(out), processes, not args.no_progress, args.scheduler)
     command = "fleet reproduce" + (" --quick" if args.quick else "") + "".join(
-        f" --set {item.strip()}" for item in args.set)
+        f" --set {item.strip()}" for item in args.set) + (
+        f" --layout {args.layout}" if args.layout else "")
     result = write_report(out, command=command)
     _print_report(result, out)
     print(f"sweep: {len(runs)} runs, {wall:.1f} s wall this time")
@@ -410,6 +412,43 @@ def cmd_params(args) -> int:
         m = f.metadata
         unit = f" {m['unit']}" if m["unit"] else ""
         print(f"{f.name:20s} {f.default!s:>8}{unit:8s} {m['doc']}  [{m['source']}]")
+    return 0
+
+
+def cmd_layout(args) -> int:
+    """Check or draw a layout file: the cells a line engineer's floor is made of.
+
+    check: whether the file makes a floor the simulator runs (one line on what is wrong, exit 2);
+    draw: a picture of it like Fig. 2a, every area, U, I and portal labelled."""
+    from model.layout import read_layout
+
+    assigned = parse_assignments(args.set)
+    if "layout_file" in assigned:
+        raise UsageError("--set layout_file: the layout is FILE; give it once")
+    if args.robots is not None:
+        given_once(assigned, n_robots=args.robots)
+        assigned["n_robots"] = args.robots
+    p = Parameters.from_dict({**assigned, "layout_file": args.file})  # (checks the floor)
+    from model.world import Floor
+
+    floor = Floor(p)
+    name = read_layout(args.file).name
+    if args.action == "check":
+        area = sum(c.cell.working.size for c in floor.cells) / p.L ** 2
+        print(f"{args.file}: layout {name!r}, {len(floor.cells)} cell(s), working areas "
+              f"{area:g} L² in all; {p.n_robots} robots fit; ok")
+        return 0
+    _files_only()
+    from analysis.layout_drawing import save_layout
+
+    out = Path(args.out) if args.out else Path(Path(args.file).stem + ".png")
+    if out.suffix.lower() not in (".png", ".svg", ".pdf"):
+        raise UsageError(f"--out {args.out}: must end in .png, .svg or .pdf")
+    out = writable_file("--out", str(out))
+    rule = "on" if p.corridor_rule else "off"
+    path = save_layout(floor, f"layout {name!r}: {len(floor.cells)} cell(s), corridor rule {rule}",
+                       out)
+    print(f"picture: {path}")
     return 0
 
 

@@ -28,9 +28,15 @@ def _command(sub, name: str, func):
     return parser
 
 
+def _add_layout_option(p) -> None:
+    p.add_argument("--layout", metavar="FILE", help="a layout file of cells (TOML, docs/layouts.md), "
+                   "e.g. layouts/paper_upper.toml; the same as --set layout_file=FILE")
+
+
 def _add_parameter_options(p, what: str) -> None:
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help=f"{what} any parameter (repeatable); see docs/parameters.md")
+    _add_layout_option(p)
     p.add_argument("--duration", type=float, metavar="SECONDS", help="simulated run length")
 
 
@@ -97,6 +103,7 @@ def _reproduce(sub) -> None:
                            help="hold a parameter at another value in every run of the sweep "
                            "(repeatable; not n_robots or corridor_rule, which it sweeps), e.g. "
                            "--set motion_noise=0 for the paper's exact actuation")
+    _add_layout_option(reproduce)
     _add_runner_options(reproduce)
 
 
@@ -161,8 +168,23 @@ def _params(sub) -> None:
     _command(sub, "params", commands.cmd_params)
 
 
+def _layout(sub) -> None:
+    layout = _command(sub, "layout", commands.cmd_layout)
+    layout.add_argument("action", choices=("check", "draw"), help="check: whether FILE makes a "
+                        "floor the simulator runs; draw: a picture of it like Fig. 2a")
+    layout.add_argument("file", metavar="FILE", help="a layout file (TOML, docs/layouts.md)")
+    layout.add_argument("--robots", type=int, metavar="N", help="check: also whether N robots "
+                        "fit (default: the parameters' 16)")
+    layout.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                        help="check and draw with another parameter (repeatable), e.g. "
+                        "--set corridor_rule=false")
+    layout.add_argument("--out", metavar="FILE", help="draw: the picture (.png, .svg or .pdf; "
+                        "default FILE's name with .png, in the current folder)")
+
+
 #: the sub-commands, in the order of ``fleet --help``
-COMMANDS = (_run, _sweep, _report, _reproduce, _sensitivity, _calibrate, _study, _app, _control, _params)
+COMMANDS = (_run, _sweep, _report, _reproduce, _sensitivity, _calibrate, _study, _app, _control,
+            _layout, _params)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -88,3 +88,15 @@ def writable_file(option: str, name: str) -> Path:
         raise UsageError(f"{option} {name}: cannot write in folder {parent} "
                          f"({err.strerror or err})") from None
     return path
+
+
+def with_layout(args) -> list[str]:
+    """``--set`` items with ``--layout FILE`` as ``layout_file=FILE`` (given once)."""
+    items = list(args.set)
+    if getattr(args, "layout", None) is None:
+        return items
+    for item in items:
+        if item.partition("=")[0].strip() == "layout_file":
+            raise UsageError(f"--layout {args.layout} and --set {item.strip()} both set "
+                             "layout_file: give it once")
+    return [*items, f"layout_file={args.layout}"]

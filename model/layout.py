@@ -8,14 +8,22 @@ I of Eq. 7 and Eq. 8 from a cell; ``Floor`` puts cells side by side.
 
 ``paper_cell`` is the paper's cell for a parameter set (parameters ``layout``, k1..k4,
 ``corridor_length``, ``corridor_opening``, L); ``paper_cells`` the ``belts`` copies of it of the
-scaled world. Every run so far is made of these cells.
+scaled world. A layout file (parameter ``layout_file``, ``read_layout``; docs/layouts.md) gives
+cells of any size and place instead, one per belt; ``cells_of`` is the cells of a parameter set.
 """
 
 from __future__ import annotations
 
+import difflib
+import math
+import tomllib
 from dataclasses import dataclass
+from pathlib import Path
 
-from model.parameters import Parameters
+from model.errors import InputError
+
+# (``params`` below is a ``model.parameters.Parameters``; the parameters import this module to
+# check a layout file, so it does not import them)
 
 
 @dataclass(frozen=True)
@@ -76,7 +84,7 @@ class Cell:
         return [[self.working.x0, self.unload.x1], [self.arrival.y0, self.working.y1]]
 
 
-def paper_cell(params: Parameters, x0: float = 0.0) -> Cell:
+def paper_cell(params, x0: float = 0.0) -> Cell:
     """The cell of Fig. 2a for ``params``, its working area's left side at x = ``x0``.
 
     ``upper_unload``: the unload area beside the top of the working area, the corridor hanging
@@ -100,14 +108,14 @@ def paper_cell(params: Parameters, x0: float = 0.0) -> Cell:
                 joins=joins, inlet=(x1 - k4 / 2, (mouth[0] + mouth[1]) / 2))
 
 
-def paper_cells(params: Parameters) -> list[Cell]:
+def paper_cells(params) -> list[Cell]:
     """The ``belts`` cells of the scaled world: copies of ``paper_cell`` side by side along x,
     each unload area's right side the next working area's left wall (pitch (1 + k3) L)."""
     pitch = (1.0 + params.k3) * params.L
     return [paper_cell(params, x0=b * pitch) for b in range(params.belts)]
 
 
-def paper_bounds(params: Parameters) -> list[list[float]]:
+def paper_bounds(params) -> list[list[float]]:
     """The bounds of ``paper_cells``' floor: x from 0 to ``belts`` pitches, y over the belt."""
     pitch = (1.0 + params.k3) * params.L
     return [[0.0, params.belts * pitch], [-params.k2 * params.L, params.k1 * params.L]]
@@ -117,3 +125,160 @@ def bounds_of(cells: list[Cell]) -> list[list[float]]:
     """The smallest box holding every cell's bounds."""
     return [[min(c.dimensions[0][0] for c in cells), max(c.dimensions[0][1] for c in cells)],
             [min(c.dimensions[1][0] for c in cells), max(c.dimensions[1][1] for c in cells)]]
+
+
+# -- layout files (docs/layouts.md) ---------------------------------------------------------------
+class LayoutError(InputError):
+    """A layout file that cannot be read or describes no valid floor (one line, with the file)."""
+
+
+#: the keys of a layout file and of each of its cells; a rectangle is [x0, x1, y0, y1] in L
+TOP_KEYS = ("name", "description", "cell")
+RECTS = ("arrival", "working", "unload", "corridor")
+CELL_KEYS = (*RECTS, "mouth", "joins", "inlet")
+#: how far two edges that must meet may be apart (L), as written in a file
+MEET = 1e-9
+
+
+@dataclass(frozen=True)
+class Layout:
+    """A layout file: its name, what it describes, and its cells (in L)."""
+
+    name: str
+    description: str
+    cells: list[Cell]
+
+
+def read_layout(path: str | Path) -> Layout:
+    """A layout file, its cells in L as written (``check_cells`` checks them as a floor)."""
+    path = Path(path)
+    where = f"layout file {str(path)!r}"
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise LayoutError(f"{where}: not found") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise LayoutError(f"{where}: cannot be read ({err})") from None
+    except tomllib.TOMLDecodeError as err:
+        raise LayoutError(f"{where}: not valid TOML ({err})") from None
+    _known(data, TOP_KEYS, where)
+    if not isinstance(data.get("name"), str) or not data["name"]:
+        raise LayoutError(f"{where}: needs a name = \"...\"")
+    cells = data.get("cell")
+    if not isinstance(cells, list) or not cells or not all(isinstance(c, dict) for c in cells):
+        raise LayoutError(f"{where}: needs at least one [[cell]] table")
+    if not isinstance(data.get("description", ""), str):
+        raise LayoutError(f"{where}: description must be a text")
+    return Layout(data["name"], data.get("description", ""),
+                  [_cell(c, f"{where}, cell {i + 1}") for i, c in enumerate(cells)])
+
+
+def _known(table: dict, keys: tuple[str, ...], where: str) -> None:
+    for key in table:
+        if key not in keys:
+            near = difflib.get_close_matches(key, keys, n=1)
+            hint = f"; did you mean {near[0]!r}?" if near else ""
+            raise LayoutError(f"{where}: unknown key {key!r}{hint} (known: {', '.join(keys)})")
+
+
+def _numbers(value, n: int, what: str, where: str) -> tuple[float, ...]:
+    if (not isinstance(value, list) or len(value) != n
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+            or not all(math.isfinite(v) for v in value)):
+        raise LayoutError(f"{where}: {what} must be {n} finite numbers (L), got {value!r}")
+    return tuple(float(v) for v in value)
+
+
+def _cell(table: dict, where: str) -> Cell:
+    _known(table, CELL_KEYS, where)
+    for key in (*RECTS, "mouth", "joins"):
+        if key not in table:
+            raise LayoutError(f"{where}: needs {key!r}")
+    rects = {}
+    for key in RECTS:
+        x0, x1, y0, y1 = _numbers(table[key], 4, f"{key} [x0, x1, y0, y1]", where)
+        if not (x0 < x1 and y0 < y1):
+            raise LayoutError(f"{where}: {key} = {table[key]!r} must have x0 < x1 and y0 < y1")
+        rects[key] = Rect(x0, x1, y0, y1)
+    mouth = _numbers(table["mouth"], 2, "mouth [y0, y1]", where)
+    if table["joins"] not in ("top", "bottom"):
+        raise LayoutError(f"{where}: joins = {table['joins']!r} must be 'top' (the corridor's top "
+                          "opens into the unload area) or 'bottom'")
+    if "inlet" in table:
+        inlet = _numbers(table["inlet"], 2, "inlet [x, y]", where)
+    else:  # I of Eq. 8: half a corridor's width inside the working area, mid-mouth
+        width = rects["corridor"].x1 - rects["corridor"].x0
+        inlet = (rects["working"].x1 - width / 2, (mouth[0] + mouth[1]) / 2)
+    return Cell(mouth=(mouth[0], mouth[1]), joins=table["joins"], inlet=inlet, **rects)
+
+
+def check_cells(cells: list[Cell], footprint: float, where: str) -> None:
+    """Raise ``LayoutError`` unless ``cells`` (in L) make a floor this simulator runs: each cell of
+    the paper's topology (the belt's arrival area under its working area; the unload area and the
+    corridor beside the working area's right side, the corridor joining the unload area; passages
+    at least a footprint wide), the cells apart from one another, their working areas alike."""
+    for i, c in enumerate(cells):
+        at = f"{where}, cell {i + 1}"
+        w, a, u, ic = c.working, c.arrival, c.unload, c.corridor
+        if abs(a.x0 - w.x0) > MEET or abs(a.x1 - w.x1) > MEET or abs(a.y1 - w.y0) > MEET:
+            raise LayoutError(f"{at}: the arrival area must lie right under the working area "
+                              f"(the same x0, x1 = {w.x0:g}, {w.x1:g} and y1 = the working "
+                              f"area's y0 = {w.y0:g})")
+        for name, r in (("unload area", u), ("corridor", ic)):
+            if abs(r.x0 - w.x1) > MEET:
+                raise LayoutError(f"{at}: the {name} must start at the working area's right side "
+                                  f"(x0 = {w.x1:g}), not at x0 = {r.x0:g}")
+            if r.y0 < w.y0 - MEET or r.y1 > w.y1 + MEET:
+                raise LayoutError(f"{at}: the {name} must lie beside the working area, within "
+                                  f"y {w.y0:g}..{w.y1:g}")
+        meets = ic.y1 - u.y0 if c.joins == "top" else u.y1 - ic.y0
+        if abs(meets) > MEET:
+            edge = "top" if c.joins == "top" else "bottom"
+            raise LayoutError(f"{at}: the corridor does not connect: its {edge} must meet the "
+                              f"unload area (joins = {c.joins!r})")
+        if ic.x1 > u.x1 + MEET:
+            raise LayoutError(f"{at}: the corridor (to x = {ic.x1:g}) must not be wider than the "
+                              f"unload area (to x = {u.x1:g})")
+        if not (ic.y0 - MEET <= c.mouth[0] < c.mouth[1] <= ic.y1 + MEET):
+            raise LayoutError(f"{at}: the mouth {list(c.mouth)} must lie along the corridor's "
+                              f"side, within y {ic.y0:g}..{ic.y1:g}")
+        for name, size in (("the corridor", ic.x1 - ic.x0), ("the mouth", c.mouth[1] - c.mouth[0]),
+                           ("the working area", min(w.x1 - w.x0, w.y1 - w.y0)),
+                           ("the unload area", min(u.x1 - u.x0, u.y1 - u.y0))):
+            if size < footprint:
+                raise LayoutError(f"{at}: {name} is {size:g} L across, narrower than a footprint "
+                                  f"(footprint_diameter = {footprint:g} L)")
+        if not (w.contains(*c.inlet) or abs(c.inlet[0] - w.x1) <= MEET):
+            raise LayoutError(f"{at}: inlet {list(c.inlet)} (I of Eq. 8) must lie in the working "
+                              "area")
+    first = cells[0].working
+    for i, c in enumerate(cells[1:], start=2):
+        if (abs((c.working.x1 - c.working.x0) - (first.x1 - first.x0)) > MEET
+                or abs((c.working.y1 - c.working.y0) - (first.y1 - first.y0)) > MEET):
+            raise LayoutError(f"{where}, cell {i}: every working area must have the first one's "
+                              "size (the coverage read-out measures them on one grid)")
+    boxes = sorted((c.dimensions[0][0], c.dimensions[0][1], i + 1) for i, c in enumerate(cells))
+    for (a0, a1, i), (b0, b1, j) in zip(boxes, boxes[1:]):
+        if b0 < a1 - MEET:
+            raise LayoutError(f"{where}: cells {i} and {j} overlap (x {a0:g}..{a1:g} and "
+                              f"{b0:g}..{b1:g}); put them side by side")
+
+
+def scaled(cells: list[Cell], L: float) -> list[Cell]:
+    """``cells`` (in L) in model units."""
+    if L == 1.0:
+        return list(cells)
+
+    def s(r: Rect) -> Rect:
+        return Rect(r.x0 * L, r.x1 * L, r.y0 * L, r.y1 * L)
+
+    return [Cell(arrival=s(c.arrival), working=s(c.working), unload=s(c.unload),
+                 corridor=s(c.corridor), mouth=(c.mouth[0] * L, c.mouth[1] * L), joins=c.joins,
+                 inlet=(c.inlet[0] * L, c.inlet[1] * L)) for c in cells]
+
+
+def cells_of(params) -> list[Cell] | None:
+    """The cells of a layout file (``layout_file``) in model units; None for the paper's."""
+    if not params.layout_file:
+        return None
+    return scaled(read_layout(params.layout_file).cells, params.L)

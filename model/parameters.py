@@ -74,6 +74,10 @@ class Parameters:
                      "the whole side to an opening at the top of the working area, where I lies "
                      "(Eq. 8: 'to the top of the inlet corridor'; docs/model.md)", "open (Fig. 2a)",
                      choices=("upper_unload", "lower_unload"))
+    layout_file: str = _p("", "", "a layout file (TOML, docs/layouts.md) whose cells, one per "
+                          "belt, replace the paper's cell: then layout, k1..k4, corridor_length "
+                          "and corridor_opening are not used and belts is the file's number of "
+                          "cells; empty: the paper's cell", "beyond the paper")
     corridor_length: float = _p(0.4, "L", "length of the inlet corridor below the unload area "
                                 "(upper_unload; in lower_unload the corridor runs the whole k1 - k3)",
                                 "open (Fig. 2a)", lo=0, lo_open=True)
@@ -219,6 +223,55 @@ class Parameters:
 
     # -- cross-parameter checks ---------------------------------------------------------------------
     def _check_layout(self) -> None:
+        cells = self._layout_file_cells()
+        if cells is None:
+            self._check_paper_cell()
+        # the numbers the checks below need of the floor, in L: the shortest arrival area, the
+        # narrowest corridor, and how many footprints fit in the working areas
+        if cells is None:
+            arrival, corridor = self.k2, self.k4
+            capacity = fleet_capacity(self.k1, self.footprint_diameter) * self.belts
+            where = ("the" if self.belts == 1 else f"the {self.belts} belts'") + \
+                f" 1 x {self.k1} L working area"
+            sps = self.steps_per_second
+            arrival_what = (f"k2 = {self.k2} L", f"k2 * steps_per_second = {self.k2 * sps}")
+            corridor_what = (f"k4 = {self.k4} L", f"k4 * steps_per_second = {self.k4 * sps:g}")
+        else:
+            arrival = min(c.arrival.y1 - c.arrival.y0 for c in cells)
+            corridor = min(c.corridor.x1 - c.corridor.x0 for c in cells)
+            capacity = sum(fleet_capacity(c.working.size, self.footprint_diameter) for c in cells)
+            where = f"the working areas of layout file {self.layout_file!r}"
+            sps, of = self.steps_per_second, f"in layout file {self.layout_file!r}"
+            arrival_what = (f"{arrival:g} L {of}", f"{arrival * sps:g}")
+            corridor_what = (f"{corridor:g} L {of}", f"{corridor * sps:g}")
+        self._check_run(arrival, corridor, arrival_what, corridor_what)
+        # Densest packing of equal discs (hexagonal, pi / sqrt(12)) is a hard limit; random
+        # placement (model.spawning) may give up earlier and says so.
+        if self.n_robots > capacity:
+            raise ParameterError(f"n_robots = {self.n_robots}: that many footprints of diameter "
+                                 f"{self.footprint_diameter} L cannot fit without overlap in "
+                                 f"{where} (at most {capacity})")
+
+    def _layout_file_cells(self):
+        """The cells of ``layout_file`` (in L), checked as a floor, with ``belts`` set to their
+        number; None without a layout file."""
+        if not self.layout_file:
+            return None
+        from model.layout import LayoutError, check_cells, read_layout
+
+        try:
+            cells = read_layout(self.layout_file).cells
+            check_cells(cells, self.footprint_diameter, f"layout file {self.layout_file!r}")
+        except LayoutError as err:
+            raise ParameterError(str(err)) from None
+        if self.belts not in (1, len(cells)):
+            raise ParameterError(f"belts = {self.belts}: layout file {self.layout_file!r} has "
+                                 f"{len(cells)} cell(s), one per belt; leave belts out")
+        object.__setattr__(self, "belts", len(cells))
+        return cells
+
+    def _check_paper_cell(self) -> None:
+        """The paper's cell (``layout``, k1..k4, the corridor) is a valid world."""
         if self.k4 > self.k3:
             raise ParameterError(f"k4 = {self.k4}: the corridor width must be at most the unload "
                                  f"area's side k3 = {self.k3}")
@@ -238,13 +291,18 @@ class Parameters:
         if self.layout == "upper_unload" and self.corridor_opening > self.corridor_length:
             raise ParameterError(f"corridor_opening = {self.corridor_opening}: must be at most "
                                  f"corridor_length = {self.corridor_length}")
+        if self.footprint_diameter >= min(1.0, self.k1):
+            raise ParameterError(f"footprint_diameter = {self.footprint_diameter}: must be smaller "
+                                 f"than the working area (1 x k1 = {self.k1})")
+
+    def _check_run(self, arrival: float, corridor: float, arrival_what: tuple[str, str],
+                   corridor_what: tuple[str, str]) -> None:
+        """The checks of one run's parameters together, given the floor's shortest arrival area
+        and narrowest corridor (in L, and how to name each and its bound on a step)."""
         if self.contact_compliance > 0 and self.contact != "rigid":
             raise ParameterError(f"contact_compliance = {self.contact_compliance}: footprints "
                                  f"push only under rigid contact (contact = {self.contact!r}); "
                                  "set contact = 'rigid' or use 0")
-        if self.footprint_diameter >= min(1.0, self.k1):
-            raise ParameterError(f"footprint_diameter = {self.footprint_diameter}: must be smaller "
-                                 f"than the working area (1 x k1 = {self.k1})")
         if self.duration * self.steps_per_second > MAX_STEPS:
             raise ParameterError(f"duration = {self.duration}: with {self.steps_per_second} steps "
                                  f"per second that is more than {MAX_STEPS:,} steps; at most "
@@ -252,17 +310,16 @@ class Parameters:
         if self.duration * self.steps_per_second < 1:
             raise ParameterError(f"duration = {self.duration}: must last at least one step "
                                  f"(1 / steps_per_second = {1 / self.steps_per_second} s)")
-        if self.belt_speed / self.steps_per_second >= self.k2:
+        if self.belt_speed / self.steps_per_second >= arrival:
             raise ParameterError(f"belt_speed = {self.belt_speed}: an item must move less than the "
-                                 f"arrival area (k2 = {self.k2} L) in one step, so belt_speed must "
-                                 f"be < k2 * steps_per_second = {self.k2 * self.steps_per_second} L/s")
-        if self.v_max / self.steps_per_second >= self.k4:
+                                 f"arrival area ({arrival_what[0]}) in one step, so belt_speed must "
+                                 f"be < {arrival_what[1]} L/s")
+        if self.v_max / self.steps_per_second >= corridor:
             # a wider step crosses the corridor at once: an s4 robot bounces from wall to wall
             # (each touch pushes it straight back) and never gets through
             raise ParameterError(f"v_max = {self.v_max}: a robot must move less than the inlet "
-                                 f"corridor's width (k4 = {self.k4} L) in one step, so v_max must "
-                                 f"be < k4 * steps_per_second = {self.k4 * self.steps_per_second:g} "
-                                 "L/s")
+                                 f"corridor's width ({corridor_what[0]}) in one step, so v_max must "
+                                 f"be < {corridor_what[1]} L/s")
         if self.grip_margin >= self.grasp_radius:
             raise ParameterError(f"grip_margin = {self.grip_margin}: must be smaller than "
                                  f"grasp_radius = {self.grasp_radius}")
@@ -284,14 +341,6 @@ class Parameters:
         elif self.perception != "vectorised":
             raise ParameterError(f"perception = {self.perception!r}: the closed loop's controller "
                                  "runs the compiled path; use 'vectorised'")
-        # Densest packing of equal discs (hexagonal, pi / sqrt(12)) is a hard limit; random
-        # placement (model.spawning) may give up earlier and says so.
-        capacity = fleet_capacity(self.k1, self.footprint_diameter) * self.belts
-        if self.n_robots > capacity:
-            where = "the" if self.belts == 1 else f"the {self.belts} belts'"
-            raise ParameterError(f"n_robots = {self.n_robots}: that many footprints of diameter "
-                                 f"{self.footprint_diameter} L cannot fit without overlap in "
-                                 f"{where} 1 x {self.k1} L working area (at most {capacity})")
 
     # -- conversions ------------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
@@ -353,7 +402,8 @@ class Parameters:
 
 
 def fleet_capacity(k1: float, footprint_diameter: float) -> int:
-    """Hard upper bound on robots that fit in the 1 x k1 working area without overlap.
+    """Hard upper bound on robots that fit in a working area of k1 L² (the paper's 1 x k1)
+    without overlap.
 
     Discs whose centres lie in the area cover at most pi/sqrt(12) (hexagonal packing) of it.
     """
@@ -397,6 +447,10 @@ def _check_value(f, value: Any) -> None:
             raise ParameterError(f"{name} = {value!r}: must be true or false")
         return
     if kind is str:
+        if meta["choices"] is None:  # (free text: a file's path)
+            if not isinstance(value, str):
+                raise ParameterError(f"{name} = {value!r}: must be a text (a file's path)")
+            return
         if value not in meta["choices"]:
             allowed = ", ".join(repr(c) for c in meta["choices"])
             raise ParameterError(f"{name} = {value!r}: must be one of {allowed}")

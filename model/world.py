@@ -42,7 +42,7 @@ import numpy as np
 
 from agents.compilable import compilable
 from agents.state import FSM_STATES, ROBOT_AREAS, Area, State
-from model.layout import Cell, bounds_of, paper_bounds, paper_cell, paper_cells
+from model.layout import Cell, bounds_of, cells_of, paper_bounds, paper_cell, paper_cells
 from model.parameters import Parameters
 
 SIDES = ("left", "right", "bottom", "top")
@@ -240,10 +240,12 @@ class Floor:
     """
 
     def __init__(self, params: Parameters, cells: list[Cell] | None = None):
-        given = cells is not None
-        cells = cells if given else paper_cells(params)
+        """The cells given, else those of the layout file (``layout_file``), else ``belts``
+        copies of the paper's cell."""
+        given = cells if cells is not None else cells_of(params)  # (a layout file's, or None)
+        cells = given if given is not None else paper_cells(params)
         self.cells = [World(params, index=b, cell=c) for b, c in enumerate(cells)]
-        self.dimensions = bounds_of(cells) if given else paper_bounds(params)
+        self.dimensions = bounds_of(cells) if given is not None else paper_bounds(params)
         self.goals = np.array([c.goals for c in self.cells])  # (belts, 4): U then I
         blocks = [c.walls_for(s, a) for c in self.cells for s in FSM_STATES for a in ROBOT_AREAS]
         self.walls = np.array([w for block in blocks for w in block], dtype=float).reshape(-1, 6)

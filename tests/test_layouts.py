@@ -1,0 +1,166 @@
+"""Layout files (model/layout.py, docs/layouts.md): the shipped paper layouts are the parameters'
+cells bit for bit, a cell of its own is simulated with every invariant, and every bad file is one
+line and exit 2 from the command line."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from model.fleet import FleetModel
+from model.invariants import InvariantChecker
+from model.parameters import ParameterError, Parameters
+from model.world import Floor
+
+ROOT = Path(__file__).parents[1]
+LAYOUTS = ROOT / "layouts"
+FLEET = str(Path(sys.executable).parent / "fleet")
+
+
+def fleet(*args, cwd=ROOT):
+    return subprocess.run([FLEET, *map(str, args)], capture_output=True, text=True, timeout=300,
+                          cwd=cwd)
+
+
+@pytest.mark.parametrize("name, layout", [("paper_upper", "upper_unload"),
+                                          ("paper_lower", "lower_unload")])
+def test_the_shipped_paper_layouts_are_the_parameters_cells_bit_for_bit(name, layout):
+    mine = Floor(Parameters(layout_file=str(LAYOUTS / f"{name}.toml")))
+    theirs = Floor(Parameters(layout=layout))
+    for a in ("walls", "wall_start", "obstacles", "obstacle_start", "goals", "rect_bounds"):
+        assert getattr(mine, a).tolist() == getattr(theirs, a).tolist(), a
+    assert mine.dimensions == theirs.dimensions
+    assert mine.cells[0].portals == theirs.cells[0].portals
+
+
+def test_a_paper_layout_gives_the_sweep_of_the_parameters_byte_for_byte(tmp_path):
+    """``fleet sweep --layout``: the runs.csv of the parameters' world, byte for byte."""
+    config = ROOT / "experiments" / "paper_fig4_quick.toml"
+    for out, extra in (("file", ["--layout", "layouts/paper_lower.toml"]),
+                       ("params", ["--set", "layout=lower_unload"])):
+        res = fleet("sweep", "--config", config, *extra, "--duration", "60", "--out",
+                    tmp_path / out, "--no-progress")
+        assert res.returncode == 0, res.stderr
+    assert (tmp_path / "file" / "runs.csv").read_bytes() == \
+        (tmp_path / "params" / "runs.csv").read_bytes()
+
+
+def test_two_cells_of_their_own_are_simulated_with_every_invariant():
+    """The mixed example: the second belt's unload area is low and its corridor wide; robots of
+    each belt stay in their own cell and unload there, breaking no invariant at any step."""
+    from agents.state import State
+
+    m = FleetModel(rng=2, n_robots=20, duration=90,
+                   layout_file=str(LAYOUTS / "two_cells_mixed.toml"))
+    assert m.p.belts == 2
+    m.checker = InvariantChecker()
+    m.transition_log = []
+    m.run()
+    belt_of = {r.unique_id: int(m.belt_codes[r.row]) for r in m.fleet}
+    unloaded = {belt_of[robot] for _, robot, old, new in m.transition_log
+                if old is State.UNLOAD and new is State.RETURN}
+    assert unloaded == {0, 1}  # robots of both belts delivered items in their own unload areas
+    for r in m.fleet:
+        (x0, x1), _ = m.floor.cells[belt_of[r.unique_id]].dimensions
+        assert x0 - 1e-9 <= r.pos[0] <= x1 + 1e-9
+
+
+def test_both_paths_give_the_same_run_on_a_layout_of_its_own():
+    kw = dict(n_robots=12, duration=30, layout_file=str(LAYOUTS / "two_cells_mixed.toml"))
+    fast, ref = FleetModel(rng=5, **kw), FleetModel(rng=5, perception="reference", **kw)
+    fast.transition_log, ref.transition_log = [], []
+    fast.run()
+    ref.run()
+    assert len(fast.transition_log) > 10 and fast.transition_log == ref.transition_log
+    assert np.array_equal(fast.space.agent_positions, ref.space.agent_positions)
+
+
+GOOD = """name = "t"
+[[cell]]
+arrival = [0.0, 1.0, -0.5, 0.0]
+working = [0.0, 1.0, 0.0, 1.1]
+unload = [1.0, 1.5, 0.6, 1.1]
+corridor = [1.0, 1.24, 0.2, 0.6]
+mouth = [0.2, 0.38]
+joins = "top"
+"""
+SECOND = GOOD.split("[[cell]]")[1]
+TALLER = """[[cell]]
+arrival = [1.5, 2.5, -0.5, 0.0]
+working = [1.5, 2.5, 0.0, 1.2]
+unload = [2.5, 3.0, 0.7, 1.2]
+corridor = [2.5, 2.74, 0.3, 0.7]
+mouth = [0.3, 0.48]
+joins = "top"
+"""
+
+
+@pytest.mark.parametrize("text, message", [
+    (GOOD.replace("joins", "join"), "unknown key 'join'; did you mean 'joins'?"),
+    (GOOD.replace('name = "t"', 'nmae = "t"'), "unknown key 'nmae'; did you mean 'name'?"),
+    (GOOD.replace("mouth = [0.2, 0.38]\n", ""), "cell 1: needs 'mouth'"),
+    (GOOD.replace("[1.0, 1.24, 0.2, 0.6]", "[1.0, 1.24, 0.2, 0.55]"),
+     "the corridor does not connect: its top must meet the unload area"),
+    (GOOD.replace("[1.0, 1.24, 0.2, 0.6]", "[1.0, 1.05, 0.2, 0.6]"),
+     "the corridor is 0.05 L across, narrower than a footprint"),
+    (GOOD.replace("mouth = [0.2, 0.38]", "mouth = [0.2, 0.25]"),
+     "the mouth is 0.05 L across, narrower than a footprint"),
+    (GOOD.replace("mouth = [0.2, 0.38]", "mouth = [0.1, 0.3]"), "must lie along the corridor's"),
+    (GOOD.replace("[1.0, 1.5, 0.6, 1.1]", "[1.1, 1.5, 0.6, 1.1]"),
+     "the unload area must start at the working area's right side"),
+    (GOOD.replace("arrival = [0.0, 1.0, -0.5, 0.0]", "arrival = [0.0, 1.0, -0.5, -0.1]"),
+     "the arrival area must lie right under the working area"),
+    (GOOD.replace("working = [0.0, 1.0, 0.0, 1.1]", "working = [1.0, 0.0, 0.0, 1.1]"),
+     "working = [1.0, 0.0, 0.0, 1.1] must have x0 < x1"),
+    (GOOD.replace("[0.2, 0.38]", "[0.2, nan]"), "mouth [y0, y1] must be 2 finite numbers"),
+    (GOOD.replace('"top"', '"left"'), "joins = 'left' must be 'top'"),
+    (GOOD + "[[cell]]" + SECOND, "cells 1 and 2 overlap"),
+    (GOOD + TALLER,
+     "every working area must have the first one's size"),
+    ('name = "t"\n', "needs at least one [[cell]] table"),
+    ("name = \n", "not valid TOML"),
+])
+def test_a_bad_layout_file_is_one_line_and_exit_2(tmp_path, text, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    res = fleet("layout", "check", path)
+    assert res.returncode == 2, res.stdout
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0] and "Traceback" not in res.stderr, res.stderr
+
+
+@pytest.mark.parametrize("args, message", [
+    (["layout", "check", "/nonexistent/l.toml"], "not found"),
+    (["layout", "check", "layouts/paper_upper.toml", "--robots", "500"], "cannot fit without"),
+    (["run", "--layout", "layouts/two_cells_mixed.toml", "--set", "belts=3"],
+     "belts = 3: layout file 'layouts/two_cells_mixed.toml' has 2 cell(s)"),
+    (["run", "--layout", "layouts/paper_upper.toml", "--set", "layout_file=x.toml"],
+     "both set layout_file: give it once"),
+    (["layout", "draw", "layouts/paper_upper.toml", "--out", "p.gif"], "must end in .png"),
+    (["run", "--layout", "layouts/paper_upper.toml", "--set", "belt_speed=15"],
+     "arrival area (0.5 L in layout file 'layouts/paper_upper.toml') in one step"),
+])
+def test_bad_uses_of_a_layout_are_one_line_and_exit_2(args, message):
+    res = fleet(*args)
+    assert res.returncode == 2 and message in res.stderr and "Traceback" not in res.stderr, \
+        res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
+
+
+def test_layout_check_and_draw(tmp_path):
+    res = fleet("layout", "check", "layouts/two_cells_mixed.toml", "--robots", "32")
+    assert res.returncode == 0 and "2 cell(s), working areas 2.2 L² in all; 32 robots fit; ok" \
+        in res.stdout, res.stderr
+    out = tmp_path / "mixed.png"
+    res = fleet("layout", "draw", "layouts/two_cells_mixed.toml", "--out", out)
+    assert res.returncode == 0, res.stderr
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 20_000
+
+
+def test_a_layout_file_error_is_a_parameter_error_naming_the_file(tmp_path):
+    path = tmp_path / "l.toml"
+    path.write_text(GOOD.replace("joins", "sides"))
+    with pytest.raises(ParameterError, match=f"layout file '{path}', cell 1: unknown key 'sides'"):
+        Parameters(layout_file=str(path))
