@@ -232,6 +232,11 @@ def cmd_sensitivity(args) -> int:
 
     processes = _processes(args.processes)
     design = read_design(args.config, quick=args.quick)
+    if args.layout:
+        if "layout_file" in design.fixed or any(r.name == "layout_file" for r in design.ranges):
+            raise UsageError(f"--layout {args.layout}: the design {args.config} sets layout_file "
+                             "already; give it once")
+        design.fixed["layout_file"] = args.layout
     check_outputs(design.outputs, METRICS, len(design.seeds))
     unit, exp = prepare(design)
     out = Path(args.out or design.out or f"results/{design.name}")
@@ -349,8 +354,12 @@ def cmd_study(args) -> int:
     name = f"{args.study}_quick" if args.quick else args.study
     out = Path(args.out or f"results/study_{name}")
     exp = Experiment.from_toml(files("batch") / "experiments" / "studies" / f"{name}.toml")
+    if args.layout:
+        exp.fixed["layout_file"] = args.layout
+        exp.check("fleet study")
     runs, _, wall = _run_sweep(exp, str(out), processes, not args.no_progress, args.scheduler)
-    command = f"fleet study {args.study}" + (" --quick" if args.quick else "")
+    command = f"fleet study {args.study}" + (" --quick" if args.quick else "") + (
+        f" --layout {args.layout}" if args.layout else "")
     result = write_study(args.study, out, command=command)
     print(result["answer"])
     print(f"summary: {result['summary']}")

@@ -20,7 +20,7 @@ from __future__ import annotations
 import os
 import sys
 
-from cli.options import UsageError, parameter_values
+from cli.options import UsageError, parameter_values, with_layout
 from control.bridge import LineError, SetupError, command_line, frame_of, parse_line
 from model.errors import InputError
 
@@ -130,7 +130,7 @@ def command_line_values(args) -> dict:
     --set (not both), checked now (bad values exit 2 before any line is read)."""
     from model.parameters import Parameters
 
-    values = parameter_values(args.config, args.set, n_robots=args.robots,
+    values = parameter_values(args.config, with_layout(args), n_robots=args.robots,
                               corridor_rule=args.corridor_rule)
     Parameters.from_dict(values)  # raises ParameterError (exit 2) on a bad value
     return values

@@ -116,6 +116,7 @@ def _sensitivity(sub) -> None:
     sens.add_argument("--out", metavar="DIR", help="results folder (default: the file's `out`, "
                       "else results/NAME)")
     _add_runner_options(sens)
+    _add_layout_option(sens)
 
 
 def _calibrate(sub) -> None:
@@ -138,6 +139,7 @@ def _study(sub) -> None:
     study.add_argument("--quick", action="store_true", help="a reduced study (few sizes, 2 "
                        "replicates, 120 s) for a first look and the tests")
     _add_runner_options(study)
+    _add_layout_option(study)
 
 
 def _app(sub) -> None:
@@ -162,6 +164,7 @@ def _control(sub) -> None:
                      help="set any parameter (repeatable; over the setup line's); see "
                      "docs/parameters.md")
     ctl.add_argument("--config", metavar="FILE.toml", help="parameter file (TOML)")
+    _add_layout_option(ctl)
 
 
 def _params(sub) -> None:

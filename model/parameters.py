@@ -264,6 +264,11 @@ class Parameters:
             check_cells(cells, self.footprint_diameter, f"layout file {self.layout_file!r}")
         except LayoutError as err:
             raise ParameterError(str(err)) from None
+        for name in PAPER_CELL:  # (a value beside a layout file would be silently unused)
+            if getattr(self, name) != Parameters.spec(name).default:
+                raise ParameterError(f"{name} = {getattr(self, name)!r}: layout file "
+                                     f"{self.layout_file!r} gives the cells, so {name} is not "
+                                     "used; leave it at its default")
         if self.belts not in (1, len(cells)):
             raise ParameterError(f"belts = {self.belts}: layout file {self.layout_file!r} has "
                                  f"{len(cells)} cell(s), one per belt; leave belts out")
@@ -399,6 +404,10 @@ class Parameters:
             except ValueError:
                 raise ParameterError(f"{name} = {text!r}: must be a number") from None
         return text
+
+
+#: the parameters that build the paper's cell, which a layout file replaces
+PAPER_CELL = ("layout", "k1", "k2", "k3", "k4", "corridor_length", "corridor_opening")
 
 
 def fleet_capacity(k1: float, footprint_diameter: float) -> int:

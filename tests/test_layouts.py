@@ -139,6 +139,12 @@ def test_a_bad_layout_file_is_one_line_and_exit_2(tmp_path, text, message):
     (["run", "--layout", "layouts/paper_upper.toml", "--set", "layout_file=x.toml"],
      "both set layout_file: give it once"),
     (["layout", "draw", "layouts/paper_upper.toml", "--out", "p.gif"], "must end in .png"),
+    (["run", "--layout", "layouts/paper_upper.toml", "--set", "k1=1.3"],
+     "k1 = 1.3: layout file 'layouts/paper_upper.toml' gives the cells, so k1 is not used"),
+    (["sensitivity", "--config", "experiments/sensitivity_morris.toml", "--quick", "--layout",
+      "layouts/paper_upper.toml"], "layout file 'layouts/paper_upper.toml' gives the cells"),
+    (["control", "--layout", "/nonexistent/l.toml"], "layout file '/nonexistent/l.toml': not found"),
+    (["study", "failures", "--quick", "--layout", "/nonexistent/l.toml"], "not found"),
     (["run", "--layout", "layouts/paper_upper.toml", "--set", "belt_speed=15"],
      "arrival area (0.5 L in layout file 'layouts/paper_upper.toml') in one step"),
 ])
@@ -164,3 +170,13 @@ def test_a_layout_file_error_is_a_parameter_error_naming_the_file(tmp_path):
     path.write_text(GOOD.replace("joins", "sides"))
     with pytest.raises(ParameterError, match=f"layout file '{path}', cell 1: unknown key 'sides'"):
         Parameters(layout_file=str(path))
+
+
+def test_a_study_runs_on_a_layout_and_says_so(tmp_path):
+    out = tmp_path / "study"
+    res = fleet("study", "failures", "--quick", "--layout", "layouts/two_cells_mixed.toml", "--out",
+                out, "--no-progress")
+    assert res.returncode == 0, res.stderr
+    assert "fleet study failures --quick --layout layouts/two_cells_mixed.toml" in \
+        (out / "summary.md").read_text()
+    assert (out / "experiment.json").read_text().count("two_cells_mixed.toml") >= 1
