@@ -251,12 +251,21 @@ def check_cells(cells: list[Cell], footprint: float, where: str) -> None:
         if not (w.contains(*c.inlet) or abs(c.inlet[0] - w.x1) <= MEET):
             raise LayoutError(f"{at}: inlet {list(c.inlet)} (I of Eq. 8) must lie in the working "
                               "area")
-    first = cells[0].working
-    for i, c in enumerate(cells[1:], start=2):
-        if (abs((c.working.x1 - c.working.x0) - (first.x1 - first.x0)) > MEET
-                or abs((c.working.y1 - c.working.y0) - (first.y1 - first.y0)) > MEET):
-            raise LayoutError(f"{where}, cell {i}: every working area must have the first one's "
-                              "size (the coverage read-out measures them on one grid)")
+    first = cells[0]
+    for i, c in enumerate(cells, start=1):
+        # (the belt's width is the unit L; the belts run side by side, entering their working
+        # areas at y = 0, and the conveyor and the coverage read-out take them as alike)
+        if abs((c.working.x1 - c.working.x0) - 1.0) > MEET:
+            raise LayoutError(f"{where}, cell {i}: the working area is {c.working.x1 - c.working.x0:g}"
+                              " L wide; it must be 1 L, the belt's width (lengths are in L)")
+        if abs(c.working.y0) > MEET:
+            raise LayoutError(f"{where}, cell {i}: the working area must start at y = 0, where "
+                              f"the belt enters it (not at y = {c.working.y0:g})")
+        if (abs(c.working.y1 - first.working.y1) > MEET
+                or abs(c.arrival.y0 - first.arrival.y0) > MEET):
+            raise LayoutError(f"{where}, cell {i}: every belt must have the first one's length "
+                              f"(arrival from y = {first.arrival.y0:g}, working area to y = "
+                              f"{first.working.y1:g}): the belts carry their items alike")
     boxes = sorted((c.dimensions[0][0], c.dimensions[0][1], i + 1) for i, c in enumerate(cells))
     for (a0, a1, i), (b0, b1, j) in zip(boxes, boxes[1:]):
         if b0 < a1 - MEET:

@@ -118,7 +118,12 @@ joins = "top"
     (GOOD.replace('"top"', '"left"'), "joins = 'left' must be 'top'"),
     (GOOD + "[[cell]]" + SECOND, "cells 1 and 2 overlap"),
     (GOOD + TALLER,
-     "every working area must have the first one's size"),
+     "every belt must have the first one's length"),
+    (GOOD.replace("[0.0, 1.0, -0.5, 0.0]", "[0.0, 1.2, -0.5, 0.0]").replace(
+        "[0.0, 1.0, 0.0, 1.1]", "[0.0, 1.2, 0.0, 1.1]").replace("[1.0, 1.5", "[1.2, 1.7").replace(
+        "[1.0, 1.24", "[1.2, 1.44"), "the working area is 1.2 L wide; it must be 1 L"),
+    (GOOD.replace("[0.0, 1.0, -0.5, 0.0]", "[0.0, 1.0, -0.4, 0.1]").replace(
+        "[0.0, 1.0, 0.0, 1.1]", "[0.0, 1.0, 0.1, 1.1]"), "the working area must start at y = 0"),
     ('name = "t"\n', "needs at least one [[cell]] table"),
     ("name = \n", "not valid TOML"),
 ])
