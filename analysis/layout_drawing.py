@@ -9,7 +9,7 @@ import matplotlib.pyplot as plt
 
 from agents.state import Area, State
 from analysis.figures import save_figure
-from analysis.snapshot import AREA_STYLE, STATE_COLOURS
+from analysis.snapshot import AREA_STYLE, STATE_COLOURS, draw_obstacles
 
 #: what each area is called on the picture
 AREA_NAMES = {Area.ARRIVAL: "arrival", Area.WA: "WA", Area.UA: "UA", Area.IC: "IC"}
@@ -30,6 +30,10 @@ def draw_layout(floor, title: str, ax=None):
             name = AREA_NAMES[area] + (f" {world.index + 1}" if len(floor.cells) > 1 else "")
             ax.annotate(name, (r.x0, r.y1), xytext=(3, -10), textcoords="offset points",
                         fontsize=7, color="#333333")
+        draw_obstacles(ax, world)
+        for k, o in enumerate(world.cell.obstacles, start=1):
+            ax.annotate(f"O{k}", (o.x0, o.y1), xytext=(2, 2), textcoords="offset points",
+                        fontsize=7)
         ax.plot(*world.U, marker="+", color="k", ms=8, zorder=3)
         ax.annotate("U", world.U, xytext=(4, 4), textcoords="offset points", fontsize=8)
         ax.plot(*world.I, marker="x", color="k", ms=6, zorder=3)

@@ -101,6 +101,7 @@ def draw_static(frame: WorldFrame, ax, legend: bool = True) -> None:
             ax.add_patch(Rectangle((r.x0, r.y0), r.x1 - r.x0, r.y1 - r.y0, facecolor=colour,
                                    edgecolor="#555555", lw=0.8, zorder=0,
                                    label=label if world.index == 0 else None))
+        draw_obstacles(ax, world)
         ax.plot(*world.U, marker="+", color="k", ms=8, zorder=3)
         ax.annotate("U", world.U, xytext=(4, 4), textcoords="offset points", fontsize=8)
         ax.plot(*world.I, marker="x", color="k", ms=6, zorder=3)
@@ -125,6 +126,17 @@ def draw_static(frame: WorldFrame, ax, legend: bool = True) -> None:
     ax.set_aspect("equal")
     ax.set_xlabel("x (L)")
     ax.set_ylabel("y (L), belt moves up")
+
+
+#: how an obstacle of a layout file is drawn (beyond the paper)
+OBSTACLE_STYLE = dict(facecolor="#7a7a7a", edgecolor="#333333", hatch="///", lw=0.8, zorder=1)
+
+
+def draw_obstacles(ax, world, label: bool = True) -> None:
+    """The obstacles of ``world``'s cell (a layout file's), labelled once."""
+    for k, o in enumerate(world.cell.obstacles):
+        ax.add_patch(Rectangle((o.x0, o.y0), o.x1 - o.x0, o.y1 - o.y0, **OBSTACLE_STYLE,
+                               label="obstacle" if label and world.index == 0 and k == 0 else None))
 
 
 def draw_moving(frame: WorldFrame, ax, perception: bool = False) -> list:

@@ -67,7 +67,24 @@ class InvariantChecker:
             out.append("the model's state/area arrays disagree with the robots")
         if model.p.contact == "rigid":
             out += self.contact_problems(model, states)
-        return out + self._count_problems(model)
+        return out + self._obstacle_problems(model) + self._count_problems(model)
+
+    def _obstacle_problems(self, model) -> list[str]:
+        """No footprint overlaps an obstacle of its cell (a layout file's; beyond the paper)."""
+        out: list[str] = []
+        n, r = model.p.n_robots, model.footprint / 2
+        tolerance = 1e-6 * model.footprint
+        xy = model.space.agent_positions[:n]
+        for b, cell in enumerate(model.floor.cells):
+            if not cell.cell.obstacles:
+                continue
+            mine = np.flatnonzero(model.belt_codes == b)
+            for k, o in enumerate(cell.cell.obstacles, start=1):
+                gx = xy[mine, 0] - np.clip(xy[mine, 0], o.x0, o.x1)
+                gy = xy[mine, 1] - np.clip(xy[mine, 1], o.y0, o.y1)
+                inside = mine[np.hypot(gx, gy) < r - tolerance]
+                out += [f"robot row {i} overlaps obstacle {k} of belt {b}" for i in inside]
+        return out
 
     def _belt_problems(self, model) -> list[str]:
         """Every item is counted once; positions are numbers; items on the belt are on it."""

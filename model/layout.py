@@ -63,7 +63,9 @@ class Cell:
     ``working``; ``unload`` and ``corridor`` lie beside the working area's right side, the
     corridor opening into the working area between y = ``mouth[0]`` and ``mouth[1]`` and into the
     unload area by its ``joins`` side ("top" or "bottom"). ``inlet`` is I of Eq. 8, the waypoint
-    just inside the working area at the mouth; U of Eq. 7 is the unload area's centre."""
+    just inside the working area at the mouth; U of Eq. 7 is the unload area's centre.
+    ``obstacles`` are rectangles in the working area that no footprint enters (pillars, lamps,
+    ducts: beyond the paper); their sides are walls of Eq. 2 and of rigid contact."""
 
     arrival: Rect
     working: Rect
@@ -72,6 +74,7 @@ class Cell:
     mouth: tuple[float, float]
     joins: str
     inlet: tuple[float, float]
+    obstacles: tuple[Rect, ...] = ()
 
     @property
     def belt(self) -> Rect:
@@ -135,7 +138,7 @@ class LayoutError(InputError):
 #: the keys of a layout file and of each of its cells; a rectangle is [x0, x1, y0, y1] in L
 TOP_KEYS = ("name", "description", "cell")
 RECTS = ("arrival", "working", "unload", "corridor")
-CELL_KEYS = (*RECTS, "mouth", "joins", "inlet")
+CELL_KEYS = (*RECTS, "mouth", "joins", "inlet", "obstacles")
 #: how far two edges that must meet may be apart (L), as written in a file
 MEET = 1e-9
 
@@ -209,7 +212,17 @@ def _cell(table: dict, where: str) -> Cell:
     else:  # I of Eq. 8: half a corridor's width inside the working area, mid-mouth
         width = rects["corridor"].x1 - rects["corridor"].x0
         inlet = (rects["working"].x1 - width / 2, (mouth[0] + mouth[1]) / 2)
-    return Cell(mouth=(mouth[0], mouth[1]), joins=table["joins"], inlet=inlet, **rects)
+    obstacles = table.get("obstacles", [])
+    if not isinstance(obstacles, list):
+        raise LayoutError(f"{where}: obstacles must be a list of rectangles [x0, x1, y0, y1]")
+    blocks = []
+    for k, value in enumerate(obstacles, start=1):
+        x0, x1, y0, y1 = _numbers(value, 4, f"obstacle {k} [x0, x1, y0, y1]", where)
+        if not (x0 < x1 and y0 < y1):
+            raise LayoutError(f"{where}: obstacle {k} = {value!r} must have x0 < x1 and y0 < y1")
+        blocks.append(Rect(x0, x1, y0, y1))
+    return Cell(mouth=(mouth[0], mouth[1]), joins=table["joins"], inlet=inlet,
+                obstacles=tuple(blocks), **rects)
 
 
 def check_cells(cells: list[Cell], footprint: float, where: str) -> None:
@@ -251,6 +264,22 @@ def check_cells(cells: list[Cell], footprint: float, where: str) -> None:
         if not (w.contains(*c.inlet) or abs(c.inlet[0] - w.x1) <= MEET):
             raise LayoutError(f"{at}: inlet {list(c.inlet)} (I of Eq. 8) must lie in the working "
                               "area")
+        for k, o in enumerate(c.obstacles, start=1):
+            # inside the working area, a footprint's width clear of its right side (the mouth and
+            # the way into the unload area stay open) and of I; apart from the other obstacles
+            if not (w.x0 - MEET <= o.x0 and o.x1 <= w.x1 - footprint + MEET
+                    and w.y0 - MEET <= o.y0 and o.y1 <= w.y1 + MEET):
+                raise LayoutError(f"{at}: obstacle {k} must lie in the working area, at least a "
+                                  f"footprint ({footprint:g} L) from its right side (x <= "
+                                  f"{w.x1 - footprint:g}), where the corridor and the unload area "
+                                  "open")
+            ix, iy = c.inlet
+            if math.hypot(ix - min(max(ix, o.x0), o.x1), iy - min(max(iy, o.y0), o.y1)) < footprint:
+                raise LayoutError(f"{at}: obstacle {k} covers I of Eq. 8 (inlet {list(c.inlet)}): "
+                                  "keep it a footprint away")
+            for j, other in enumerate(c.obstacles[:k - 1], start=1):
+                if o.x0 < other.x1 and other.x0 < o.x1 and o.y0 < other.y1 and other.y0 < o.y1:
+                    raise LayoutError(f"{at}: obstacles {j} and {k} overlap; make them one")
     first = cells[0]
     for i, c in enumerate(cells, start=1):
         # (the belt's width is the unit L; the belts run side by side, entering their working
@@ -283,7 +312,8 @@ def scaled(cells: list[Cell], L: float) -> list[Cell]:
 
     return [Cell(arrival=s(c.arrival), working=s(c.working), unload=s(c.unload),
                  corridor=s(c.corridor), mouth=(c.mouth[0] * L, c.mouth[1] * L), joins=c.joins,
-                 inlet=(c.inlet[0] * L, c.inlet[1] * L)) for c in cells]
+                 inlet=(c.inlet[0] * L, c.inlet[1] * L),
+                 obstacles=tuple(s(o) for o in c.obstacles)) for c in cells]
 
 
 def cells_of(params) -> list[Cell] | None:

@@ -272,6 +272,10 @@ class Parameters:
         if self.belts not in (1, len(cells)):
             raise ParameterError(f"belts = {self.belts}: layout file {self.layout_file!r} has "
                                  f"{len(cells)} cell(s), one per belt; leave belts out")
+        if self.contact != "rigid" and any(c.obstacles for c in cells):
+            raise ParameterError(f"contact = {self.contact!r}: layout file {self.layout_file!r} "
+                                 "has obstacles, which only rigid contact keeps footprints out "
+                                 "of; use contact = 'rigid'")
         object.__setattr__(self, "belts", len(cells))
         return cells
 

@@ -170,6 +170,16 @@ class World:
                         seg = (value, value, a, b) if axis == "x" else (a, b, value, value)
                         key = (*seg, *_INWARD[side])
                         members[state, area].add(rows.setdefault(key, len(rows)))
+        # the obstacles in the working area (a layout file's): each side a wall of WA, its normal
+        # out of the obstacle, for every state (after WA's own sides: without obstacles the
+        # walls are those of the paper's cell, in their order)
+        for o in self.cell.obstacles:
+            for side, (nx, ny) in _INWARD.items():
+                axis, value, lo, hi = o.side(side)
+                seg = (value, value, lo, hi) if axis == "x" else (lo, hi, value, value)
+                key = (*seg, -nx, -ny)
+                for state in FSM_STATES:
+                    members[state, Area.WA].add(rows.setdefault(key, len(rows)))
         # the region of each state: every wall of every area it may use, a segment shared by two
         # of them (both sides of a thin wall) once
         first_of: dict[tuple, int] = {}

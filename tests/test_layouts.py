@@ -185,3 +185,83 @@ def test_a_study_runs_on_a_layout_and_says_so(tmp_path):
     assert "fleet study failures --quick --layout layouts/two_cells_mixed.toml" in \
         (out / "summary.md").read_text()
     assert (out / "experiment.json").read_text().count("two_cells_mixed.toml") >= 1
+
+
+# -- obstacles --------------------------------------------------------------------------------
+PILLARS = LAYOUTS / "pillars.toml"
+
+
+def test_an_obstacle_repels_a_hand_placed_robot_by_eq_2_from_its_nearest_side():
+    """A robot 0.05 L left of a pillar [0.4, 0.6] x [0.4, 0.6], far (> r_edge = 0.1 L) from every
+    other wall: Eq. 2 gives f = 1/d = 20 along the pillar side's outward normal, (-20, 0). One
+    0.05 L from the pillar's corner (0.4, 0.4), diagonally, is 0.05 L from both sides that meet
+    there: each adds its own Eq. 2 term, 20 along the diagonal (as two walls do at a corner of
+    the working area), 40 in all: (-40 / sqrt 2, -40 / sqrt 2)."""
+    from agents.forces import edge_repulsion
+    from agents.state import Area, State
+    from model.layout import Rect, paper_cell
+    from model.world import World
+
+    p = Parameters()
+    base = paper_cell(p)
+    cell = type(base)(**{**base.__dict__, "obstacles": (Rect(0.4, 0.6, 0.4, 0.6),)})
+    world = World(p, cell=cell)
+    walls = world.walls_for(State.COVER, Area.WA)
+    assert len(walls) == len(World(p).walls_for(State.COVER, Area.WA)) + 4
+
+    def force(x, y):
+        fx = fy = 0.0
+        for w in walls:
+            dx, dy = edge_repulsion(x, y, w, p.r_edge_nav)
+            fx, fy = fx + dx, fy + dy
+        return fx, fy
+
+    assert force(0.35, 0.5) == pytest.approx((-20.0, 0.0))
+    s = 0.05 / 2 ** 0.5
+    assert force(0.4 - s, 0.4 - s) == pytest.approx((-40 * 2 ** -0.5, -40 * 2 ** -0.5))
+    assert force(0.5, 0.25) == pytest.approx((0.0, 0.0))  # 0.15 L below it: out of reach
+    # every state may be in WA, and under rigid contact every state's region holds the pillar
+    for state in (State.COVER, State.ENGAGE, State.UNLOAD, State.RETURN):
+        assert [0.4, 0.4, 0.4, 0.6, -1.0, 0.0] in world.walls_for(state, Area.WA)
+        assert [0.4, 0.4, 0.4, 0.6, -1.0, 0.0] in world.obstacles_for(state)
+
+
+def test_no_footprint_enters_a_pillar_and_both_paths_agree():
+    """A crowded fleet among the pillars: the invariant checker (no footprint on an obstacle, and
+    every other invariant) at every step, on both paths, which give the same run."""
+    kw = dict(n_robots=24, duration=60, layout_file=str(PILLARS))
+    fast, ref = FleetModel(rng=4, **kw), FleetModel(rng=4, perception="reference", **kw)
+    for m in (fast, ref):
+        m.checker = InvariantChecker()
+        m.transition_log = []
+        m.run()
+    assert fast.transition_log == ref.transition_log and len(fast.transition_log) > 10
+    assert np.array_equal(fast.space.agent_positions, ref.space.agent_positions)
+
+
+def test_the_checker_sees_a_robot_on_an_obstacle():
+    m = FleetModel(rng=1, n_robots=4, duration=5, layout_file=str(PILLARS))
+    assert InvariantChecker(m).problems(m) == []
+    m.space.agent_positions[0] = (0.27, 0.42)  # inside the first pillar [0.2, 0.35] x [0.35, 0.5]
+    assert "robot row 0 overlaps obstacle 1 of belt 0" in InvariantChecker(m).problems(m)
+
+
+@pytest.mark.parametrize("obstacles, message", [
+    ("[[0.2, 0.95, 0.4, 0.5]]", "obstacle 1 must lie in the working area, at least a footprint"),
+    ("[[0.2, 0.3, 1.0, 1.2]]", "must lie in the working area"),
+    ("[[0.6, 0.85, 0.25, 0.35]]", "obstacle 1 covers I of Eq. 8"),
+    ("[[0.2, 0.4, 0.4, 0.6], [0.3, 0.5, 0.5, 0.7]]", "obstacles 1 and 2 overlap"),
+    ("[[0.2, 0.1, 0.4, 0.6]]", "obstacle 1 = [0.2, 0.1, 0.4, 0.6] must have x0 < x1"),
+    ("[0.2, 0.4, 0.4, 0.6]", "obstacle 1 [x0, x1, y0, y1] must be 4 finite numbers"),
+])
+def test_a_bad_obstacle_is_one_line_and_exit_2(tmp_path, obstacles, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(GOOD + f"obstacles = {obstacles}\n")
+    res = fleet("layout", "check", path)
+    assert res.returncode == 2 and message in res.stderr and "Traceback" not in res.stderr, \
+        res.stderr
+
+
+def test_obstacles_need_rigid_contact():
+    with pytest.raises(ParameterError, match="has obstacles, which only rigid contact keeps"):
+        Parameters(layout_file=str(PILLARS), contact="none")
