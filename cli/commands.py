@@ -429,11 +429,27 @@ def cmd_layout(args) -> int:
 
     check: whether the file makes a floor the simulator runs (one line on what is wrong, exit 2);
     draw: a picture of it like Fig. 2a, every area, U, I and portal labelled."""
-    from model.layout import read_layout
+    from model.layout import layout_text, paper_cells, read_layout
 
     assigned = parse_assignments(args.set)
     if "layout_file" in assigned:
         raise UsageError("--set layout_file: the layout is FILE; give it once")
+    if args.action == "write":
+        out = Path(args.file)
+        if out.suffix != ".toml" or out.exists():
+            raise UsageError(f"{args.file}: give a new file ending in .toml (it is not "
+                             "overwritten)")
+        p = Parameters.from_dict(assigned)
+        if p.L != 1.0:
+            raise UsageError(f"--set L={p.L:g}: a layout file is in units of L; write it at L = 1")
+        out = writable_file("FILE", str(out))
+        sets = " ".join(f"--set {item.strip()}" for item in args.set)
+        text = layout_text(paper_cells(p), out.stem, "the paper's cell as the parameters build "
+                           f"it ({sets or 'the defaults'}), {p.belts} belt(s)")
+        out.write_text(f"# Written by: fleet layout write {args.file} {sets}\n" + text,
+                       encoding="utf-8")
+        print(f"layout: {out} ({p.belts} cell(s))")
+        return 0
     if args.robots is not None:
         given_once(assigned, n_robots=args.robots)
         assigned["n_robots"] = args.robots

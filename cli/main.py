@@ -173,8 +173,9 @@ def _params(sub) -> None:
 
 def _layout(sub) -> None:
     layout = _command(sub, "layout", commands.cmd_layout)
-    layout.add_argument("action", choices=("check", "draw"), help="check: whether FILE makes a "
-                        "floor the simulator runs; draw: a picture of it like Fig. 2a")
+    layout.add_argument("action", choices=("check", "draw", "write"), help="check: whether FILE "
+                        "makes a floor the simulator runs; draw: a picture of it like Fig. 2a; "
+                        "write: FILE, the floor the parameters (--set) build, e.g. --set belts=4")
     layout.add_argument("file", metavar="FILE", help="a layout file (TOML, docs/layouts.md)")
     layout.add_argument("--robots", type=int, metavar="N", help="check: also whether N robots "
                         "fit (default: the parameters' 16)")

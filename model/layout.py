@@ -15,6 +15,7 @@ cells of any size and place instead, one per belt; ``cells_of`` is the cells of 
 from __future__ import annotations
 
 import difflib
+import json
 import math
 import tomllib
 from dataclasses import dataclass
@@ -321,3 +322,22 @@ def cells_of(params) -> list[Cell] | None:
     if not params.layout_file:
         return None
     return scaled(read_layout(params.layout_file).cells, params.L)
+
+
+def layout_text(cells: list[Cell], name: str, description: str) -> str:
+    """A layout file of ``cells`` (in L), every number written to the last bit (``repr``), so
+    that reading it back gives the same cells exactly (``fleet layout write``)."""
+    def nums(values) -> str:
+        return "[" + ", ".join(repr(float(v)) for v in values) + "]"
+
+    def rect(r: Rect) -> str:
+        return nums((r.x0, r.x1, r.y0, r.y1))
+
+    lines = [f"name = {json.dumps(name)}", f"description = {json.dumps(description)}"]
+    for c in cells:
+        lines += ["", "[[cell]]", f"arrival = {rect(c.arrival)}", f"working = {rect(c.working)}",
+                  f"unload = {rect(c.unload)}", f"corridor = {rect(c.corridor)}",
+                  f"mouth = {nums(c.mouth)}", f'joins = "{c.joins}"', f"inlet = {nums(c.inlet)}"]
+        if c.obstacles:
+            lines.append("obstacles = [" + ", ".join(rect(o) for o in c.obstacles) + "]")
+    return "\n".join(lines) + "\n"

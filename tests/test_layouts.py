@@ -265,3 +265,21 @@ def test_a_bad_obstacle_is_one_line_and_exit_2(tmp_path, obstacles, message):
 def test_obstacles_need_rigid_contact():
     with pytest.raises(ParameterError, match="has obstacles, which only rigid contact keeps"):
         Parameters(layout_file=str(PILLARS), contact="none")
+
+
+def test_the_scaled_world_written_as_a_layout_gives_its_sweep_byte_for_byte(tmp_path):
+    """``fleet layout write FILE --set belts=4``: the scaled world of four belts as a layout
+    file, to the last bit; a sweep on it is the ``belts = 4`` sweep, byte for byte."""
+    layout = tmp_path / "scaled_4.toml"
+    res = fleet("layout", "write", layout, "--set", "belts=4")
+    assert res.returncode == 0 and "4 cell(s)" in res.stdout, res.stderr
+    assert fleet("layout", "check", layout, "--robots", "64").returncode == 0
+    common = ["--robots", "32,64", "--replicates", "2", "--duration", "40", "--rule", "both",
+              "--no-progress"]
+    for out, extra in (("file", ["--layout", layout]), ("params", ["--set", "belts=4"])):
+        res = fleet("sweep", *common, *extra, "--out", tmp_path / out)
+        assert res.returncode == 0, res.stderr
+    assert (tmp_path / "file" / "runs.csv").read_bytes() == \
+        (tmp_path / "params" / "runs.csv").read_bytes()
+    res = fleet("layout", "write", layout)  # (an existing file is not overwritten)
+    assert res.returncode == 2 and "give a new file ending in .toml" in res.stderr
