@@ -283,3 +283,59 @@ def test_the_scaled_world_written_as_a_layout_gives_its_sweep_byte_for_byte(tmp_
         (tmp_path / "params" / "runs.csv").read_bytes()
     res = fleet("layout", "write", layout)  # (an existing file is not overwritten)
     assert res.returncode == 2 and "give a new file ending in .toml" in res.stderr
+
+
+# -- invariants on layouts drawn at random ------------------------------------------------------
+from hypothesis import given  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@st.composite
+def cells(draw):
+    """A valid cell of the paper's topology: the unload area high or low, a corridor of any
+    width and length between it and the working area's other end, a mouth along the corridor,
+    and up to three pillars clear of the working area's right side and of I."""
+    top = draw(st.sampled_from([0.9, 1.1, 1.4]))
+    ua_h = draw(st.floats(0.2, 0.45 * top))
+    ua_w = draw(st.floats(0.25, 0.6))
+    ic_w = draw(st.floats(0.12, min(ua_w, 0.3)))
+    ic_len = draw(st.floats(0.15, top - ua_h))
+    high = draw(st.booleans())
+    if high:
+        ua, ic, joins = (top - ua_h, top), (top - ua_h - ic_len, top - ua_h), "top"
+    else:
+        ua, ic, joins = (0.0, ua_h), (ua_h, ua_h + ic_len), "bottom"
+    opening = draw(st.floats(0.12, ic_len))
+    m0 = ic[0] + draw(st.floats(0.0, 1.0)) * max(ic_len - opening, 0.0)
+    mouth = (m0, min(m0 + opening, ic[1]))
+    inlet = (1.0 - ic_w / 2, (mouth[0] + mouth[1]) / 2)
+    pillars = []
+    for _ in range(draw(st.integers(0, 3))):
+        x0, y0 = draw(st.floats(0.0, 0.6)), draw(st.floats(0.0, top - 0.15))
+        o = (x0, x0 + 0.12, y0, y0 + 0.12)
+        near_i = ((inlet[0] - min(max(inlet[0], o[0]), o[1])) ** 2
+                  + (inlet[1] - min(max(inlet[1], o[2]), o[3])) ** 2) < 0.15 ** 2
+        apart = all(o[1] <= q[0] or q[1] <= o[0] or o[3] <= q[2] or q[3] <= o[2]
+                    for q in pillars)
+        if not near_i and apart:
+            pillars.append(o)
+    return dict(working=[0.0, 1.0, 0.0, top], arrival=[0.0, 1.0, -0.5, 0.0],
+                unload=[1.0, 1.0 + ua_w, *ua], corridor=[1.0, 1.0 + ic_w, *ic], mouth=list(mouth),
+                joins=joins, obstacles=[list(o) for o in pillars])
+
+
+def toml_of(cell: dict) -> str:
+    lines = ['name = "drawn"', "[[cell]]"]
+    for key, value in cell.items():
+        lines.append(f'{key} = "{value}"' if isinstance(value, str) else f"{key} = {value!r}")
+    return "\n".join(lines) + "\n"
+
+
+@given(cell=cells(), n=st.integers(2, 14), seed=st.integers(0, 2**16), rule=st.booleans())
+def test_every_invariant_holds_on_a_layout_drawn_at_random(tmp_path_factory, cell, n, seed, rule):
+    path = tmp_path_factory.mktemp("drawn") / "layout.toml"
+    path.write_text(toml_of(cell))
+    m = FleetModel(rng=seed, n_robots=n, duration=25, corridor_rule=rule, layout_file=str(path))
+    m.checker = InvariantChecker()  # (raises at the first step that breaks one)
+    m.run()
+    assert m.steps == 500
