@@ -9,7 +9,7 @@ import matplotlib.pyplot as plt
 
 from agents.state import Area, State
 from analysis.figures import save_figure
-from analysis.snapshot import AREA_STYLE, STATE_COLOURS, draw_obstacles
+from analysis.snapshot import STATE_COLOURS, draw_cell
 
 #: what each area is called on the picture
 AREA_NAMES = {Area.ARRIVAL: "arrival", Area.WA: "WA", Area.UA: "UA", Area.IC: "IC"}
@@ -22,22 +22,14 @@ def draw_layout(floor, title: str, ax=None):
         width = 3.2 + 4.0 * (x1 - x0) / max(y1 - y0, 1e-9)
         _, ax = plt.subplots(figsize=(min(width, 16.0), 6.4), dpi=120)
     for world in floor.cells:
-        for area, (colour, label) in AREA_STYLE.items():
-            r = world.rects[area]
-            ax.add_patch(plt.Rectangle((r.x0, r.y0), r.x1 - r.x0, r.y1 - r.y0, facecolor=colour,
-                                       edgecolor="#555555", lw=0.8, zorder=0,
-                                       label=label if world.index == 0 else None))
+        draw_cell(ax, world)  # (the areas, obstacles, U and I as in every snapshot)
+        for area, r in world.rects.items():
             name = AREA_NAMES[area] + (f" {world.index + 1}" if len(floor.cells) > 1 else "")
             ax.annotate(name, (r.x0, r.y1), xytext=(3, -10), textcoords="offset points",
                         fontsize=7, color="#333333")
-        draw_obstacles(ax, world)
         for k, o in enumerate(world.cell.obstacles, start=1):
             ax.annotate(f"O{k}", (o.x0, o.y1), xytext=(2, 2), textcoords="offset points",
                         fontsize=7)
-        ax.plot(*world.U, marker="+", color="k", ms=8, zorder=3)
-        ax.annotate("U", world.U, xytext=(4, 4), textcoords="offset points", fontsize=8)
-        ax.plot(*world.I, marker="x", color="k", ms=6, zorder=3)
-        ax.annotate("I", world.I, xytext=(-10, 4), textcoords="offset points", fontsize=8)
         drawn = set()
         for p in world.portals:  # (each opening is listed from both sides: drawn once)
             axis, value, _, _ = world.rects[p.src].side(p.side)

@@ -96,16 +96,7 @@ def draw_world(model, ax=None, perception: bool = False, legend: bool = True, ti
 def draw_static(frame: WorldFrame, ax, legend: bool = True) -> None:
     """What stays put: the areas, U and I, the legend, the axes."""
     for world in frame.floor.cells:  # one cell per belt (the paper's world has one)
-        for area, (colour, label) in AREA_STYLE.items():
-            r = world.rects[area]
-            ax.add_patch(Rectangle((r.x0, r.y0), r.x1 - r.x0, r.y1 - r.y0, facecolor=colour,
-                                   edgecolor="#555555", lw=0.8, zorder=0,
-                                   label=label if world.index == 0 else None))
-        draw_obstacles(ax, world)
-        ax.plot(*world.U, marker="+", color="k", ms=8, zorder=3)
-        ax.annotate("U", world.U, xytext=(4, 4), textcoords="offset points", fontsize=8)
-        ax.plot(*world.I, marker="x", color="k", ms=6, zorder=3)
-        ax.annotate("I", world.I, xytext=(-10, 4), textcoords="offset points", fontsize=8)
+        draw_cell(ax, world)
     if legend:
         ax.scatter([], [], **ITEM_STYLE, label="items")
         for state in FSM_STATES:
@@ -126,6 +117,21 @@ def draw_static(frame: WorldFrame, ax, legend: bool = True) -> None:
     ax.set_aspect("equal")
     ax.set_xlabel("x (L)")
     ax.set_ylabel("y (L), belt moves up")
+
+
+def draw_cell(ax, world) -> None:
+    """One cell (``model.world.World``): its areas (labelled in the legend once, by the first
+    cell), its obstacles, U and I."""
+    for area, (colour, label) in AREA_STYLE.items():
+        r = world.rects[area]
+        ax.add_patch(Rectangle((r.x0, r.y0), r.x1 - r.x0, r.y1 - r.y0, facecolor=colour,
+                               edgecolor="#555555", lw=0.8, zorder=0,
+                               label=label if world.index == 0 else None))
+    draw_obstacles(ax, world)
+    ax.plot(*world.U, marker="+", color="k", ms=8, zorder=3)
+    ax.annotate("U", world.U, xytext=(4, 4), textcoords="offset points", fontsize=8)
+    ax.plot(*world.I, marker="x", color="k", ms=6, zorder=3)
+    ax.annotate("I", world.I, xytext=(-10, 4), textcoords="offset points", fontsize=8)
 
 
 #: how an obstacle of a layout file is drawn (beyond the paper)

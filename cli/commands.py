@@ -429,7 +429,7 @@ def cmd_layout(args) -> int:
 
     check: whether the file makes a floor the simulator runs (one line on what is wrong, exit 2);
     draw: a picture of it like Fig. 2a, every area, U, I and portal labelled."""
-    from model.layout import layout_text, paper_cells, read_layout
+    from model.layout import layout_text, paper_cells
 
     assigned = parse_assignments(args.set)
     if "layout_file" in assigned:
@@ -457,7 +457,7 @@ def cmd_layout(args) -> int:
     from model.world import Floor
 
     floor = Floor(p)
-    name = read_layout(args.file).name
+    name = p.floor_layout.name
     if args.action == "check":
         area = sum(c.cell.working.size for c in floor.cells) / p.L ** 2
         print(f"{args.file}: layout {name!r}, {len(floor.cells)} cell(s), working areas "

@@ -318,10 +318,11 @@ def scaled(cells: list[Cell], L: float) -> list[Cell]:
 
 
 def cells_of(params) -> list[Cell] | None:
-    """The cells of a layout file (``layout_file``) in model units; None for the paper's."""
-    if not params.layout_file:
+    """The cells of a layout file (``layout_file``) in model units, as the parameters read and
+    checked them (``floor_layout``); None for the paper's."""
+    if params.floor_layout is None:
         return None
-    return scaled(read_layout(params.layout_file).cells, params.L)
+    return scaled(params.floor_layout.cells, params.L)
 
 
 def layout_text(cells: list[Cell], name: str, description: str) -> str:

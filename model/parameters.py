@@ -224,11 +224,10 @@ class Parameters:
     # -- cross-parameter checks ---------------------------------------------------------------------
     def _check_layout(self) -> None:
         cells = self._layout_file_cells()
-        if cells is None:
-            self._check_paper_cell()
         # the numbers the checks below need of the floor, in L: the shortest arrival area, the
         # narrowest corridor, and how many footprints fit in the working areas
         if cells is None:
+            self._check_paper_cell()
             arrival, corridor = self.k2, self.k4
             capacity = fleet_capacity(self.k1, self.footprint_diameter) * self.belts
             where = ("the" if self.belts == 1 else f"the {self.belts} belts'") + \
@@ -254,13 +253,16 @@ class Parameters:
 
     def _layout_file_cells(self):
         """The cells of ``layout_file`` (in L), checked as a floor, with ``belts`` set to their
-        number; None without a layout file."""
+        number; None without a layout file. The file is read here once: ``floor_layout`` keeps
+        what was read and checked, for the floor to be built from (``layout.cells_of``)."""
+        object.__setattr__(self, "floor_layout", None)
         if not self.layout_file:
             return None
         from model.layout import LayoutError, check_cells, read_layout
 
         try:
-            cells = read_layout(self.layout_file).cells
+            layout = read_layout(self.layout_file)
+            cells = layout.cells
             check_cells(cells, self.footprint_diameter, f"layout file {self.layout_file!r}")
         except LayoutError as err:
             raise ParameterError(str(err)) from None
@@ -277,6 +279,7 @@ class Parameters:
                                  "has obstacles, which only rigid contact keeps footprints out "
                                  "of; use contact = 'rigid'")
         object.__setattr__(self, "belts", len(cells))
+        object.__setattr__(self, "floor_layout", layout)
         return cells
 
     def _check_paper_cell(self) -> None:

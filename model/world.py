@@ -77,7 +77,6 @@ class World:
         self.index = index
         self.x0 = cell.working.x0
         self.corridor_rule = params.corridor_rule
-        self.layout = params.layout
         self.edge_walls = params.edge_walls
         X1 = cell.working.x1  # the working area's right side
         self.belt = cell.belt
@@ -255,6 +254,7 @@ class Floor:
         given = cells if cells is not None else cells_of(params)  # (a layout file's, or None)
         cells = given if given is not None else paper_cells(params)
         self.cells = [World(params, index=b, cell=c) for b, c in enumerate(cells)]
+        # (the paper's floor keeps the bounds it always had, to the last bit)
         self.dimensions = bounds_of(cells) if given is not None else paper_bounds(params)
         self.goals = np.array([c.goals for c in self.cells])  # (belts, 4): U then I
         blocks = [c.walls_for(s, a) for c in self.cells for s in FSM_STATES for a in ROBOT_AREAS]
