@@ -123,18 +123,60 @@ def neighbour_forces(x, y, xy, rows, count, states, failed_taken_off, r, footpri
     return push_x, push_y, n_limits
 
 
+# -- walls (Eq. 2) -----------------------------------------------------------------------------
+# A wall is a row of the wall table (``model.shapes.WALL_COLUMNS``): a segment from (x_a, y_a) to
+# (x_b, y_b) with its unit normal n into the free side, and its shape. Every side of an area (and
+# of a rectangular obstacle) is a straight side along an axis (shape 0), stored low to high: its
+# nearest point to a robot is the robot's position clamped to it. Obstacles beyond the paper add
+# slanted sides (a polygon's) and discs. The loops over a table (``wall_forces``,
+# ``add_wall_limits``) take the straight sides in a loop of their own, the other shapes in a
+# second that the compiled kernels leave out when the floor has none (``shaped`` None): the
+# paper's cell costs what it did before other shapes, but for a few instructions a wall
+# (docs/layouts.md, Speed).
 @compilable
-def edge_repulsion(x, y, wall, r):
-    """Eq. 2 for one wall: the force that keeps a robot at (x, y) off an edge of its area.
+def straight_offset(x, y, wall):
+    """(dx, dy, n_x, n_y) for a straight side along an axis (shape 0): the vector from its
+    nearest point to (x, y), the robot's position clamped to it, and its normal."""
+    return x - min(max(x, wall[0]), wall[1]), y - min(max(y, wall[2]), wall[3]), wall[4], wall[5]
 
-    ``wall`` is an axis-aligned segment ``(x_min, x_max, y_min, y_max, n_x, n_y)``, n its unit
-    normal into the area. Within r of the segment's nearest point, the force is f(d, r) = 1/d
-    along the direction from that point to the robot: for the bottom edge of the working area
-    (y = 0) exactly Eq. 2's [0, f(y_i, r)]. A robot touching the wall (d < WALL_CONTACT) is pushed
-    along n with 1 / WALL_CONTACT.
-    """
-    dx = x - min(max(x, wall[0]), wall[1])
-    dy = y - min(max(y, wall[2]), wall[3])
+
+@compilable
+def shape_offset(x, y, wall):
+    """(dx, dy, n_x, n_y) for a wall of another shape: the vector from its nearest point to
+    (x, y), and the normal that pushes a robot touching it off it. A slanted side (shape
+    ``SLANTED``, below 0): the robot's projection onto it, clamped to its ends, and its normal. A
+    disc (shape > 0, its radius; x_a = x_b and y_a = y_b, its centre): the point of its rim
+    towards the robot, and the direction from its centre to the robot (a robot on or inside the
+    rim is at its surface, offset 0)."""
+    if wall[6] < 0.0:  # a slanted side
+        ex = wall[1] - wall[0]
+        ey = wall[3] - wall[2]
+        t = min(max(((x - wall[0]) * ex + (y - wall[2]) * ey) / (ex * ex + ey * ey), 0.0), 1.0)
+        return x - (wall[0] + t * ex), y - (wall[2] + t * ey), wall[4], wall[5]
+    cx = x - wall[0]  # a disc
+    cy = y - wall[2]
+    dc = math.sqrt(cx * cx + cy * cy)
+    if dc <= 0.0:
+        return 0.0, 0.0, 1.0, 0.0
+    if dc <= wall[6]:
+        return 0.0, 0.0, cx / dc, cy / dc
+    s = (dc - wall[6]) / dc
+    return cx * s, cy * s, cx / dc, cy / dc
+
+
+@compilable
+def wall_offset(x, y, wall):
+    """(dx, dy, n_x, n_y) for a wall of any shape (``straight_offset``, ``shape_offset``)."""
+    if wall[6] == 0.0:
+        return straight_offset(x, y, wall)
+    return shape_offset(x, y, wall)
+
+
+@compilable
+def repulsion_at(dx, dy, nx, ny, r):
+    """Eq. 2 at offset (dx, dy) from a wall's nearest point, n its normal: within r, f(d, r) = 1/d
+    along the offset; a robot touching the wall (d < WALL_CONTACT) is pushed along n with
+    1 / WALL_CONTACT."""
     if beyond(dx, dy, r):  # (d > r: no force; the same as below, without the square root)
         return 0.0, 0.0
     d = math.sqrt(dx * dx + dy * dy)
@@ -145,8 +187,44 @@ def edge_repulsion(x, y, wall, r):
         return 0.0, 0.0
     magnitude = 1.0 / d  # f(d, r)
     if touching:
-        return wall[4] * magnitude, wall[5] * magnitude
+        return nx * magnitude, ny * magnitude
     return dx / d * magnitude, dy / d * magnitude
+
+
+@compilable
+def edge_repulsion(x, y, wall, r):
+    """Eq. 2 for one wall: the force that keeps a robot at (x, y) off an edge of its area (or of
+    an obstacle in it). Within r of the wall's nearest point, the force is f(d, r) = 1/d along
+    the direction from that point to the robot: for the bottom edge of the working area (y = 0)
+    exactly Eq. 2's [0, f(y_i, r)] (``repulsion_at``)."""
+    dx, dy, nx, ny = wall_offset(x, y, wall)
+    return repulsion_at(dx, dy, nx, ny, r)
+
+
+@compilable
+def wall_forces(x, y, walls, r, shaped):
+    """The sum of Eq. 2 (``edge_repulsion``) over a table of walls on a robot at (x, y): the
+    straight sides, in table order, then, unless ``shaped`` is None (no wall of the floor is of
+    another shape: the compiled kernels drop the second loop), the other shapes."""
+    ex = 0.0
+    ey = 0.0
+    for q in range(len(walls)):
+        w = wall_row(walls, q)
+        if shaped is None or w[6] == 0.0:
+            dx, dy, nx, ny = straight_offset(x, y, w)
+            fx, fy = repulsion_at(dx, dy, nx, ny, r)
+            ex += fx
+            ey += fy
+    if shaped is None:
+        return ex, ey
+    for q in range(len(walls)):
+        w = wall_row(walls, q)
+        if w[6] != 0.0:
+            dx, dy, nx, ny = shape_offset(x, y, w)
+            fx, fy = repulsion_at(dx, dy, nx, ny, r)
+            ex += fx
+            ey += fy
+    return ex, ey
 
 
 @compilable
@@ -235,11 +313,10 @@ def robot_limits(x, y, xy, rows, count, states, failed_taken_off, diameter, reac
 
 
 @compilable
-def add_wall_limit(limits, m, x, y, wall, radius, reach):
-    """Append the limit one wall (``edge_repulsion``'s segment) sets on a footprint of ``radius``
-    centred at (x, y), if it can bind this step; returns the new count of limits."""
-    dx = min(max(x, wall[0]), wall[1]) - x
-    dy = min(max(y, wall[2]), wall[3]) - y
+def limit_at(limits, m, dx, dy, nx, ny, radius, reach):
+    """Append the limit a wall sets on a footprint of ``radius`` whose centre is -(dx, dy) from
+    the wall's nearest point ((dx, dy) points from the centre to the wall; n is the wall's
+    normal), if it can bind this step; returns the new count of limits."""
     if beyond(dx, dy, radius + reach):  # (the gap exceeds the reach, as below)
         return m
     d = math.sqrt(dx * dx + dy * dy)
@@ -247,13 +324,41 @@ def add_wall_limit(limits, m, x, y, wall, radius, reach):
     if gap >= reach:
         return m
     if d < WALL_CONTACT:  # centre on the wall: keep it from going further out
-        limits[m, 0] = -wall[4]
-        limits[m, 1] = -wall[5]
+        limits[m, 0] = -nx
+        limits[m, 1] = -ny
     else:
         limits[m, 0] = dx / d
         limits[m, 1] = dy / d
     limits[m, 2] = gap - CONTACT_SLACK * 2.0 * radius
     return m + 1
+
+
+@compilable
+def add_wall_limit(limits, m, x, y, wall, radius, reach):
+    """Append the limit one wall (of any shape, ``wall_offset``) sets on a footprint of
+    ``radius`` centred at (x, y), if it can bind this step; returns the new count of limits."""
+    dx, dy, nx, ny = wall_offset(x, y, wall)
+    return limit_at(limits, m, -dx, -dy, nx, ny, radius, reach)
+
+
+@compilable
+def add_wall_limits(limits, m, x, y, walls, lo, hi, radius, reach, shaped):
+    """``add_wall_limit`` for walls ``lo`` to ``hi - 1`` of a table: the straight sides, in
+    table order, then, unless ``shaped`` is None (``wall_forces``), the other shapes; returns the
+    new count of limits."""
+    for q in range(lo, hi):
+        w = wall_row(walls, q)
+        if shaped is None or w[6] == 0.0:  # (a straight side: its nearest point a clamp)
+            m = limit_at(limits, m, min(max(x, w[0]), w[1]) - x, min(max(y, w[2]), w[3]) - y,
+                         w[4], w[5], radius, reach)
+    if shaped is None:
+        return m
+    for q in range(lo, hi):
+        w = wall_row(walls, q)
+        if w[6] != 0.0:
+            dx, dy, nx, ny = shape_offset(x, y, w)
+            m = limit_at(limits, m, -dx, -dy, nx, ny, radius, reach)
+    return m
 
 
 @compilable
@@ -358,29 +463,29 @@ def steps_aside(stalled_steps, k):
 
 @compilable
 def wall_row(walls, q):
-    """Wall ``q`` of a table of walls (rows of six numbers, ``edge_repulsion``'s segment) as a
+    """Wall ``q`` of a table of walls (rows of seven numbers, ``edge_repulsion``'s segment) as a
     tuple. (Compiled, a row handed on as an array view costs a reference count, taken and given
     back, at each wall of each robot of each step: on the fast path at 10,000 robots over a
-    quarter of the fleet's move. Six numbers cost nothing.)"""
+    quarter of the fleet's move. Seven numbers cost nothing.)"""
     w = walls[q]
-    return (w[0], w[1], w[2], w[3], w[4], w[5])
+    return (w[0], w[1], w[2], w[3], w[4], w[5], w[6])
 
 
 @compilable
 def motion(state, x, y, push_x, push_y, walls, r_edge, target_x, goals, k, obstacles, limits, m,
-           heading=0.0, aside=False):
+           heading=0.0, aside=False, shaped=True):
     """One robot's step: R_i of Eq. 3 (s1) / Eq. 6 (s2) / §2.3-2.4 (s3, s4), Eq. 4, one step:
     the velocity it ``command``s, then the velocity it ``achieve``s of it under rigid contact.
     Returns (vx, vy, commanded speed: v_c or 0), (vx, vy) the velocity it achieves."""
     vx, vy, commanded = command(state, x, y, push_x, push_y, walls, r_edge, target_x, goals, k,
-                                heading, aside)
-    vx, vy = achieve(vx, vy, x, y, k, obstacles, limits, m)
+                                heading, aside, shaped)
+    vx, vy = achieve(vx, vy, x, y, k, obstacles, limits, m, shaped)
     return vx, vy, commanded
 
 
 @compilable
 def command(state, x, y, push_x, push_y, walls, r_edge, target_x, goals, k, heading=0.0,
-            aside=False):
+            aside=False, shaped=True):
     """The velocity a robot commands: R_i of Eq. 3 (s1) / Eq. 6 (s2) / §2.3-2.4 (s3, s4) and
     Eq. 4.
 
@@ -390,14 +495,10 @@ def command(state, x, y, push_x, push_y, walls, r_edge, target_x, goals, k, head
     noise, the robot drives its commanded velocity turned by its ``heading`` error
     (``heading_error``), before contact: a robot blocked head-on may slide off. A robot stepping
     ``aside`` (``steps_aside``) commands Eq. 4's velocity turned 90 degrees to its right: of a
-    head-on pair, each passes on its own right. Returns (vx, vy, commanded speed: v_c or 0).
+    head-on pair, each passes on its own right. ``shaped``: None if every wall is a straight side
+    along an axis (``wall_forces``). Returns (vx, vy, commanded speed: v_c or 0).
     """
-    ex = 0.0
-    ey = 0.0
-    for q in range(len(walls)):
-        fx, fy = edge_repulsion(x, y, wall_row(walls, q), r_edge)
-        ex += fx
-        ey += fy
+    ex, ey = wall_forces(x, y, walls, r_edge, shaped)
     rx = push_x + ex
     ry = push_y + ey
     ox, oy = own_force(state, x, y, target_x, goals, k)
@@ -411,17 +512,17 @@ def command(state, x, y, push_x, push_y, walls, r_edge, target_x, goals, k, head
 
 
 @compilable
-def achieve(vx, vy, x, y, k, obstacles, limits, m):
+def achieve(vx, vy, x, y, k, obstacles, limits, m, shaped=True):
     """The velocity a robot at (x, y) commanded (vx, vy) achieves. Under rigid contact
     (``k.footprint`` > 0) ``limits[:m]`` holds the limits the other robots set
     (``neighbour_forces`` gathers them); those of the walls its footprint may not cross
     (``obstacles``: every wall of the region its state may use, ``World.obstacles_for``) are
     added here (``limits[:returned count]``), and the robot achieves ``closest_feasible``. With
-    soft footprints, the command itself."""
+    soft footprints, the command itself. (``shaped``: as ``command``'s.)"""
     if k.footprint > 0.0:
         reach = k.v_c * k.dt
-        for q in range(len(obstacles)):
-            m = add_wall_limit(limits, m, x, y, wall_row(obstacles, q), k.footprint / 2.0, reach)
+        m = add_wall_limits(limits, m, x, y, obstacles, 0, len(obstacles), k.footprint / 2.0,
+                            reach, shaped)
         ux, uy = closest_feasible(vx * k.dt, vy * k.dt, limits, m, CONTACT_SLACK * k.footprint)
         vx = ux / k.dt
         vy = uy / k.dt
@@ -469,15 +570,15 @@ def push_from(x, y, ex, ey, xy, excess, rows, count, states, touch, compliance):
 
 
 @compilable
-def contact_limits(x, y, xy, rows, count, states, failed_taken_off, k, obstacles, limits):
+def contact_limits(x, y, xy, rows, count, states, failed_taken_off, k, obstacles, limits,
+                   shaped=True):
     """The limits of rigid contact on a robot at (x, y) (those ``achieve`` meets: the robots
     given, as ``robot_limits``, then the walls of ``obstacles``) into ``limits``; returns how
     many."""
     reach = k.v_c * k.dt
     m = robot_limits(x, y, xy, rows, count, states, failed_taken_off, k.footprint, reach, limits)
-    for q in range(len(obstacles)):
-        m = add_wall_limit(limits, m, x, y, wall_row(obstacles, q), k.footprint / 2.0, reach)
-    return m
+    return add_wall_limits(limits, m, x, y, obstacles, 0, len(obstacles), k.footprint / 2.0,
+                           reach, shaped)
 
 
 @compilable

@@ -28,7 +28,8 @@ def draw_layout(floor, title: str, ax=None):
             ax.annotate(name, (r.x0, r.y1), xytext=(3, -10), textcoords="offset points",
                         fontsize=7, color="#333333")
         for k, o in enumerate(world.cell.obstacles, start=1):
-            ax.annotate(f"O{k}", (o.x0, o.y1), xytext=(2, 2), textcoords="offset points",
+            box = o.bbox()
+            ax.annotate(f"O{k}", (box.x0, box.y1), xytext=(2, 2), textcoords="offset points",
                         fontsize=7)
         drawn = set()
         for p in world.portals:  # (each opening is listed from both sides: drawn once)

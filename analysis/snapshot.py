@@ -23,9 +23,11 @@ from matplotlib.collections import LineCollection
 from matplotlib.legend_handler import HandlerPatch
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Rectangle
+from matplotlib.patches import Polygon as MplPolygon
 
 from agents.state import FSM_STATES, Area, State
 from analysis.figures import save_figure
+from model.shapes import Disc, Polygon
 
 STATE_COLOURS = {State.COVER: "#d62728", State.ENGAGE: "#ff7f0e", State.UNLOAD: "#2ca02c",
                  State.RETURN: "#9467bd", State.FAILED: "#7f7f7f"}
@@ -141,8 +143,14 @@ OBSTACLE_STYLE = dict(facecolor="#7a7a7a", edgecolor="#333333", hatch="///", lw=
 def draw_obstacles(ax, world, label: bool = True) -> None:
     """The obstacles of ``world``'s cell (a layout file's), labelled once."""
     for k, o in enumerate(world.cell.obstacles):
-        ax.add_patch(Rectangle((o.x0, o.y0), o.x1 - o.x0, o.y1 - o.y0, **OBSTACLE_STYLE,
-                               label="obstacle" if label and world.index == 0 and k == 0 else None))
+        name = "obstacle" if label and world.index == 0 and k == 0 else None
+        if isinstance(o, Disc):
+            ax.add_patch(Circle((o.x, o.y), o.r, **OBSTACLE_STYLE, label=name))
+        elif isinstance(o, Polygon):
+            ax.add_patch(MplPolygon(o.points, closed=True, **OBSTACLE_STYLE, label=name))
+        else:
+            ax.add_patch(Rectangle((o.x0, o.y0), o.x1 - o.x0, o.y1 - o.y0, **OBSTACLE_STYLE,
+                                   label=name))
 
 
 def draw_moving(frame: WorldFrame, ax, perception: bool = False) -> list:

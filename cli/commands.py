@@ -459,9 +459,12 @@ def cmd_layout(args) -> int:
     floor = Floor(p)
     name = p.floor_layout.name
     if args.action == "check":
-        area = sum(c.cell.working.size for c in floor.cells) / p.L ** 2
-        print(f"{args.file}: layout {name!r}, {len(floor.cells)} cell(s), working areas "
-              f"{area:g} L² in all; {p.n_robots} robots fit; ok")
+        cells = p.floor_layout.cells
+        area = sum(c.working.size for c in cells)
+        blocked = sum(o.area for c in cells for o in c.obstacles)
+        free = f" ({blocked:.3g} L² of it under obstacles)" if blocked else ""
+        print(f"{args.file}: layout {name!r}, {len(cells)} cell(s), working areas {area:g} L² in "
+              f"all{free}; n_robots = {p.n_robots} fit; ok")
         return 0
     _files_only()
     from analysis.layout_drawing import save_layout

@@ -80,9 +80,7 @@ class InvariantChecker:
                 continue
             mine = np.flatnonzero(model.belt_codes == b)
             for k, o in enumerate(cell.cell.obstacles, start=1):
-                gx = xy[mine, 0] - np.clip(xy[mine, 0], o.x0, o.x1)
-                gy = xy[mine, 1] - np.clip(xy[mine, 1], o.y0, o.y1)
-                inside = mine[np.hypot(gx, gy) < r - tolerance]
+                inside = mine[np.sqrt(o.gap2(xy[mine, 0], xy[mine, 1])) < r - tolerance]
                 out += [f"robot row {i} overlaps obstacle {k} of belt {b}" for i in inside]
         return out
 

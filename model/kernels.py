@@ -43,7 +43,7 @@ from agents.forces import (
     TOUCH_MARGIN,
     Motion,
     achieve,
-    add_wall_limit,
+    add_wall_limits,
     beyond,
     closest_feasible,
     command,
@@ -58,7 +58,6 @@ from agents.forces import (
     steps_aside,
     turned,
     unseen,
-    wall_row,
     within_limits,
     yields,
 )
@@ -231,7 +230,7 @@ def step_at(i, x, y, vx, vy, dt, box, new, vel):
 
 
 @inline
-def yield_to_pushes(P, states, areas, belts, obstacles, obstacle_start, bounds, k, g,
+def yield_to_pushes(P, states, areas, belts, obstacles, obstacle_start, shaped, bounds, k, g,
                     failed_taken_off, cid, start, members, buf, limits, excess, new, vel, leaves):
     """Compliant contact, after every robot's move of this step is known (``move``): each robot
     pushed by its touching neighbours (``forces.push_from``, from their ``excess``: commanded
@@ -254,14 +253,15 @@ def yield_to_pushes(P, states, areas, belts, obstacles, obstacle_start, bounds, 
         b, a = belts[i], areas[i]
         o = b * N_STATES + s - 1
         n_limits = contact_limits(x, y, P, buf, m, states, failed_taken_off, k,
-                                  obstacles[obstacle_start[o]:obstacle_start[o + 1]], limits)
+                                  obstacles[obstacle_start[o]:obstacle_start[o + 1]], limits,
+                                  shaped)
         ux, uy = yields(vel[i, 0] * k.dt, vel[i, 1] * k.dt, px, py, k, limits, n_limits)
         leaves[i] = step_at(i, x, y, ux / k.dt, uy / k.dt, k.dt, area_box(bounds, b, a), new, vel)
 
 
 @compiled
 def move(P, states, areas, belts, target_x, heading, step, stall_run, walls, wall_start,
-         obstacles, obstacle_start, bounds, goals, radii, motion_k, grid, failed_taken_off, new, vel,
+         obstacles, obstacle_start, shaped, bounds, goals, radii, motion_k, grid, failed_taken_off, new, vel,
          commanded, outside):
     """Each robot's velocity (``forces.neighbour_forces`` over the robots around it, in ascending
     order, then ``forces.motion``) into ``vel``, its next position (one step at that velocity)
@@ -305,16 +305,17 @@ def move(P, states, areas, belts, target_x, heading, step, stall_run, walls, wal
         e = heading_error(heading[i], step, i, k)
         heading[i] = e
         cvx, cvy, speed = command(s, x, y, push_x, push_y, walls[wall_start[c]:wall_start[c + 1]],
-                                  radii[s, 1], target_x[i], goal, k, e, steps_aside(stall_run[i], k))
+                                  radii[s, 1], target_x[i], goal, k, e, steps_aside(stall_run[i], k),
+                                  shaped)
         vx, vy = achieve(cvx, cvy, x, y, k, obstacles[obstacle_start[o]:obstacle_start[o + 1]],
-                         limits, n_limits)
+                         limits, n_limits, shaped)
         if compliant:
             excess[i, 0] = (cvx - vx) * k.dt
             excess[i, 1] = (cvy - vy) * k.dt
         commanded[i] = speed
         leaves[i] = step_at(i, x, y, vx, vy, k.dt, area_box(bounds, b, a), new, vel)
     if compliant:
-        yield_to_pushes(P, states, areas, belts, obstacles, obstacle_start, bounds, k, g,
+        yield_to_pushes(P, states, areas, belts, obstacles, obstacle_start, shaped, bounds, k, g,
                         failed_taken_off, cid, start, members, buf, limits, excess, new, vel, leaves)
     n_out = 0
     for i in range(P.shape[0]):  # (in ascending order)
@@ -335,7 +336,7 @@ NEEDS_PYTHON, DONE, CONFINE, DUE = 0, 1, 2, 3
 def quiet_step(pos, n, shift, top, belt_rows, item_belt, item_ids, item_engaged, carried_rows,
                carrier_rows, n_eng_max, target_item, grasp_radius, n_belts, r_ea, states, areas,
                belts, target_x, heading, step, bounds, radius, words, at, order, walls, wall_start,
-               obstacles, obstacle_start, goals, radii, motion_k, grid, failed_taken_off, footprint,
+               obstacles, obstacle_start, shaped, goals, radii, motion_k, grid, failed_taken_off, footprint,
                touch, dt, stall_run, frame_xy, new, vel, commanded, outside):
     """A step in which Python has nothing to decide, in one call: the belt moves ``shift`` up
     (every item row of ``pos``: carried items are put back on their robots after the move), the
@@ -386,7 +387,7 @@ def quiet_step(pos, n, shift, top, belt_rows, item_belt, item_ids, item_engaged,
     for r in range(n, pos.shape[0]):
         pos[r, 1] += shift
     n_out = move(frame_xy, states, areas, belts, target_x, heading, step, stall_run, walls,
-                 wall_start, obstacles, obstacle_start, bounds, goals, radii, motion_k, grid,
+                 wall_start, obstacles, obstacle_start, shaped, bounds, goals, radii, motion_k, grid,
                  failed_taken_off, new, vel, commanded, outside)
     if n_out > 0:
         return CONFINE, following, n_out, 0.0, 0, 0, 0, 0, 0
@@ -405,7 +406,7 @@ def quiet_step(pos, n, shift, top, belt_rows, item_belt, item_ids, item_engaged,
 def quiet_steps(first, limit, per_second, next_due, ratio_total, pos, n, shift, top, belt_rows,
                 item_belt, item_ids, item_engaged, carried_rows, carrier_rows, n_eng_max,
                 target_item, grasp_radius, n_belts, r_ea, states, areas, belts, target_x, heading,
-                bounds, radius, words, at, order, walls, wall_start, obstacles, obstacle_start, goals,
+                bounds, radius, words, at, order, walls, wall_start, obstacles, obstacle_start, shaped, goals,
                 radii, motion_k, grid, failed_taken_off, footprint, touch, dt, stall_run,
                 frame_xy, new, vel, commanded, outside):
     """Steps ``first``, ``first`` + 1, ... (at most ``limit`` of them) while each is a
@@ -433,7 +434,7 @@ def quiet_steps(first, limit, per_second, next_due, ratio_total, pos, n, shift, 
             pos, n, shift, top, belt_rows, item_belt, item_ids, item_engaged, carried_rows,
             carrier_rows, n_eng_max, target_item, grasp_radius, n_belts, r_ea, states, areas,
             belts, target_x, heading, first + done, bounds, radius, words, at, order, walls,
-            wall_start, obstacles, obstacle_start, goals, radii, motion_k, grid, failed_taken_off,
+            wall_start, obstacles, obstacle_start, shaped, goals, radii, motion_k, grid, failed_taken_off,
             footprint, touch, dt, stall_run, frame_xy, new, vel, commanded, outside)
         at = following
         if what != DONE:
@@ -470,7 +471,7 @@ def actuate(V, states, heading, step, motion_k):
 
 
 @compiled
-def contact_filter(P, V, region_state, belts, obstacles, obstacle_start, motion_k, grid, out):
+def contact_filter(P, V, region_state, belts, obstacles, obstacle_start, shaped, motion_k, grid, out):
     """Under rigid contact, the velocities robots at ``P`` achieve when commanded ``V`` from
     outside (the closed loop: a controller's commands, computed from a camera's frame) into
     ``out``: each the closest to its command that keeps its footprint clear of the others and of
@@ -494,9 +495,9 @@ def contact_filter(P, V, region_state, belts, obstacles, obstacle_start, motion_
         n_limits = robot_limits(P[i, 0], P[i, 1], P, buf, m, region_state, False, k.footprint,
                                 reach, limits)  # (every robot blocks: none is unseen)
         o = belts[i] * N_STATES + region_state[i] - 1
-        for w in range(obstacle_start[o], obstacle_start[o + 1]):
-            n_limits = add_wall_limit(limits, n_limits, P[i, 0], P[i, 1], wall_row(obstacles, w),
-                                      k.footprint / 2.0, reach)
+        n_limits = add_wall_limits(limits, n_limits, P[i, 0], P[i, 1], obstacles,
+                                   obstacle_start[o], obstacle_start[o + 1], k.footprint / 2.0,
+                                   reach, shaped)
         ux = vx * k.dt
         uy = vy * k.dt
         if not within_limits(ux, uy, limits, n_limits, slack):
@@ -661,6 +662,10 @@ class Kernel:
             self.radii[state] = pair
         self.walls, self.wall_start, self.goals = floor.walls, floor.wall_start, floor.goals
         self.obstacles, self.obstacle_start = floor.obstacles, floor.obstacle_start
+        # None when every wall is a straight side along an axis (the paper's floor, pillars): the
+        # kernels are compiled without the loops of other shapes (``forces.wall_forces``)
+        self.shaped = None if (floor.walls[:, 6] == 0.0).all() and \
+            (floor.obstacles[:, 6] == 0.0).all() else True
         self.bounds = floor.rect_bounds.reshape(len(floor.cells), len(ROBOT_AREAS), 4)
         self.n_belts = len(floor.cells)
         self.footprint = model.footprint
@@ -714,7 +719,8 @@ class Kernel:
             model.target_item, model.grasp_radius, self.n_belts, model.r_ea, model.state_codes,
             model.area_codes, model.belt_codes, model.target_x, model.heading, self.bounds,
             self.arrival_margin, words, at, order, self.walls, self.wall_start, self.obstacles,
-            self.obstacle_start, self.goals, self.radii, self._motion, self._search, self.failed_taken_off,
+            self.obstacle_start, self.shaped, self.goals, self.radii, self._motion, self._search,
+            self.failed_taken_off,
             self.footprint, self.touch, self.dt, model.stats.stall_steps,
             self._frame, self._new, self._vel, self._commanded, self._outside)
         self._order.advance(at)
@@ -737,7 +743,8 @@ class Kernel:
         if len(self._new) != len(P):
             self._allocate(len(P))
         n_out = move(P, states, areas, belts, target_x, heading, step, stall_run, self.walls,
-                     self.wall_start, self.obstacles, self.obstacle_start, self.bounds, self.goals,
+                     self.wall_start, self.obstacles, self.obstacle_start, self.shaped, self.bounds,
+                     self.goals,
                      self.radii, self._motion, self._search, self.failed_taken_off, self._new,
                      self._vel, self._commanded, self._outside)
         return self._new, self._commanded, self._outside[:n_out]
@@ -759,7 +766,8 @@ class Kernel:
         region = np.where(self.allowed[states, areas] & (states != int(State.FAILED)), states,
                           int(State.RETURN))
         out = np.empty_like(V)
-        contact_filter(P, V, region, belts, self.obstacles, self.obstacle_start, self._motion,
+        contact_filter(P, V, region, belts, self.obstacles, self.obstacle_start, self.shaped,
+                       self._motion,
                        self._search, out)
         return out
 

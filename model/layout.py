@@ -22,40 +22,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from model.errors import InputError
+from model.shapes import Disc, Obstacle, Polygon, Rect, overlap
 
 # (``params`` below is a ``model.parameters.Parameters``; the parameters import this module to
 # check a layout file, so it does not import them)
-
-
-@dataclass(frozen=True)
-class Rect:
-    x0: float
-    x1: float
-    y0: float
-    y1: float
-
-    @property
-    def size(self) -> float:
-        return (self.x1 - self.x0) * (self.y1 - self.y0)
-
-    @property
-    def centre(self) -> tuple[float, float]:
-        return ((self.x0 + self.x1) / 2, (self.y0 + self.y1) / 2)
-
-    def contains(self, x: float, y: float) -> bool:
-        return self.x0 <= x <= self.x1 and self.y0 <= y <= self.y1
-
-    def clip(self, x: float, y: float) -> tuple[float, float]:
-        return min(max(x, self.x0), self.x1), min(max(y, self.y0), self.y1)
-
-    def side(self, name: str) -> tuple[str, float, float, float]:
-        """(axis held fixed, its value, lo, hi of the other coordinate) for one side."""
-        return {
-            "left": ("x", self.x0, self.y0, self.y1),
-            "right": ("x", self.x1, self.y0, self.y1),
-            "bottom": ("y", self.y0, self.x0, self.x1),
-            "top": ("y", self.y1, self.x0, self.x1),
-        }[name]
 
 
 @dataclass(frozen=True)
@@ -65,8 +35,9 @@ class Cell:
     corridor opening into the working area between y = ``mouth[0]`` and ``mouth[1]`` and into the
     unload area by its ``joins`` side ("top" or "bottom"). ``inlet`` is I of Eq. 8, the waypoint
     just inside the working area at the mouth; U of Eq. 7 is the unload area's centre.
-    ``obstacles`` are rectangles in the working area that no footprint enters (pillars, lamps,
-    ducts: beyond the paper); their sides are walls of Eq. 2 and of rigid contact."""
+    ``obstacles`` (``model/shapes.py``: rectangles, discs, polygons) are places in the working
+    area that no footprint enters (pillars, lamps, ducts: beyond the paper); their boundaries
+    are walls of Eq. 2 and of rigid contact."""
 
     arrival: Rect
     working: Rect
@@ -75,7 +46,7 @@ class Cell:
     mouth: tuple[float, float]
     joins: str
     inlet: tuple[float, float]
-    obstacles: tuple[Rect, ...] = ()
+    obstacles: tuple[Obstacle, ...] = ()
 
     @property
     def belt(self) -> Rect:
@@ -215,15 +186,37 @@ def _cell(table: dict, where: str) -> Cell:
         inlet = (rects["working"].x1 - width / 2, (mouth[0] + mouth[1]) / 2)
     obstacles = table.get("obstacles", [])
     if not isinstance(obstacles, list):
-        raise LayoutError(f"{where}: obstacles must be a list of rectangles [x0, x1, y0, y1]")
-    blocks = []
-    for k, value in enumerate(obstacles, start=1):
-        x0, x1, y0, y1 = _numbers(value, 4, f"obstacle {k} [x0, x1, y0, y1]", where)
-        if not (x0 < x1 and y0 < y1):
-            raise LayoutError(f"{where}: obstacle {k} = {value!r} must have x0 < x1 and y0 < y1")
-        blocks.append(Rect(x0, x1, y0, y1))
+        raise LayoutError(f"{where}: obstacles must be a list, each a rectangle [x0, x1, y0, y1], "
+                          "{ disc = [x, y, r] } or { polygon = [[x, y], ...] }")
+    blocks = [_obstacle(value, k, where) for k, value in enumerate(obstacles, start=1)]
     return Cell(mouth=(mouth[0], mouth[1]), joins=table["joins"], inlet=inlet,
                 obstacles=tuple(blocks), **rects)
+
+
+def _obstacle(value, k: int, where: str) -> Obstacle:
+    """Obstacle ``k`` of a cell: a rectangle, a disc or a polygon (in L)."""
+    it = f"obstacle {k}"
+    if isinstance(value, dict):
+        if len(value) != 1 or next(iter(value)) not in ("disc", "polygon"):
+            raise LayoutError(f"{where}: {it} = {value!r} must be {{ disc = [x, y, r] }} or "
+                              "{ polygon = [[x, y], ...] } (or a rectangle [x0, x1, y0, y1])")
+        if "disc" in value:
+            x, y, r = _numbers(value["disc"], 3, f"{it}'s disc [x, y, r]", where)
+            if r <= 0:
+                raise LayoutError(f"{where}: {it}'s radius must be above 0, got {r:g}")
+            return Disc(x, y, r)
+        corners = value["polygon"]
+        if not isinstance(corners, list) or len(corners) < 3:
+            raise LayoutError(f"{where}: {it}'s polygon must be a list of at least 3 corners "
+                              "[x, y]")
+        shape = Polygon(tuple(_numbers(c, 2, f"a corner of {it} [x, y]", where) for c in corners))
+        if (problem := shape.problem()) is not None:
+            raise LayoutError(f"{where}: {it}'s polygon {problem}")
+        return shape
+    x0, x1, y0, y1 = _numbers(value, 4, f"{it} [x0, x1, y0, y1]", where)
+    if not (x0 < x1 and y0 < y1):
+        raise LayoutError(f"{where}: {it} = {value!r} must have x0 < x1 and y0 < y1")
+    return Rect(x0, x1, y0, y1)
 
 
 def check_cells(cells: list[Cell], footprint: float, where: str) -> None:
@@ -268,18 +261,18 @@ def check_cells(cells: list[Cell], footprint: float, where: str) -> None:
         for k, o in enumerate(c.obstacles, start=1):
             # inside the working area, a footprint's width clear of its right side (the mouth and
             # the way into the unload area stay open) and of I; apart from the other obstacles
-            if not (w.x0 - MEET <= o.x0 and o.x1 <= w.x1 - footprint + MEET
-                    and w.y0 - MEET <= o.y0 and o.y1 <= w.y1 + MEET):
+            box = o.bbox()
+            if not (w.x0 - MEET <= box.x0 and box.x1 <= w.x1 - footprint + MEET
+                    and w.y0 - MEET <= box.y0 and box.y1 <= w.y1 + MEET):
                 raise LayoutError(f"{at}: obstacle {k} must lie in the working area, at least a "
                                   f"footprint ({footprint:g} L) from its right side (x <= "
                                   f"{w.x1 - footprint:g}), where the corridor and the unload area "
                                   "open")
-            ix, iy = c.inlet
-            if math.hypot(ix - min(max(ix, o.x0), o.x1), iy - min(max(iy, o.y0), o.y1)) < footprint:
+            if o.distance(*c.inlet) < footprint:
                 raise LayoutError(f"{at}: obstacle {k} covers I of Eq. 8 (inlet {list(c.inlet)}): "
                                   "keep it a footprint away")
             for j, other in enumerate(c.obstacles[:k - 1], start=1):
-                if o.x0 < other.x1 and other.x0 < o.x1 and o.y0 < other.y1 and other.y0 < o.y1:
+                if overlap(o, other):
                     raise LayoutError(f"{at}: obstacles {j} and {k} overlap; make them one")
     first = cells[0]
     for i, c in enumerate(cells, start=1):
@@ -309,12 +302,12 @@ def scaled(cells: list[Cell], L: float) -> list[Cell]:
         return list(cells)
 
     def s(r: Rect) -> Rect:
-        return Rect(r.x0 * L, r.x1 * L, r.y0 * L, r.y1 * L)
+        return r.scaled(L)
 
     return [Cell(arrival=s(c.arrival), working=s(c.working), unload=s(c.unload),
                  corridor=s(c.corridor), mouth=(c.mouth[0] * L, c.mouth[1] * L), joins=c.joins,
                  inlet=(c.inlet[0] * L, c.inlet[1] * L),
-                 obstacles=tuple(s(o) for o in c.obstacles)) for c in cells]
+                 obstacles=tuple(o.scaled(L) for o in c.obstacles)) for c in cells]
 
 
 def cells_of(params) -> list[Cell] | None:
@@ -340,5 +333,5 @@ def layout_text(cells: list[Cell], name: str, description: str) -> str:
                   f"unload = {rect(c.unload)}", f"corridor = {rect(c.corridor)}",
                   f"mouth = {nums(c.mouth)}", f'joins = "{c.joins}"', f"inlet = {nums(c.inlet)}"]
         if c.obstacles:
-            lines.append("obstacles = [" + ", ".join(rect(o) for o in c.obstacles) + "]")
+            lines.append("obstacles = [" + ", ".join(o.toml() for o in c.obstacles) + "]")
     return "\n".join(lines) + "\n"

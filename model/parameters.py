@@ -238,8 +238,11 @@ class Parameters:
         else:
             arrival = min(c.arrival.y1 - c.arrival.y0 for c in cells)
             corridor = min(c.corridor.x1 - c.corridor.x0 for c in cells)
-            capacity = sum(fleet_capacity(c.working.size, self.footprint_diameter) for c in cells)
-            where = f"the working areas of layout file {self.layout_file!r}"
+            # (no centre lies on an obstacle: its area is not free)
+            capacity = sum(fleet_capacity(c.working.size - sum(o.area for o in c.obstacles),
+                                          self.footprint_diameter) for c in cells)
+            where = f"the working areas of layout file {self.layout_file!r}" + (
+                " less their obstacles" if any(c.obstacles for c in cells) else "")
             sps, of = self.steps_per_second, f"in layout file {self.layout_file!r}"
             arrival_what = (f"{arrival:g} L {of}", f"{arrival * sps:g}")
             corridor_what = (f"{corridor:g} L {of}", f"{corridor * sps:g}")

@@ -12,20 +12,19 @@ from model.parameters import ParameterError
 
 
 def place_fleet(rng: np.random.Generator, n: int, width: float, length: float,
-                diameter: float, tries_per_robot: int = 5000, blocked=()) -> np.ndarray:
+                diameter: float, tries_per_robot: int = 5000, blocked=(), x0: float = 0.0
+                ) -> np.ndarray:
     """Uniform random positions in the working area [0, width] x [0, length], footprints inside it
-    and not overlapping (random sequential placement, §3), nor overlapping the rectangles
-    ``blocked`` (obstacles, (x0, x1, y0, y1) in the same frame). Raises ParameterError if it gives
-    up."""
+    and not overlapping (random sequential placement, §3), nor overlapping the obstacles
+    ``blocked`` (``model/shapes.py``, on the floor, where the working area starts at x = ``x0``).
+    Raises ParameterError if it gives up."""
     r = diameter / 2
     placed = np.empty((n, 2))
     for i in range(n):
         for _ in range(0, tries_per_robot, 64):
             cand = np.column_stack([rng.uniform(r, width - r, 64), rng.uniform(r, length - r, 64)])
-            for x0, x1, y0, y1 in blocked:  # (candidates on an obstacle are left out)
-                gx = cand[:, 0] - np.clip(cand[:, 0], x0, x1)
-                gy = cand[:, 1] - np.clip(cand[:, 1], y0, y1)
-                cand = cand[gx * gx + gy * gy >= r * r]
+            for o in blocked:  # (candidates on an obstacle are left out)
+                cand = cand[o.gap2(cand[:, 0] + x0, cand[:, 1]) >= r * r]
             if not len(cand):
                 continue
             if i:
@@ -50,9 +49,8 @@ def spawn_robots(model) -> list[Robot]:
     for cell in model.floor.cells:
         share = p.n_robots // p.belts + (cell.index < p.n_robots % p.belts)
         wa = cell.rects[Area.WA]
-        blocked = [(o.x0 - cell.x0, o.x1 - cell.x0, o.y0, o.y1) for o in cell.cell.obstacles]
         start = place_fleet(model.rng, share, wa.x1 - wa.x0, wa.y1 - wa.y0, model.footprint,
-                            blocked=blocked)
+                            blocked=cell.cell.obstacles, x0=cell.x0)
         for x, y in start:
             fleet.append(Robot(model.space, model, cell.x0 + x, y, cell, len(fleet)))
     # the robots are the space's first agents: rows 0..n-1, before any item arrives

@@ -44,6 +44,7 @@ from agents.compilable import compilable
 from agents.state import FSM_STATES, ROBOT_AREAS, Area, State
 from model.layout import Cell, bounds_of, cells_of, paper_bounds, paper_cell, paper_cells
 from model.parameters import Parameters
+from model.shapes import WALL_COLUMNS
 
 SIDES = ("left", "right", "bottom", "top")
 _N_STATES, _N_AREAS = len(FSM_STATES), len(ROBOT_AREAS)
@@ -140,7 +141,7 @@ class World:
         return frozenset({Area.UA, Area.IC, Area.WA})  # s4: WA only on the way out (then s1)
 
     def walls_for(self, state: State, area: Area) -> list[list[float]]:
-        """The wall segments ``[x_min, x_max, y_min, y_max, n_x, n_y]`` bounding ``area`` for a
+        """The wall segments (``model.shapes.WALL_COLUMNS``) bounding ``area`` for a
         robot in ``state`` (Eq. 2): its sides minus the openings its state may pass, in the order
         of ``wall_table`` (the order in which both paths add their forces)."""
         return self._walls[state, area]
@@ -167,16 +168,14 @@ class World:
                     axis, value, lo, hi = rect.side(side)
                     for a, b in _subtract(lo, hi, self._open_intervals(area, side, state)):
                         seg = (value, value, a, b) if axis == "x" else (a, b, value, value)
-                        key = (*seg, *_INWARD[side])
+                        key = (*seg, *_INWARD[side], 0.0)
                         members[state, area].add(rows.setdefault(key, len(rows)))
-        # the obstacles in the working area (a layout file's): each side a wall of WA, its normal
-        # out of the obstacle, for every state (after WA's own sides: without obstacles the
-        # walls are those of the paper's cell, in their order)
+        # the obstacles in the working area (a layout file's, ``model/shapes.py``): each side of
+        # a rectangle or polygon, each disc, a wall of WA, its normal out of the obstacle, for
+        # every state (after WA's own sides: without obstacles the walls are those of the
+        # paper's cell, in their order)
         for o in self.cell.obstacles:
-            for side, (nx, ny) in _INWARD.items():
-                axis, value, lo, hi = o.side(side)
-                seg = (value, value, lo, hi) if axis == "x" else (lo, hi, value, value)
-                key = (*seg, -nx, -ny)
+            for key in o.walls():
                 for state in FSM_STATES:
                     members[state, Area.WA].add(rows.setdefault(key, len(rows)))
         # the region of each state: every wall of every area it may use, a segment shared by two
@@ -192,7 +191,7 @@ class World:
             for state in FSM_STATES:
                 for area in ROBOT_AREAS:
                     members[state, area] = region[state]
-        self.wall_table = np.array(list(rows), dtype=float).reshape(-1, 6)
+        self.wall_table = np.array(list(rows), dtype=float).reshape(-1, len(WALL_COLUMNS))
         self._walls = {combo: self.wall_table[sorted(idx)].tolist() for combo, idx in members.items()}
         self._region = {state: self.wall_table[sorted(idx)].tolist() for state, idx in region.items()}
         self.rect_bounds = np.array([[r.x0, r.x1, r.y0, r.y1] for a, r in self.rects.items()
@@ -258,13 +257,15 @@ class Floor:
         self.dimensions = bounds_of(cells) if given is not None else paper_bounds(params)
         self.goals = np.array([c.goals for c in self.cells])  # (belts, 4): U then I
         blocks = [c.walls_for(s, a) for c in self.cells for s in FSM_STATES for a in ROBOT_AREAS]
-        self.walls = np.array([w for block in blocks for w in block], dtype=float).reshape(-1, 6)
+        self.walls = np.array([w for block in blocks for w in block],
+                              dtype=float).reshape(-1, len(WALL_COLUMNS))
         #: the walls of combination k are walls[wall_start[k]:wall_start[k + 1]]
         self.wall_start = np.cumsum([0] + [len(block) for block in blocks], dtype=np.int64)
         #: the obstacles of (belt b, state s) are obstacles[obstacle_start[k]:...[k + 1]] with
         #: k = b * len(FSM_STATES) + s - 1 (``World.obstacles_for``)
         blocks = [c.obstacles_for(s) for c in self.cells for s in FSM_STATES]
-        self.obstacles = np.array([w for block in blocks for w in block], dtype=float).reshape(-1, 6)
+        self.obstacles = np.array([w for block in blocks for w in block],
+                                  dtype=float).reshape(-1, len(WALL_COLUMNS))
         self.obstacle_start = np.cumsum([0] + [len(block) for block in blocks], dtype=np.int64)
         self.rect_bounds = np.concatenate([c.rect_bounds for c in self.cells])  # (belts * 3, 4)
 

@@ -50,12 +50,12 @@ def test_a_robot_may_close_half_the_gap_to_another():
 
 def test_a_wall_limits_the_footprint_not_the_centre():
     limits = np.empty((4, 3))
-    right = (1.0, 1.0, 0.0, 2.5, -1.0, 0.0)  # the working area's right side, normal -x
+    right = (1.0, 1.0, 0.0, 2.5, -1.0, 0.0, 0.0)  # the working area's right side, normal -x
     m = forces.add_wall_limit(limits, 0, 0.948, 1.0, right, D / 2, STEP)
     assert m == 1 and limits[0, :2].tolist() == [1.0, 0.0]
     assert limits[0, 2] == pytest.approx(0.002, abs=2e-12)  # 1 - 0.948 - 0.05
     # a wall segment's end is a post: a footprint rounds it
-    post = (1.0, 1.0, 0.0, 1.3, -1.0, 0.0)
+    post = (1.0, 1.0, 0.0, 1.3, -1.0, 0.0, 0.0)
     m = forces.add_wall_limit(limits, 0, 1.03, 1.33, post, D / 2, STEP)
     assert m == 1
     assert limits[0, :2] == pytest.approx([-0.7071067811865475, -0.7071067811865475])
@@ -87,7 +87,7 @@ def test_a_corner_of_two_limits():
 def test_motion_under_contact_slides_a_robot_along_a_wall():
     """An s3 robot touching the working area's right side, U up and to the right at 45 degrees,
     no edge force (r_edge tiny): it slides up at v_c / sqrt(2) and commands v_c."""
-    right = [[1.0, 1.0, 0.0, 2.5, -1.0, 0.0]]
+    right = [[1.0, 1.0, 0.0, 2.5, -1.0, 0.0, 0.0]]  # (model.shapes.WALL_COLUMNS)
     x, y = 0.95, 1.0
     goals = (x + 1.0, y + 1.0, 0.0, 0.0)
     vx, vy, commanded = forces.motion(State.UNLOAD, x, y, 0.0, 0.0, right, 1e-6, 0.0, goals,

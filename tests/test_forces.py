@@ -76,7 +76,7 @@ def test_eq2_a_robot_touching_a_wall_is_pushed_along_its_inward_normal(world):
 
 
 def test_eq2_the_nearest_point_of_a_segment_sets_the_direction():
-    wall = (1.0, 1.0, 1.3, 2.0, -1.0, 0.0)  # x = 1 for y in [1.3, 2.0], normal -x
+    wall = (1.0, 1.0, 1.3, 2.0, -1.0, 0.0, 0.0)  # x = 1 for y in [1.3, 2.0], normal -x
     # below the segment's end: the force points from (1, 1.3) to (0.94, 1.22): d = 0.1
     assert forces.edge_repulsion(0.94, 1.22, wall, 0.2) == approx((-6.0, -8.0))
 
@@ -168,6 +168,6 @@ def test_eq1_and_eq2_reach_exactly_to_r():
     (numbers exact in binary: r = 0.25)."""
     assert forces.add_repulsion(0.0, 0.0, 0.25, 0.0, 0.25) == (4.0, 0.0)
     assert forces.add_repulsion(0.0, 0.0, 0.25 + 2**-40, 0.0, 0.25) == (0.0, 0.0)
-    left = (0.0, 0.0, 0.0, 2.5, 1.0, 0.0)  # the working area's left edge, normal +x
+    left = (0.0, 0.0, 0.0, 2.5, 1.0, 0.0, 0.0)  # the working area's left edge, normal +x
     assert forces.edge_repulsion(0.25, 1.0, left, 0.25) == (4.0, 0.0)
     assert forces.edge_repulsion(0.25 + 2**-40, 1.0, left, 0.25) == (0.0, 0.0)

@@ -162,7 +162,7 @@ def test_bad_uses_of_a_layout_are_one_line_and_exit_2(args, message):
 
 def test_layout_check_and_draw(tmp_path):
     res = fleet("layout", "check", "layouts/two_cells_mixed.toml", "--robots", "32")
-    assert res.returncode == 0 and "2 cell(s), working areas 2.2 L² in all; 32 robots fit; ok" \
+    assert res.returncode == 0 and "2 cell(s), working areas 2.2 L² in all; n_robots = 32 fit; ok" \
         in res.stdout, res.stderr
     out = tmp_path / "mixed.png"
     res = fleet("layout", "draw", "layouts/two_cells_mixed.toml", "--out", out)
@@ -222,15 +222,17 @@ def test_an_obstacle_repels_a_hand_placed_robot_by_eq_2_from_its_nearest_side():
     assert force(0.5, 0.25) == pytest.approx((0.0, 0.0))  # 0.15 L below it: out of reach
     # every state may be in WA, and under rigid contact every state's region holds the pillar
     for state in (State.COVER, State.ENGAGE, State.UNLOAD, State.RETURN):
-        assert [0.4, 0.4, 0.4, 0.6, -1.0, 0.0] in world.walls_for(state, Area.WA)
-        assert [0.4, 0.4, 0.4, 0.6, -1.0, 0.0] in world.obstacles_for(state)
+        assert [0.4, 0.4, 0.4, 0.6, -1.0, 0.0, 0.0] in world.walls_for(state, Area.WA)
+        assert [0.4, 0.4, 0.4, 0.6, -1.0, 0.0, 0.0] in world.obstacles_for(state)
 
 
-def test_no_footprint_enters_a_pillar_and_both_paths_agree():
-    """A crowded fleet among the pillars: the invariant checker (no footprint on an obstacle, and
-    every other invariant) at every step, on both paths, which give the same run."""
-    kw = dict(n_robots=24, duration=60, layout_file=str(PILLARS))
-    fast, ref = FleetModel(rng=4, **kw), FleetModel(rng=4, perception="reference", **kw)
+@pytest.mark.parametrize("name, seed", [("pillars", 4), ("ceiling_fixtures", 5)])
+def test_no_footprint_enters_an_obstacle_and_both_paths_agree(name, seed):
+    """A crowded fleet among the pillars, or the lamp (a disc) and the duct (a polygon): the
+    invariant checker (no footprint on an obstacle, and every other invariant) at every step, on
+    both paths, which give the same run."""
+    kw = dict(n_robots=24, duration=60, layout_file=str(LAYOUTS / f"{name}.toml"))
+    fast, ref = FleetModel(rng=seed, **kw), FleetModel(rng=seed, perception="reference", **kw)
     for m in (fast, ref):
         m.checker = InvariantChecker()
         m.transition_log = []
@@ -253,6 +255,22 @@ def test_the_checker_sees_a_robot_on_an_obstacle():
     ("[[0.2, 0.4, 0.4, 0.6], [0.3, 0.5, 0.5, 0.7]]", "obstacles 1 and 2 overlap"),
     ("[[0.2, 0.1, 0.4, 0.6]]", "obstacle 1 = [0.2, 0.1, 0.4, 0.6] must have x0 < x1"),
     ("[0.2, 0.4, 0.4, 0.6]", "obstacle 1 [x0, x1, y0, y1] must be 4 finite numbers"),
+    ("[{ disc = [0.5, 0.5, 0.0] }]", "obstacle 1's radius must be above 0, got 0"),
+    ("[{ disc = [0.5, 0.5] }]", "obstacle 1's disc [x, y, r] must be 3 finite numbers"),
+    ("[{ disk = [0.5, 0.5, 0.1] }]", "obstacle 1 = {'disk': [0.5, 0.5, 0.1]} must be { disc ="),
+    ("[{ polygon = [[0.2, 0.2], [0.4, 0.2]] }]", "must be a list of at least 3 corners"),
+    ("[{ polygon = [[0.2, 0.2], [0.4, 0.2], [0.6, 0.2]] }]", "obstacle 1's polygon has no area"),
+    ("[{ polygon = [[0.2, 0.2], [0.4, 0.4], [0.4, 0.2], [0.2, 0.4]] }]",
+     "obstacle 1's polygon has sides 1 and 3 crossing"),
+    ("[{ polygon = [[0.2, 0.2], [0.4, 0.2], [0.3, nan]] }]",
+     "a corner of obstacle 1 [x, y] must be 2 finite numbers"),
+    ("[{ polygon = [[0.2, 0.2], [0.95, 0.2], [0.3, 0.5]] }]", "obstacle 1 must lie in the working"),
+    ("[{ disc = [0.8, 0.3, 0.05] }]", "obstacle 1 covers I of Eq. 8"),
+    ("[{ disc = [0.4, 0.5, 0.1] }, { polygon = [[0.45, 0.5], [0.7, 0.5], [0.6, 0.7]] }]",
+     "obstacles 1 and 2 overlap"),
+    ("[{ disc = [0.3, 0.5, 0.1] }, { disc = [0.5, 0.5, 0.1] }]", "obstacles 1 and 2 overlap"),
+    ("[[0.2, 0.4, 0.4, 0.6], { polygon = [[0.4, 0.5], [0.6, 0.5], [0.5, 0.7]] }]",
+     "obstacles 1 and 2 overlap"),
 ])
 def test_a_bad_obstacle_is_one_line_and_exit_2(tmp_path, obstacles, message):
     path = tmp_path / "bad.toml"
@@ -260,6 +278,96 @@ def test_a_bad_obstacle_is_one_line_and_exit_2(tmp_path, obstacles, message):
     res = fleet("layout", "check", path)
     assert res.returncode == 2 and message in res.stderr and "Traceback" not in res.stderr, \
         res.stderr
+
+
+FIXTURES = LAYOUTS / "ceiling_fixtures.toml"  # a lamp (disc) and a slanted duct (polygon)
+
+
+def _fixture_walls():
+    from agents.state import Area, State
+    from model.world import World
+
+    p = Parameters(layout_file=str(FIXTURES))
+    return p, World(p, cell=p.floor_layout.cells[0]).walls_for(State.COVER, Area.WA)
+
+
+def _eq2(walls, x, y, r):
+    from agents.forces import edge_repulsion
+
+    fx = fy = 0.0
+    for w in walls:
+        dx, dy = edge_repulsion(x, y, w, r)
+        fx, fy = fx + dx, fy + dy
+    return fx, fy
+
+
+def test_a_disc_repels_a_hand_placed_robot_by_eq_2_from_its_rim():
+    """The lamp is a disc of radius 0.08 L at (0.3, 0.75). A robot 0.05 L left of its rim, at
+    (0.17, 0.75), far (> r = 0.1 L) from every other wall: f = 1/d = 20 straight away from the
+    centre, (-20, 0). One 0.05 L out along the diagonal: 20 along (1, 1) / sqrt 2. One 0.11 L
+    out: beyond r, no force."""
+    p, walls = _fixture_walls()
+    assert [0.3, 0.3, 0.75, 0.75, 0.0, 0.0, 0.08] in walls
+    r = p.r_edge_nav
+    assert _eq2(walls, 0.17, 0.75, r) == pytest.approx((-20.0, 0.0))
+    s = 0.13 / 2 ** 0.5
+    assert _eq2(walls, 0.3 + s, 0.75 + s, r) == pytest.approx((20 * 2 ** -0.5, 20 * 2 ** -0.5))
+    assert _eq2(walls, 0.3, 0.75 - 0.19, r) == (0.0, 0.0)
+
+
+def test_a_slanted_side_repels_along_its_normal_by_eq_2():
+    """The duct's side from (0.6, 0.3) to (0.75, 0.6) runs along (1, 2) / sqrt 5; its outward
+    normal is (2, -1) / sqrt 5. A robot 0.05 L out from the side's midpoint (0.675, 0.45) feels
+    f = 20 along that normal. One 0.05 L beyond the corner (0.75, 0.6), along the side's
+    direction, is 0.05 L from that corner of both sides that meet there: each pushes it with 20
+    straight on, away from the corner, 40 in all."""
+    p, walls = _fixture_walls()
+    n = np.array([2.0, -1.0]) / 5 ** 0.5
+    e = np.array([1.0, 2.0]) / 5 ** 0.5
+    assert any(np.allclose(w, [0.6, 0.75, 0.3, 0.6, *n, -1.0]) for w in walls)  # SLANTED
+    x, y = np.array([0.675, 0.45]) + 0.05 * n
+    assert _eq2(walls, x, y, p.r_edge_nav) == pytest.approx(tuple(20 * n))
+    x, y = np.array([0.75, 0.6]) + 0.05 * e
+    assert _eq2(walls, x, y, p.r_edge_nav) == pytest.approx(tuple(40 * e))
+
+
+def test_rigid_contact_keeps_a_footprint_off_a_disc():
+    """A footprint of radius 0.05 L whose centre is 0.07 L from the lamp's rim, right of it: the
+    limit points at the centre of the disc, (-1, 0), and lets it close the 0.02 L gap (less the
+    contact slack); one with its centre inside the rim, left of the disc's centre, may not go
+    further in (+x)."""
+    from agents.forces import CONTACT_SLACK, add_wall_limit
+
+    disc = (0.3, 0.3, 0.75, 0.75, 0.0, 0.0, 0.08)
+    limits = np.zeros((2, 3))
+    m = add_wall_limit(limits, 0, 0.3 + 0.08 + 0.07, 0.75, disc, 0.05, 0.05)
+    assert m == 1
+    assert limits[0] == pytest.approx([-1.0, 0.0, 0.02 - CONTACT_SLACK * 0.1])
+    assert add_wall_limit(limits, 0, 0.3 + 0.08 + 0.11, 0.75, disc, 0.05, 0.05) == 0  # out of reach
+    m = add_wall_limit(limits, 1, 0.25, 0.75, disc, 0.05, 0.05)
+    assert m == 2 and limits[1, :2] == pytest.approx([1.0, 0.0]) and limits[1, 2] < 0
+
+
+@pytest.mark.parametrize("at, k", [((0.3, 0.8), 1), ((0.3, 0.87), 1), ((0.6, 0.45), 2),
+                                   ((0.76, 0.58), 2), ((0.3, 0.89), None), ((0.8, 0.5), None)])
+def test_the_checker_sees_a_robot_on_a_disc_or_a_polygon(at, k):
+    """A footprint (radius 0.05 L) centred on an obstacle, or outside it less than 0.05 L away
+    ((0.3, 0.87) is 0.04 L above the lamp's rim, (0.76, 0.58) 0.02 L right of the duct's slanted
+    side), overlaps it; one 0.06 L away does not."""
+    m = FleetModel(rng=1, n_robots=4, duration=5, layout_file=str(FIXTURES))
+    assert InvariantChecker(m).problems(m) == []
+    m.space.agent_positions[0] = at
+    problems = [p for p in InvariantChecker(m).problems(m) if "obstacle" in p]
+    assert problems == ([f"robot row 0 overlaps obstacle {k} of belt 0"] if k else [])
+
+
+def test_discs_and_polygons_round_trip_through_a_written_layout(tmp_path):
+    from model.layout import layout_text, read_layout
+
+    cells = read_layout(FIXTURES).cells
+    path = tmp_path / "again.toml"
+    path.write_text(layout_text(cells, "again", "the same"))
+    assert read_layout(path).cells == cells
 
 
 def test_obstacles_need_rigid_contact():
@@ -294,7 +402,10 @@ from hypothesis import strategies as st  # noqa: E402
 def cells(draw):
     """A valid cell of the paper's topology: the unload area high or low, a corridor of any
     width and length between it and the working area's other end, a mouth along the corridor,
-    and up to three pillars clear of the working area's right side and of I."""
+    and up to three obstacles (rectangles, discs or triangles with a slanted side) clear of the
+    working area's right side, of I and of one another."""
+    from model.shapes import Disc, Polygon, Rect, overlap
+
     top = draw(st.sampled_from([0.9, 1.1, 1.4]))
     ua_h = draw(st.floats(0.2, 0.45 * top))
     ua_w = draw(st.floats(0.25, 0.6))
@@ -309,25 +420,26 @@ def cells(draw):
     m0 = ic[0] + draw(st.floats(0.0, 1.0)) * max(ic_len - opening, 0.0)
     mouth = (m0, min(m0 + opening, ic[1]))
     inlet = (1.0 - ic_w / 2, (mouth[0] + mouth[1]) / 2)
-    pillars = []
+    shapes = []
     for _ in range(draw(st.integers(0, 3))):
         x0, y0 = draw(st.floats(0.0, 0.6)), draw(st.floats(0.0, top - 0.15))
-        o = (x0, x0 + 0.12, y0, y0 + 0.12)
-        near_i = ((inlet[0] - min(max(inlet[0], o[0]), o[1])) ** 2
-                  + (inlet[1] - min(max(inlet[1], o[2]), o[3])) ** 2) < 0.15 ** 2
-        apart = all(o[1] <= q[0] or q[1] <= o[0] or o[3] <= q[2] or q[3] <= o[2]
-                    for q in pillars)
-        if not near_i and apart:
-            pillars.append(o)
+        o = draw(st.sampled_from([
+            Rect(x0, x0 + 0.12, y0, y0 + 0.12), Disc(x0 + 0.06, y0 + 0.06, 0.06),
+            Polygon(((x0, y0), (x0 + 0.12, y0), (x0 + 0.06, y0 + 0.12)))]))
+        if o.distance(*inlet) >= 0.15 and not any(overlap(o, q) for q in shapes):
+            shapes.append(o)
     return dict(working=[0.0, 1.0, 0.0, top], arrival=[0.0, 1.0, -0.5, 0.0],
                 unload=[1.0, 1.0 + ua_w, *ua], corridor=[1.0, 1.0 + ic_w, *ic], mouth=list(mouth),
-                joins=joins, obstacles=[list(o) for o in pillars])
+                joins=joins, obstacles=shapes)
 
 
 def toml_of(cell: dict) -> str:
     lines = ['name = "drawn"', "[[cell]]"]
     for key, value in cell.items():
-        lines.append(f'{key} = "{value}"' if isinstance(value, str) else f"{key} = {value!r}")
+        if key == "obstacles":
+            lines.append("obstacles = [" + ", ".join(o.toml() for o in value) + "]")
+        else:
+            lines.append(f'{key} = "{value}"' if isinstance(value, str) else f"{key} = {value!r}")
     return "\n".join(lines) + "\n"
 
 

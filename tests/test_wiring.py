@@ -127,7 +127,7 @@ def test_beyond_never_passes_over_a_distance_within_the_cutoff(seed):
 def test_the_walls_are_what_they_were_without_the_shortcut():
     """Eq. 2 and the wall limits on a grid of points around a wall, against the formulas written
     out with the square root first (as they were before ``beyond``)."""
-    wall = (0.0, 1.0, 0.0, 0.0, 0.0, 1.0)  # the bottom edge, normal up
+    wall = (0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0)  # the bottom edge, normal up
 
     def eq2(x, y, r):
         dx, dy = x - min(max(x, 0.0), 1.0), y - 0.0

@@ -47,7 +47,11 @@ def test_allowed_areas(world, free):
 
 
 def _segments(world, state, area):
-    return sorted(tuple(round(v, 9) for v in row) for row in world.walls_for(state, area))
+    """The walls as (x_a, x_b, y_a, y_b, n_x, n_y): every one here is a straight side along an
+    axis (shape 0)."""
+    rows = world.walls_for(state, area)
+    assert all(row[6] == 0.0 for row in rows)
+    return sorted(tuple(round(v, 9) for v in row[:6]) for row in rows)
 
 
 def test_s1_and_s2_feel_the_four_edges_of_the_working_area(world):
@@ -165,7 +169,7 @@ def test_floor_puts_belts_side_by_side_each_a_shifted_copy_of_fig_2a():
         assert cell.index == b and cell.x0 == pytest.approx(1.5 * b)
         np.testing.assert_allclose(cell.U, one.cells[0].U + [1.5 * b, 0])
         np.testing.assert_allclose(cell.I, one.cells[0].I + [1.5 * b, 0])
-        shifted = one.cells[0].wall_table + [1.5 * b, 1.5 * b, 0, 0, 0, 0]
+        shifted = one.cells[0].wall_table + [1.5 * b, 1.5 * b, 0, 0, 0, 0, 0]
         np.testing.assert_allclose(cell.wall_table, shifted)
         # the kernel's block of walls for a robot of this belt in s3 is this belt's, in order
         for state in FSM_STATES:
@@ -200,5 +204,5 @@ def test_a_floor_of_given_cells_is_built_from_their_geometry_alone():
     # the walls of the second cell's corridor for s4: its right side, its bottom, and its left
     # side but the mouth (its top opens into the unload area)
     ic = [[round(v, 9) for v in w] for w in floor.cells[1].walls_for(State.RETURN, Area.IC)]
-    assert ic == [[3.2, 3.2, 1.4, 2.4, -1.0, 0.0], [3.0, 3.2, 1.4, 1.4, 0.0, 1.0],
-                  [3.0, 3.0, 1.8, 2.4, 1.0, 0.0]]
+    assert ic == [[3.2, 3.2, 1.4, 2.4, -1.0, 0.0, 0.0], [3.0, 3.2, 1.4, 1.4, 0.0, 1.0, 0.0],
+                  [3.0, 3.0, 1.8, 2.4, 1.0, 0.0, 0.0]]
