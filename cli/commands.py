@@ -463,8 +463,10 @@ def cmd_layout(args) -> int:
         area = sum(c.working.size for c in cells)
         blocked = sum(o.area for c in cells for o in c.obstacles)
         free = f" ({blocked:.3g} L² of it under obstacles)" if blocked else ""
+        width = p.floor_layout.belt_width
+        metres = "" if width is None else f" = {area * width * width:.4g} m² (L = {width:g} m)"
         print(f"{args.file}: layout {name!r}, {len(cells)} cell(s), working areas {area:g} L² in "
-              f"all{free}; n_robots = {p.n_robots} fit; ok")
+              f"all{metres}{free}; n_robots = {p.n_robots} fit; ok")
         return 0
     _files_only()
     from analysis.layout_drawing import save_layout

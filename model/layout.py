@@ -107,8 +107,11 @@ class LayoutError(InputError):
     """A layout file that cannot be read or describes no valid floor (one line, with the file)."""
 
 
-#: the keys of a layout file and of each of its cells; a rectangle is [x0, x1, y0, y1] in L
-TOP_KEYS = ("name", "description", "cell")
+#: the keys of a layout file and of each of its cells; a rectangle is [x0, x1, y0, y1] in the
+#: file's units: L (the belt's width, the default) or metres (``units = "m"`` with the belt's
+#: width in metres, ``belt_width``)
+TOP_KEYS = ("name", "description", "units", "belt_width", "cell")
+UNITS = ("L", "m")
 RECTS = ("arrival", "working", "unload", "corridor")
 CELL_KEYS = (*RECTS, "mouth", "joins", "inlet", "obstacles")
 #: how far two edges that must meet may be apart (L), as written in a file
@@ -117,11 +120,20 @@ MEET = 1e-9
 
 @dataclass(frozen=True)
 class Layout:
-    """A layout file: its name, what it describes, and its cells (in L)."""
+    """A layout file: its name, what it describes, and its cells (in L, whatever the file's
+    units); ``belt_width`` is the belt's width in metres if the file gave its lengths in
+    metres, else None."""
 
     name: str
     description: str
     cells: list[Cell]
+    belt_width: float | None = None
+
+    def lengths(self) -> str:
+        """How the file's lengths became L, for messages about them ("" if written in L)."""
+        if self.belt_width is None:
+            return ""
+        return f" (its lengths in metres over its belt_width = {self.belt_width:g} m)"
 
 
 def read_layout(path: str | Path) -> Layout:
@@ -144,8 +156,27 @@ def read_layout(path: str | Path) -> Layout:
         raise LayoutError(f"{where}: needs at least one [[cell]] table")
     if not isinstance(data.get("description", ""), str):
         raise LayoutError(f"{where}: description must be a text")
+    units = data.get("units", "L")
+    if units not in UNITS:
+        raise LayoutError(f"{where}: units = {units!r} must be 'L' (the belt's width, the "
+                          "default) or 'm' (metres, with belt_width = the belt's width in m)")
+    width = None
+    if units == "m":
+        if "belt_width" not in data:
+            raise LayoutError(f"{where}: units = 'm' needs belt_width = the belt's width in "
+                              "metres (it is the unit L of the model)")
+        width = data["belt_width"]
+        if not (isinstance(width, (int, float)) and not isinstance(width, bool)
+                and math.isfinite(width) and width > 0):
+            raise LayoutError(f"{where}: belt_width = {width!r} must be a number above 0 (the "
+                              "belt's width in metres)")
+        width = float(width)
+    elif "belt_width" in data:
+        raise LayoutError(f"{where}: belt_width is only used with units = 'm' (lengths in "
+                          "metres); lengths in L need none")
+    read = [_cell(c, f"{where}, cell {i + 1}") for i, c in enumerate(cells)]
     return Layout(data["name"], data.get("description", ""),
-                  [_cell(c, f"{where}, cell {i + 1}") for i, c in enumerate(cells)])
+                  read if width is None else scaled(read, 1.0 / width), width)
 
 
 def _known(table: dict, keys: tuple[str, ...], where: str) -> None:
@@ -160,7 +191,7 @@ def _numbers(value, n: int, what: str, where: str) -> tuple[float, ...]:
     if (not isinstance(value, list) or len(value) != n
             or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
             or not all(math.isfinite(v) for v in value)):
-        raise LayoutError(f"{where}: {what} must be {n} finite numbers (L), got {value!r}")
+        raise LayoutError(f"{where}: {what} must be {n} finite numbers, got {value!r}")
     return tuple(float(v) for v in value)
 
 

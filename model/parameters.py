@@ -266,7 +266,8 @@ class Parameters:
         try:
             layout = read_layout(self.layout_file)
             cells = layout.cells
-            check_cells(cells, self.footprint_diameter, f"layout file {self.layout_file!r}")
+            check_cells(cells, self.footprint_diameter,
+                        f"layout file {self.layout_file!r}{layout.lengths()}")
         except LayoutError as err:
             raise ParameterError(str(err)) from None
         for name in PAPER_CELL:  # (a value beside a layout file would be silently unused)

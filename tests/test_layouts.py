@@ -370,6 +370,42 @@ def test_discs_and_polygons_round_trip_through_a_written_layout(tmp_path):
     assert read_layout(path).cells == cells
 
 
+def test_a_layout_in_metres_is_read_in_belt_widths():
+    """``units = "m"``: every length over ``belt_width``. pillars_metres.toml is pillars.toml on
+    a 0.5 m belt: the same cells to the last bit (so the same runs); the check says the area in
+    m² too, and a problem of the floor names the unit it was found in."""
+    from model.layout import read_layout
+
+    metres = read_layout(LAYOUTS / "pillars_metres.toml")
+    assert metres.cells == read_layout(PILLARS).cells and metres.belt_width == 0.5
+    res = fleet("layout", "check", LAYOUTS / "pillars_metres.toml")
+    assert res.returncode == 0 and "1.1 L² in all = 0.275 m² (L = 0.5 m)" in res.stdout, res.stderr
+
+
+METRES = GOOD.replace('name = "t"', 'name = "t"\nunits = "m"\nbelt_width = 0.6')
+
+
+@pytest.mark.parametrize("text, message", [
+    (GOOD.replace('name = "t"', 'name = "t"\nunits = "ft"'), "units = 'ft' must be 'L'"),
+    (GOOD.replace('name = "t"', 'name = "t"\nunits = "m"'), "units = 'm' needs belt_width"),
+    (METRES.replace("belt_width = 0.6", "belt_width = 0"), "belt_width = 0 must be a number above"),
+    (METRES.replace("belt_width = 0.6", 'belt_width = "wide"'), "must be a number above 0"),
+    (GOOD.replace('name = "t"', 'name = "t"\nbelt_width = 0.6'), "belt_width is only used with"),
+    (METRES.replace("belt_widht", "x").replace("belt_width", "belt_widht"),
+     "unknown key 'belt_widht'; did you mean 'belt_width'?"),
+    # in metres on a 0.6 m belt, the paper's cell in L is a working area 1/0.6 belts wide
+    (METRES, "(its lengths in metres over its belt_width = 0.6 m), cell 1: the working area is "
+             "1.66667 L wide; it must be 1 L"),
+])
+def test_bad_units_are_one_line_and_exit_2(tmp_path, text, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    res = fleet("layout", "check", path)
+    assert res.returncode == 2 and message in res.stderr and "Traceback" not in res.stderr, \
+        res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
+
+
 def test_obstacles_need_rigid_contact():
     with pytest.raises(ParameterError, match="has obstacles, which only rigid contact keeps"):
         Parameters(layout_file=str(PILLARS), contact="none")
