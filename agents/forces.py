@@ -128,55 +128,23 @@ def neighbour_forces(x, y, xy, rows, count, states, failed_taken_off, r, footpri
 # (x_b, y_b) with its unit normal n into the free side, and its shape. Every side of an area (and
 # of a rectangular obstacle) is a straight side along an axis (shape 0), stored low to high: its
 # nearest point to a robot is the robot's position clamped to it. Obstacles beyond the paper add
-# slanted sides (a polygon's) and discs. The loops over a table (``wall_forces``,
-# ``add_wall_limits``) take the straight sides in a loop of their own, the other shapes in a
-# second that the compiled kernels leave out when the floor has none (``shaped`` None): the
-# paper's cell costs what it did before other shapes, but for a few instructions a wall
-# (docs/layouts.md, Speed).
+# slanted sides (a polygon's) and discs; for those, ``shape_point`` finds the nearest point, a
+# wall of one point that Eq. 2 and the contact limit then treat as any other. The loops over a
+# table (``command``, ``achieve``, ``add_wall_limits``) take the straight sides in a loop of
+# their own and the other shapes in a second, which the compiled kernels leave out when the
+# floor has none (``shaped`` None): the paper's cell runs the code it ran before other shapes.
 @compilable
-def straight_offset(x, y, wall):
-    """(dx, dy, n_x, n_y) for a straight side along an axis (shape 0): the vector from its
-    nearest point to (x, y), the robot's position clamped to it, and its normal."""
-    return x - min(max(x, wall[0]), wall[1]), y - min(max(y, wall[2]), wall[3]), wall[4], wall[5]
+def edge_repulsion(x, y, wall, r):
+    """Eq. 2 for one straight wall: the force that keeps a robot at (x, y) off an edge of its
+    area (or of an obstacle in it).
 
-
-@compilable
-def shape_offset(x, y, wall):
-    """(dx, dy, n_x, n_y) for a wall of another shape: the vector from its nearest point to
-    (x, y), and the normal that pushes a robot touching it off it. A slanted side (shape
-    ``SLANTED``, below 0): the robot's projection onto it, clamped to its ends, and its normal. A
-    disc (shape > 0, its radius; x_a = x_b and y_a = y_b, its centre): the point of its rim
-    towards the robot, and the direction from its centre to the robot (a robot on or inside the
-    rim is at its surface, offset 0)."""
-    if wall[6] < 0.0:  # a slanted side
-        ex = wall[1] - wall[0]
-        ey = wall[3] - wall[2]
-        t = min(max(((x - wall[0]) * ex + (y - wall[2]) * ey) / (ex * ex + ey * ey), 0.0), 1.0)
-        return x - (wall[0] + t * ex), y - (wall[2] + t * ey), wall[4], wall[5]
-    cx = x - wall[0]  # a disc
-    cy = y - wall[2]
-    dc = math.sqrt(cx * cx + cy * cy)
-    if dc <= 0.0:
-        return 0.0, 0.0, 1.0, 0.0
-    if dc <= wall[6]:
-        return 0.0, 0.0, cx / dc, cy / dc
-    s = (dc - wall[6]) / dc
-    return cx * s, cy * s, cx / dc, cy / dc
-
-
-@compilable
-def wall_offset(x, y, wall):
-    """(dx, dy, n_x, n_y) for a wall of any shape (``straight_offset``, ``shape_offset``)."""
-    if wall[6] == 0.0:
-        return straight_offset(x, y, wall)
-    return shape_offset(x, y, wall)
-
-
-@compilable
-def repulsion_at(dx, dy, nx, ny, r):
-    """Eq. 2 at offset (dx, dy) from a wall's nearest point, n its normal: within r, f(d, r) = 1/d
-    along the offset; a robot touching the wall (d < WALL_CONTACT) is pushed along n with
-    1 / WALL_CONTACT."""
+    Within r of the wall's nearest point, the force is f(d, r) = 1/d along the direction from
+    that point to the robot: for the bottom edge of the working area (y = 0) exactly Eq. 2's
+    [0, f(y_i, r)]. A robot touching the wall (d < WALL_CONTACT) is pushed along its normal n
+    with 1 / WALL_CONTACT. (A slanted side or a disc: ``edge_repulsion`` of its ``shape_point``.)
+    """
+    dx = x - min(max(x, wall[0]), wall[1])
+    dy = y - min(max(y, wall[2]), wall[3])
     if beyond(dx, dy, r):  # (d > r: no force; the same as below, without the square root)
         return 0.0, 0.0
     d = math.sqrt(dx * dx + dy * dy)
@@ -187,44 +155,46 @@ def repulsion_at(dx, dy, nx, ny, r):
         return 0.0, 0.0
     magnitude = 1.0 / d  # f(d, r)
     if touching:
-        return nx * magnitude, ny * magnitude
+        return wall[4] * magnitude, wall[5] * magnitude
     return dx / d * magnitude, dy / d * magnitude
 
 
 @compilable
-def edge_repulsion(x, y, wall, r):
-    """Eq. 2 for one wall: the force that keeps a robot at (x, y) off an edge of its area (or of
-    an obstacle in it). Within r of the wall's nearest point, the force is f(d, r) = 1/d along
-    the direction from that point to the robot: for the bottom edge of the working area (y = 0)
-    exactly Eq. 2's [0, f(y_i, r)] (``repulsion_at``)."""
-    dx, dy, nx, ny = wall_offset(x, y, wall)
-    return repulsion_at(dx, dy, nx, ny, r)
+def shape_point(x, y, wall):
+    """The point of a slanted side or a disc nearest to (x, y), as a wall of that one point whose
+    normal is the direction a robot touching it is pushed along.
+
+    A slanted side (shape ``SLANTED``, below 0): the robot's projection onto it, clamped to its
+    ends, and the side's normal. A disc (shape > 0, its radius; x_a = x_b and y_a = y_b, its
+    centre): the point of its rim towards the robot, and the direction from its centre to the
+    robot (a robot on or inside the rim is at its surface: the point is the robot's own)."""
+    if wall[6] < 0.0:  # a slanted side
+        ex = wall[1] - wall[0]
+        ey = wall[3] - wall[2]
+        t = min(max(((x - wall[0]) * ex + (y - wall[2]) * ey) / (ex * ex + ey * ey), 0.0), 1.0)
+        px = wall[0] + t * ex
+        py = wall[2] + t * ey
+        return (px, px, py, py, wall[4], wall[5], 0.0)
+    cx = x - wall[0]  # a disc
+    cy = y - wall[2]
+    dc = math.sqrt(cx * cx + cy * cy)
+    if dc <= 0.0:
+        return (x, x, y, y, 1.0, 0.0, 0.0)
+    if dc <= wall[6]:
+        return (x, x, y, y, cx / dc, cy / dc, 0.0)
+    s = wall[6] / dc
+    px = wall[0] + cx * s
+    py = wall[2] + cy * s
+    return (px, px, py, py, cx / dc, cy / dc, 0.0)
 
 
 @compilable
-def wall_forces(x, y, walls, r, shaped):
-    """The sum of Eq. 2 (``edge_repulsion``) over a table of walls on a robot at (x, y): the
-    straight sides, in table order, then, unless ``shaped`` is None (no wall of the floor is of
-    another shape: the compiled kernels drop the second loop), the other shapes."""
-    ex = 0.0
-    ey = 0.0
-    for q in range(len(walls)):
-        w = wall_row(walls, q)
-        if shaped is None or w[6] == 0.0:
-            dx, dy, nx, ny = straight_offset(x, y, w)
-            fx, fy = repulsion_at(dx, dy, nx, ny, r)
-            ex += fx
-            ey += fy
-    if shaped is None:
-        return ex, ey
-    for q in range(len(walls)):
-        w = wall_row(walls, q)
-        if w[6] != 0.0:
-            dx, dy, nx, ny = shape_offset(x, y, w)
-            fx, fy = repulsion_at(dx, dy, nx, ny, r)
-            ex += fx
-            ey += fy
-    return ex, ey
+def as_straight(x, y, wall):
+    """``wall`` itself if a straight side along an axis, else its ``shape_point`` for (x, y):
+    what ``edge_repulsion`` and ``add_wall_limit`` take, for one wall of any shape."""
+    if wall[6] == 0.0:
+        return (wall[0], wall[1], wall[2], wall[3], wall[4], wall[5], wall[6])
+    return shape_point(x, y, wall)
 
 
 @compilable
@@ -313,10 +283,12 @@ def robot_limits(x, y, xy, rows, count, states, failed_taken_off, diameter, reac
 
 
 @compilable
-def limit_at(limits, m, dx, dy, nx, ny, radius, reach):
-    """Append the limit a wall sets on a footprint of ``radius`` whose centre is -(dx, dy) from
-    the wall's nearest point ((dx, dy) points from the centre to the wall; n is the wall's
-    normal), if it can bind this step; returns the new count of limits."""
+def add_wall_limit(limits, m, x, y, wall, radius, reach):
+    """Append the limit one straight wall (``edge_repulsion``'s) sets on a footprint of
+    ``radius`` centred at (x, y), if it can bind this step; returns the new count of limits. (A
+    slanted side or a disc: ``add_wall_limit`` of its ``shape_point``.)"""
+    dx = min(max(x, wall[0]), wall[1]) - x
+    dy = min(max(y, wall[2]), wall[3]) - y
     if beyond(dx, dy, radius + reach):  # (the gap exceeds the reach, as below)
         return m
     d = math.sqrt(dx * dx + dy * dy)
@@ -324,8 +296,8 @@ def limit_at(limits, m, dx, dy, nx, ny, radius, reach):
     if gap >= reach:
         return m
     if d < WALL_CONTACT:  # centre on the wall: keep it from going further out
-        limits[m, 0] = -nx
-        limits[m, 1] = -ny
+        limits[m, 0] = -wall[4]
+        limits[m, 1] = -wall[5]
     else:
         limits[m, 0] = dx / d
         limits[m, 1] = dy / d
@@ -334,30 +306,20 @@ def limit_at(limits, m, dx, dy, nx, ny, radius, reach):
 
 
 @compilable
-def add_wall_limit(limits, m, x, y, wall, radius, reach):
-    """Append the limit one wall (of any shape, ``wall_offset``) sets on a footprint of
-    ``radius`` centred at (x, y), if it can bind this step; returns the new count of limits."""
-    dx, dy, nx, ny = wall_offset(x, y, wall)
-    return limit_at(limits, m, -dx, -dy, nx, ny, radius, reach)
-
-
-@compilable
 def add_wall_limits(limits, m, x, y, walls, lo, hi, radius, reach, shaped):
     """``add_wall_limit`` for walls ``lo`` to ``hi - 1`` of a table: the straight sides, in
-    table order, then, unless ``shaped`` is None (``wall_forces``), the other shapes; returns the
+    table order, then, unless ``shaped`` is None (as in ``command``), the other shapes; returns the
     new count of limits."""
     for q in range(lo, hi):
         w = wall_row(walls, q)
-        if shaped is None or w[6] == 0.0:  # (a straight side: its nearest point a clamp)
-            m = limit_at(limits, m, min(max(x, w[0]), w[1]) - x, min(max(y, w[2]), w[3]) - y,
-                         w[4], w[5], radius, reach)
+        if shaped is None or w[6] == 0.0:
+            m = add_wall_limit(limits, m, x, y, w, radius, reach)
     if shaped is None:
         return m
     for q in range(lo, hi):
         w = wall_row(walls, q)
         if w[6] != 0.0:
-            dx, dy, nx, ny = shape_offset(x, y, w)
-            m = limit_at(limits, m, -dx, -dy, nx, ny, radius, reach)
+            m = add_wall_limit(limits, m, x, y, shape_point(x, y, w), radius, reach)
     return m
 
 
@@ -496,9 +458,27 @@ def command(state, x, y, push_x, push_y, walls, r_edge, target_x, goals, k, head
     (``heading_error``), before contact: a robot blocked head-on may slide off. A robot stepping
     ``aside`` (``steps_aside``) commands Eq. 4's velocity turned 90 degrees to its right: of a
     head-on pair, each passes on its own right. ``shaped``: None if every wall is a straight side
-    along an axis (``wall_forces``). Returns (vx, vy, commanded speed: v_c or 0).
+    along an axis (the loop of other shapes is left out). Returns (vx, vy, commanded speed: v_c or 0).
     """
-    ex, ey = wall_forces(x, y, walls, r_edge, shaped)
+    ex = 0.0
+    ey = 0.0
+    # Eq. 2 of each wall: the straight sides, in table order, then, unless ``shaped`` is None (no
+    # wall of the floor is of another shape: the compiled kernels leave that loop out), the
+    # others. (Written out here and in ``achieve``: compiled, the loops in a function of their
+    # own cost the paper's cell 1.03x the instructions of the fleet's move; written out, 1.007x.)
+    for q in range(len(walls)):
+        w = wall_row(walls, q)
+        if shaped is None or w[6] == 0.0:
+            fx, fy = edge_repulsion(x, y, w, r_edge)
+            ex += fx
+            ey += fy
+    if shaped is not None:
+        for q in range(len(walls)):
+            w = wall_row(walls, q)
+            if w[6] != 0.0:
+                fx, fy = edge_repulsion(x, y, shape_point(x, y, w), r_edge)
+                ex += fx
+                ey += fy
     rx = push_x + ex
     ry = push_y + ey
     ox, oy = own_force(state, x, y, target_x, goals, k)
@@ -521,8 +501,16 @@ def achieve(vx, vy, x, y, k, obstacles, limits, m, shaped=True):
     soft footprints, the command itself. (``shaped``: as ``command``'s.)"""
     if k.footprint > 0.0:
         reach = k.v_c * k.dt
-        m = add_wall_limits(limits, m, x, y, obstacles, 0, len(obstacles), k.footprint / 2.0,
-                            reach, shaped)
+        radius = k.footprint / 2.0
+        for q in range(len(obstacles)):  # (``add_wall_limits``, written out as in ``command``)
+            w = wall_row(obstacles, q)
+            if shaped is None or w[6] == 0.0:
+                m = add_wall_limit(limits, m, x, y, w, radius, reach)
+        if shaped is not None:
+            for q in range(len(obstacles)):
+                w = wall_row(obstacles, q)
+                if w[6] != 0.0:
+                    m = add_wall_limit(limits, m, x, y, shape_point(x, y, w), radius, reach)
         ux, uy = closest_feasible(vx * k.dt, vy * k.dt, limits, m, CONTACT_SLACK * k.footprint)
         vx = ux / k.dt
         vy = uy / k.dt

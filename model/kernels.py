@@ -663,7 +663,7 @@ class Kernel:
         self.walls, self.wall_start, self.goals = floor.walls, floor.wall_start, floor.goals
         self.obstacles, self.obstacle_start = floor.obstacles, floor.obstacle_start
         # None when every wall is a straight side along an axis (the paper's floor, pillars): the
-        # kernels are compiled without the loops of other shapes (``forces.wall_forces``)
+        # kernels are compiled without the loops of other shapes (``forces.command``)
         self.shaped = None if (floor.walls[:, 6] == 0.0).all() and \
             (floor.obstacles[:, 6] == 0.0).all() else True
         self.bounds = floor.rect_bounds.reshape(len(floor.cells), len(ROBOT_AREAS), 4)

@@ -104,7 +104,7 @@ class Disc:
         return math.pi * self.r * self.r
 
     def walls(self) -> list[tuple[float, ...]]:
-        # (its normal is the direction from the centre to the robot: ``wall_offset`` finds it)
+        # (its normal is the direction from the centre to the robot: ``agents.forces.shape_point``)
         return [(self.x, self.x, self.y, self.y, 0.0, 0.0, self.r)]
 
     def gap2(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:

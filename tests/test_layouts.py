@@ -292,11 +292,12 @@ def _fixture_walls():
 
 
 def _eq2(walls, x, y, r):
-    from agents.forces import edge_repulsion
+    """The sum of Eq. 2 over ``walls`` (each straight side, or a shape's nearest point)."""
+    from agents.forces import as_straight, edge_repulsion
 
     fx = fy = 0.0
     for w in walls:
-        dx, dy = edge_repulsion(x, y, w, r)
+        dx, dy = edge_repulsion(x, y, as_straight(x, y, w), r)
         fx, fy = fx + dx, fy + dy
     return fx, fy
 
@@ -329,6 +330,27 @@ def test_a_slanted_side_repels_along_its_normal_by_eq_2():
     assert _eq2(walls, x, y, p.r_edge_nav) == pytest.approx(tuple(20 * n))
     x, y = np.array([0.75, 0.6]) + 0.05 * e
     assert _eq2(walls, x, y, p.r_edge_nav) == pytest.approx(tuple(40 * e))
+    # on the side itself (touching): pushed out along its normal with 1 / WALL_CONTACT
+    from agents.forces import WALL_CONTACT
+
+    assert _eq2(walls, 0.675, 0.45, p.r_edge_nav) == pytest.approx(tuple(n / WALL_CONTACT))
+
+
+def test_a_robot_commands_straight_away_from_a_disc_and_a_slanted_side():
+    """Through ``command``, the loops over the walls both paths run: an s1 robot (no force of its
+    own, Eq. 3) beside the lamp or the duct, far from every other wall, commands v_c (Eq. 4)
+    along Eq. 2 alone: straight away from the disc's centre, along the side's normal."""
+    from agents.forces import Motion, command
+    from agents.state import State
+
+    p, walls = _fixture_walls()
+    k = Motion(k_a=0.0, c_ua=0.0, c_ic=0.0, v_c=0.1, dt=0.05, footprint=0.1)
+    s, n = 0.13 / 2 ** 0.5, np.array([2.0, -1.0]) / 5 ** 0.5
+    for (x, y), away in [((0.17, 0.75), (-1.0, 0.0)), ((0.3 + s, 0.75 + s), (2 ** -0.5, 2 ** -0.5)),
+                         (tuple(np.array([0.675, 0.45]) + 0.05 * n), tuple(n))]:
+        vx, vy, speed = command(State.COVER, x, y, 0.0, 0.0, walls, p.r_edge_nav, 0.0,
+                                (0.0, 0.0, 0.0, 0.0), k)
+        assert (vx, vy) == pytest.approx((0.1 * away[0], 0.1 * away[1])) and speed == 0.1
 
 
 def test_rigid_contact_keeps_a_footprint_off_a_disc():
@@ -336,15 +358,16 @@ def test_rigid_contact_keeps_a_footprint_off_a_disc():
     limit points at the centre of the disc, (-1, 0), and lets it close the 0.02 L gap (less the
     contact slack); one with its centre inside the rim, left of the disc's centre, may not go
     further in (+x)."""
-    from agents.forces import CONTACT_SLACK, add_wall_limit
+    from agents.forces import CONTACT_SLACK, add_wall_limits
 
-    disc = (0.3, 0.3, 0.75, 0.75, 0.0, 0.0, 0.08)
+    disc = [(0.3, 0.3, 0.75, 0.75, 0.0, 0.0, 0.08)]
     limits = np.zeros((2, 3))
-    m = add_wall_limit(limits, 0, 0.3 + 0.08 + 0.07, 0.75, disc, 0.05, 0.05)
+    m = add_wall_limits(limits, 0, 0.3 + 0.08 + 0.07, 0.75, disc, 0, 1, 0.05, 0.05, True)
     assert m == 1
     assert limits[0] == pytest.approx([-1.0, 0.0, 0.02 - CONTACT_SLACK * 0.1])
-    assert add_wall_limit(limits, 0, 0.3 + 0.08 + 0.11, 0.75, disc, 0.05, 0.05) == 0  # out of reach
-    m = add_wall_limit(limits, 1, 0.25, 0.75, disc, 0.05, 0.05)
+    out_of_reach = 0.3 + 0.08 + 0.11
+    assert add_wall_limits(limits, 0, out_of_reach, 0.75, disc, 0, 1, 0.05, 0.05, True) == 0
+    m = add_wall_limits(limits, 1, 0.25, 0.75, disc, 0, 1, 0.05, 0.05, True)
     assert m == 2 and limits[1, :2] == pytest.approx([1.0, 0.0]) and limits[1, 2] < 0
 
 
