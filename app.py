@@ -29,6 +29,7 @@ from solara.server.kernel_context import get_current_context
 from agents.state import State
 from analysis.snapshot import STATE_COLOURS
 from model.fleet import FleetModel
+from model.layout import SHIPPED, shipped_layouts
 from model.parameters import ParameterError, Parameters
 from viz import solara_adapter
 from viz.live import LiveSeries, LiveWorld
@@ -59,16 +60,23 @@ def parse_seed(text) -> tuple[int, str | None]:
     return 1, f"seed {str(text)!r} is not allowed: type a whole number >= 0 (running seed 1)"
 
 
+#: the floor picker's first choice: no layout file, the cell the parameters build (Fig. 2a)
+PAPER_FLOOR = "the paper's cell (parameters)"
+
+
 class AppModel(FleetModel):
-    """FleetModel with the app's controls: a text seed (SolaraViz passes it as typed) and the
-    ``scenario`` that SolaraViz's Reset adds, which this model does not use.
+    """FleetModel with the app's controls: a text seed (SolaraViz passes it as typed), the
+    ``floor`` (``PAPER_FLOOR`` or the name of a shipped layout file, ``layouts/NAME.toml``) and
+    the ``scenario`` that SolaraViz's Reset adds, which this model does not use.
 
     Bad input never breaks the page: a seed that is not a whole number >= 0, or a parameter the
     model refuses, runs the defaults instead and ``input_error`` says what was wrong (the read-outs
     show it in red)."""
 
-    def __init__(self, seed="1", scenario=None, **params):
+    def __init__(self, seed="1", scenario=None, floor=PAPER_FLOOR, **params):
         value, error = parse_seed(seed)
+        if floor != PAPER_FLOOR:
+            params["layout_file"] = str(SHIPPED / f"{floor}.toml")
         try:
             Parameters().replace(**params)
         except ParameterError as err:
@@ -173,6 +181,9 @@ def StatePlot(model):
 DEFAULTS = Parameters()  # the sliders start at the model's defaults
 
 model_params = {
+    # the floor: the paper's cell, or a shipped layout file (docs/layouts.md; beyond the paper)
+    "floor": {"type": "Select", "value": PAPER_FLOOR, "values": [PAPER_FLOOR, *shipped_layouts()],
+              "label": "Floor (a layout file of layouts/, docs/layouts.md)"},
     "n_robots": Slider("Number of robots", DEFAULTS.n_robots, 1, 60, 1),
     "corridor_rule": {"type": "Checkbox", "value": DEFAULTS.corridor_rule,
                       "label": "Keep s3 robots out of the inlet corridor (corridor rule, §4)"},
@@ -209,8 +220,8 @@ model_params = {
 def _layout(num_components):
     """A tall card for the world view, the read-outs and the two plots in a column beside it
     (Mesa 3.5.1's SolaraViz takes no layout argument; this replaces its default grid)."""
-    cards = [dict(x=0, y=0, w=6, h=24), dict(x=6, y=0, w=6, h=8), dict(x=6, y=8, w=6, h=8),
-             dict(x=6, y=16, w=6, h=8)]
+    cards = [dict(x=0, y=0, w=6, h=25), dict(x=6, y=0, w=6, h=9), dict(x=6, y=9, w=6, h=8),
+             dict(x=6, y=17, w=6, h=8)]
     return [{"i": i, "moved": False, **cards[i % len(cards)]} for i in range(num_components)]
 
 

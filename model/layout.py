@@ -116,6 +116,13 @@ RECTS = ("arrival", "working", "unload", "corridor")
 CELL_KEYS = (*RECTS, "mouth", "joins", "inlet", "obstacles")
 #: how far two edges that must meet may be apart (L), as written in a file
 MEET = 1e-9
+#: the layout files shipped with the package (``layouts/`` of a checkout)
+SHIPPED = Path(__file__).parent / "layouts"
+
+
+def shipped_layouts() -> list[str]:
+    """The names of the shipped layout files (``SHIPPED / f"{name}.toml"``), sorted."""
+    return sorted(p.stem for p in SHIPPED.glob("*.toml"))
 
 
 @dataclass(frozen=True)

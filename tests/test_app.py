@@ -280,6 +280,27 @@ def test_policy_and_arrival_selects_reach_the_model(app):
     assert server_tracebacks() == [] and app.errors == [], app.errors
 
 
+def test_the_floor_picker_runs_a_shipped_layout_file(app):
+    """Pick a shipped layout in the Floor select and Reset: the read-outs name it, the world view
+    is drawn again (a lamp and a duct in it: another picture) and the fleet steps on it."""
+    assert readout(app, "Floor") == "the paper's cell (upper_unload), 1 belt(s)"
+    before = app.evaluate(WORLD_SRC)
+    choose(app, "Floor (a layout file", "ceiling_fixtures")
+    app.wait_for_timeout(800)
+    app.get_by_role("button", name="Reset").click()
+    assert wait_for(lambda: readout(app, "Floor") == "layout 'ceiling_fixtures', 1 cell(s), "
+                                                     "2 obstacle(s)")
+    assert wait_for(lambda: app.evaluate(WORLD_SRC) != before)
+    app.get_by_role("button", name="Step").click()
+    assert wait_for(lambda: sim_time(app) > 0)
+    assert server_tracebacks() == [] and app.errors == [], app.errors
+
+
+#: the world view's picture (the tall image), as its data URL
+WORLD_SRC = """() => [...document.images].find(i => i.naturalHeight > i.naturalWidth
+                                                 && i.naturalWidth > 300).src"""
+
+
 def test_a_high_failure_rate_fails_robots_the_page_shows(app):
     rate = app.get_by_role("slider", name=re.compile("^Failures per robot-hour"))
     rate.focus()

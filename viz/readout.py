@@ -28,6 +28,16 @@ def jam_line(model) -> str:
             f"{f['corridor_encounters']}{noise}")
 
 
+def floor_line(model) -> str:
+    """What the floor is: a layout file's name and cells, or the parameters' cell."""
+    layout = model.p.floor_layout
+    if layout is None:
+        return f"Floor: the paper's cell ({model.p.layout}), {model.p.belts} belt(s)"
+    obstacles = sum(len(c.obstacles) for c in layout.cells)
+    return (f"Floor: layout {layout.name!r}, {len(layout.cells)} cell(s), {obstacles} "
+            "obstacle(s)")
+
+
 def readout_lines(model) -> tuple[str, ...]:
     """The read-out's lines for ``model`` now."""
     counts = ", ".join(f"{s.label} {model.state_counts[s]}" for s in State)
@@ -35,6 +45,7 @@ def readout_lines(model) -> tuple[str, ...]:
         f"Simulated time: {model.sim_time:.2f} s (step {model.steps})",
         f"Robots: {model.p.n_robots} ({counts})",
         f"Corridor rule: {'on' if model.p.corridor_rule else 'off'}",
+        floor_line(model),
         f"Items: total {model.items_total}, collected {model.items_collected}, "
         f"lost {model.items_lost}, in flight {model.items_in_flight}",
         f"Lost ratio: {model.lost_ratio:.3f}",
