@@ -189,15 +189,6 @@ def shape_point(x, y, wall):
 
 
 @compilable
-def as_straight(x, y, wall):
-    """``wall`` itself if a straight side along an axis, else its ``shape_point`` for (x, y):
-    what ``edge_repulsion`` and ``add_wall_limit`` take, for one wall of any shape."""
-    if wall[6] == 0.0:
-        return (wall[0], wall[1], wall[2], wall[3], wall[4], wall[5], wall[6])
-    return shape_point(x, y, wall)
-
-
-@compilable
 def spring(x, target_x, k_a):
     """Eq. 5: F_a,im = [k_a (x_m - x_i), 0], the pull of an s2 robot at x towards the x of its item."""
     return k_a * (target_x - x), 0.0

@@ -292,12 +292,13 @@ def _fixture_walls():
 
 
 def _eq2(walls, x, y, r):
-    """The sum of Eq. 2 over ``walls`` (each straight side, or a shape's nearest point)."""
-    from agents.forces import as_straight, edge_repulsion
+    """The sum of Eq. 2 over ``walls``: each straight side as it is, each other shape by its
+    nearest point (``shape_point``)."""
+    from agents.forces import edge_repulsion, shape_point
 
     fx = fy = 0.0
     for w in walls:
-        dx, dy = edge_repulsion(x, y, as_straight(x, y, w), r)
+        dx, dy = edge_repulsion(x, y, w if w[6] == 0.0 else shape_point(x, y, w), r)
         fx, fy = fx + dx, fy + dy
     return fx, fy
 
