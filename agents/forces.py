@@ -449,7 +449,8 @@ def command(state, x, y, push_x, push_y, walls, r_edge, target_x, goals, k, head
     (``heading_error``), before contact: a robot blocked head-on may slide off. A robot stepping
     ``aside`` (``steps_aside``) commands Eq. 4's velocity turned 90 degrees to its right: of a
     head-on pair, each passes on its own right. ``shaped``: None if every wall is a straight side
-    along an axis (the loop of other shapes is left out). Returns (vx, vy, commanded speed: v_c or 0).
+    along an axis (the loop of other shapes is left out). Returns (vx, vy, commanded speed: v_c
+    or 0).
     """
     ex = 0.0
     ey = 0.0

@@ -261,8 +261,8 @@ def yield_to_pushes(P, states, areas, belts, obstacles, obstacle_start, shaped, 
 
 @compiled
 def move(P, states, areas, belts, target_x, heading, step, stall_run, walls, wall_start,
-         obstacles, obstacle_start, shaped, bounds, goals, radii, motion_k, grid, failed_taken_off, new, vel,
-         commanded, outside):
+         obstacles, obstacle_start, shaped, bounds, goals, radii, motion_k, grid, failed_taken_off,
+         new, vel, commanded, outside):
     """Each robot's velocity (``forces.neighbour_forces`` over the robots around it, in ascending
     order, then ``forces.motion``) into ``vel``, its next position (one step at that velocity)
     into ``new``, its commanded speed into ``commanded``, and the rows whose new position leaves
@@ -336,8 +336,8 @@ NEEDS_PYTHON, DONE, CONFINE, DUE = 0, 1, 2, 3
 def quiet_step(pos, n, shift, top, belt_rows, item_belt, item_ids, item_engaged, carried_rows,
                carrier_rows, n_eng_max, target_item, grasp_radius, n_belts, r_ea, states, areas,
                belts, target_x, heading, step, bounds, radius, words, at, order, walls, wall_start,
-               obstacles, obstacle_start, shaped, goals, radii, motion_k, grid, failed_taken_off, footprint,
-               touch, dt, stall_run, frame_xy, new, vel, commanded, outside):
+               obstacles, obstacle_start, shaped, goals, radii, motion_k, grid, failed_taken_off,
+               footprint, touch, dt, stall_run, frame_xy, new, vel, commanded, outside):
     """A step in which Python has nothing to decide, in one call: the belt moves ``shift`` up
     (every item row of ``pos``: carried items are put back on their robots after the move), the
     vision frame (``perceive``) into ``frame_xy``, the robots' order drawn as ``shuffle_do``
@@ -387,8 +387,8 @@ def quiet_step(pos, n, shift, top, belt_rows, item_belt, item_ids, item_engaged,
     for r in range(n, pos.shape[0]):
         pos[r, 1] += shift
     n_out = move(frame_xy, states, areas, belts, target_x, heading, step, stall_run, walls,
-                 wall_start, obstacles, obstacle_start, shaped, bounds, goals, radii, motion_k, grid,
-                 failed_taken_off, new, vel, commanded, outside)
+                 wall_start, obstacles, obstacle_start, shaped, bounds, goals, radii, motion_k,
+                 grid, failed_taken_off, new, vel, commanded, outside)
     if n_out > 0:
         return CONFINE, following, n_out, 0.0, 0, 0, 0, 0, 0
     for i in range(n):
@@ -406,9 +406,9 @@ def quiet_step(pos, n, shift, top, belt_rows, item_belt, item_ids, item_engaged,
 def quiet_steps(first, limit, per_second, next_due, ratio_total, pos, n, shift, top, belt_rows,
                 item_belt, item_ids, item_engaged, carried_rows, carrier_rows, n_eng_max,
                 target_item, grasp_radius, n_belts, r_ea, states, areas, belts, target_x, heading,
-                bounds, radius, words, at, order, walls, wall_start, obstacles, obstacle_start, shaped, goals,
-                radii, motion_k, grid, failed_taken_off, footprint, touch, dt, stall_run,
-                frame_xy, new, vel, commanded, outside):
+                bounds, radius, words, at, order, walls, wall_start, obstacles, obstacle_start,
+                shaped, goals, radii, motion_k, grid, failed_taken_off, footprint, touch, dt,
+                stall_run, frame_xy, new, vel, commanded, outside):
     """Steps ``first``, ``first`` + 1, ... (at most ``limit`` of them) while each is a
     ``quiet_step`` and nothing Python handles is due by its time (step / ``per_second`` s) at
     ``next_due`` s (an arrival, a failure, a repair). The items and the engagements do not change
@@ -434,8 +434,9 @@ def quiet_steps(first, limit, per_second, next_due, ratio_total, pos, n, shift, 
             pos, n, shift, top, belt_rows, item_belt, item_ids, item_engaged, carried_rows,
             carrier_rows, n_eng_max, target_item, grasp_radius, n_belts, r_ea, states, areas,
             belts, target_x, heading, first + done, bounds, radius, words, at, order, walls,
-            wall_start, obstacles, obstacle_start, shaped, goals, radii, motion_k, grid, failed_taken_off,
-            footprint, touch, dt, stall_run, frame_xy, new, vel, commanded, outside)
+            wall_start, obstacles, obstacle_start, shaped, goals, radii, motion_k, grid,
+            failed_taken_off, footprint, touch, dt, stall_run, frame_xy, new, vel, commanded,
+            outside)
         at = following
         if what != DONE:
             break
@@ -471,7 +472,8 @@ def actuate(V, states, heading, step, motion_k):
 
 
 @compiled
-def contact_filter(P, V, region_state, belts, obstacles, obstacle_start, shaped, motion_k, grid, out):
+def contact_filter(P, V, region_state, belts, obstacles, obstacle_start, shaped, motion_k, grid,
+                   out):
     """Under rigid contact, the velocities robots at ``P`` achieve when commanded ``V`` from
     outside (the closed loop: a controller's commands, computed from a camera's frame) into
     ``out``: each the closest to its command that keeps its footprint clear of the others and of
@@ -720,8 +722,7 @@ class Kernel:
             model.area_codes, model.belt_codes, model.target_x, model.heading, self.bounds,
             self.arrival_margin, words, at, order, self.walls, self.wall_start, self.obstacles,
             self.obstacle_start, self.shaped, self.goals, self.radii, self._motion, self._search,
-            self.failed_taken_off,
-            self.footprint, self.touch, self.dt, model.stats.stall_steps,
+            self.failed_taken_off, self.footprint, self.touch, self.dt, model.stats.stall_steps,
             self._frame, self._new, self._vel, self._commanded, self._outside)
         self._order.advance(at)
         return what, done, n_out, *counts
@@ -744,9 +745,8 @@ class Kernel:
             self._allocate(len(P))
         n_out = move(P, states, areas, belts, target_x, heading, step, stall_run, self.walls,
                      self.wall_start, self.obstacles, self.obstacle_start, self.shaped, self.bounds,
-                     self.goals,
-                     self.radii, self._motion, self._search, self.failed_taken_off, self._new,
-                     self._vel, self._commanded, self._outside)
+                     self.goals, self.radii, self._motion, self._search, self.failed_taken_off,
+                     self._new, self._vel, self._commanded, self._outside)
         return self._new, self._commanded, self._outside[:n_out]
 
     @property
@@ -767,8 +767,7 @@ class Kernel:
                           int(State.RETURN))
         out = np.empty_like(V)
         contact_filter(P, V, region, belts, self.obstacles, self.obstacle_start, self.shaped,
-                       self._motion,
-                       self._search, out)
+                       self._motion, self._search, out)
         return out
 
     def pairs(self, P, states=None) -> tuple[int, int]:

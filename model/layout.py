@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from model.errors import InputError
-from model.shapes import Disc, Obstacle, Polygon, Rect, overlap
+from model.shapes import Disc, Obstacle, Polygon, Rect, overlap, toml_numbers
 
 # (``params`` below is a ``model.parameters.Parameters``; the parameters import this module to
 # check a layout file, so it does not import them)
@@ -359,17 +359,12 @@ def cells_of(params) -> list[Cell] | None:
 def layout_text(cells: list[Cell], name: str, description: str) -> str:
     """A layout file of ``cells`` (in L), every number written to the last bit (``repr``), so
     that reading it back gives the same cells exactly (``fleet layout write``)."""
-    def nums(values) -> str:
-        return "[" + ", ".join(repr(float(v)) for v in values) + "]"
-
-    def rect(r: Rect) -> str:
-        return nums((r.x0, r.x1, r.y0, r.y1))
-
     lines = [f"name = {json.dumps(name)}", f"description = {json.dumps(description)}"]
     for c in cells:
-        lines += ["", "[[cell]]", f"arrival = {rect(c.arrival)}", f"working = {rect(c.working)}",
-                  f"unload = {rect(c.unload)}", f"corridor = {rect(c.corridor)}",
-                  f"mouth = {nums(c.mouth)}", f'joins = "{c.joins}"', f"inlet = {nums(c.inlet)}"]
+        lines += ["", "[[cell]]", f"arrival = {c.arrival.toml()}", f"working = {c.working.toml()}",
+                  f"unload = {c.unload.toml()}", f"corridor = {c.corridor.toml()}",
+                  f"mouth = {toml_numbers(c.mouth)}", f'joins = "{c.joins}"',
+                  f"inlet = {toml_numbers(c.inlet)}"]
         if c.obstacles:
             lines.append("obstacles = [" + ", ".join(o.toml() for o in c.obstacles) + "]")
     return "\n".join(lines) + "\n"

@@ -88,7 +88,7 @@ class Rect:
         return Rect(self.x0 * L, self.x1 * L, self.y0 * L, self.y1 * L)
 
     def toml(self) -> str:
-        return _nums((self.x0, self.x1, self.y0, self.y1))
+        return toml_numbers((self.x0, self.x1, self.y0, self.y1))
 
 
 @dataclass(frozen=True)
@@ -121,7 +121,7 @@ class Disc:
         return Disc(self.x * L, self.y * L, self.r * L)
 
     def toml(self) -> str:
-        return "{ disc = " + _nums((self.x, self.y, self.r)) + " }"
+        return "{ disc = " + toml_numbers((self.x, self.y, self.r)) + " }"
 
 
 @dataclass(frozen=True)
@@ -187,7 +187,7 @@ class Polygon:
         return Polygon(tuple((x * L, y * L) for x, y in self.points))
 
     def toml(self) -> str:
-        return "{ polygon = [" + ", ".join(_nums(p) for p in self.points) + "] }"
+        return "{ polygon = [" + ", ".join(toml_numbers(p) for p in self.points) + "] }"
 
     def problem(self) -> str | None:
         """Why this is not a simple polygon with an area, or None."""
@@ -262,5 +262,6 @@ def _segments_meet(a, b, c, d) -> bool:
             or (o4 == 0 and on(c, d, b)))
 
 
-def _nums(values) -> str:
+def toml_numbers(values) -> str:
+    """``values`` as a TOML list, each to the last bit (``repr``): read back, the same numbers."""
     return "[" + ", ".join(repr(float(v)) for v in values) + "]"
